@@ -1,0 +1,41 @@
+"""Run every kernel speed test on one shared problem and print one table (`make bench`).
+
+    python kernels/run_all.py [--arch cpu|cuda] [--json results/bench.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bench_deposition  # noqa: E402
+import bench_occlusion  # noqa: E402
+from common import die_problem, print_table, write_results  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--arch", default=None, choices=["cpu", "cuda"])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    from spraytaichi.compute import device
+
+    arch = device.init(args.arch)
+    start = time.perf_counter()
+    problem = die_problem()
+    print(f"problem: die part {problem.surface.n_faces:,} triangles, {len(problem.samples):,} samples, "
+          f"{len(problem.guns):,} guns at 100 mm (set-up {time.perf_counter() - start:.1f} s, arch {arch})")
+    rows = bench_occlusion.run(problem, args.repeats) + bench_deposition.run(problem, args.repeats)
+    for row in rows:
+        row["arch"] = arch
+    print_table(rows)
+    write_results(args.json, rows)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,54 @@
+"""Command line: `spraytaichi run SCENE.yaml --out DIR [--arch cpu|cuda] [--seed N]`.
+
+Bad input ends with one line `error: ...` on stderr and exit status 2; nothing half-written is left.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+
+from .errors import SprayTaichiError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="spraytaichi", description="Spray-coating path planning and simulation on triangle meshes.")
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run a scene file and write a result folder")
+    run.add_argument("scene", help="scene YAML file")
+    run.add_argument("--out", help="result folder (default: results/<scene name>)")
+    run.add_argument("--arch", choices=["cpu", "cuda"], help="Taichi compute arch (default: scene 'arch', SPRAYTAICHI_ARCH, else cpu)")
+    run.add_argument("--seed", type=int, help="random seed (default: the scene's seed)")
+    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    check = commands.add_parser("validate", help="check a scene file without running it")
+    check.add_argument("scene", help="scene YAML file")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    warnings.simplefilter("default")
+    try:
+        if args.command == "validate":
+            from .scene import load_scene
+
+            scene, _ = load_scene(args.scene)
+            print(f"{args.scene}: valid scene '{scene.name}' with {len(scene.tasks)} task(s): "
+                  + ", ".join(task.kind for task in scene.tasks))
+            return 0
+        from .runner import run_scene
+
+        report = run_scene(args.scene, args.out, arch=args.arch, seed=args.seed, quiet=args.quiet)
+        for index, task in enumerate(report["tasks"]):
+            m = task["metrics"]
+            print(f"task {index + 1} {task['kind']}: rmse {m['rmse_percent']:.4f} %  max {m['max_percent']:.4f} %  "
+                  f"mean {m['mean_percent']:.4f} %  deposited {m['deposited_volume_mm3']:.1f} mm^3")
+        return 0
+    except SprayTaichiError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

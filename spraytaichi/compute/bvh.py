@@ -1,0 +1,269 @@
+"""Bounding volume hierarchy over mesh triangles, with Taichi traversal kernels.
+
+Built once in numpy: an object-median BVH in heap layout (node k has children 2k+1 and 2k+2). At every
+level each node's triangles are sorted along the longest axis of their centroids' box and split at the
+median count, so all leaves sit on the last level and hold at most `leaf_size` triangles. The build is
+vectorised over all nodes of a level (a few lexsorts), about 10 ms for 25,000 triangles. Median
+splits are a little worse than SAH trees for very uneven meshes but need no per-node Python work.
+
+Traversal runs in Taichi, one ray per thread with a small local stack:
+- `segments_blocked`: is the open segment q -> p hit by any triangle other than a given one (the
+  visibility term delta of Eq. 2.1)? Any-hit, so it stops at the first hit.
+- `first_hit`: nearest intersection of rays with the mesh (t and face), front-to-back traversal.
+Triangles are tested with the Moller-Trumbore test in float64.
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from .device import ensure_init
+
+STACK_SIZE = 64
+
+
+def build_bvh(vertices: np.ndarray, faces: np.ndarray, leaf_size: int = 4) -> dict:
+    """Build the heap-layout BVH.
+
+    Returns a dict of numpy arrays: node_lo, node_hi (N, 3) boxes with N = 2^(depth+1) - 1;
+    leaf_start, leaf_count (2^depth,) triangle ranges of the leaves; tri_v0, tri_e1, tri_e2 (m, 3)
+    triangle corner and edge vectors in BVH order; tri_face (m,) original face index; depth (int).
+    """
+    n = len(faces)
+    corners = vertices[faces]  # (m, 3, 3)
+    centroids = corners.mean(axis=1)
+    depth = 0 if n <= leaf_size else int(np.ceil(np.log2(n / leaf_size)))
+    perm = np.arange(n)
+    starts, ends = np.array([0]), np.array([n])
+    for _ in range(depth):
+        segment = np.repeat(np.arange(len(starts)), ends - starts)
+        c = centroids[perm]
+        lo = np.minimum.reduceat(c, starts, axis=0)
+        hi = np.maximum.reduceat(c, starts, axis=0)
+        axis = np.argmax(hi - lo, axis=1)
+        key = c[np.arange(n), axis[segment]]
+        perm = perm[np.lexsort((key, segment))]
+        mids = (starts + ends) // 2
+        starts, ends = np.column_stack([starts, mids]).ravel(), np.column_stack([mids, ends]).ravel()
+    tri_lo = corners.min(axis=1)[perm]
+    tri_hi = corners.max(axis=1)[perm]
+    n_nodes = 2 ** (depth + 1) - 1
+    node_lo = np.empty((n_nodes, 3))
+    node_hi = np.empty((n_nodes, 3))
+    first_leaf = 2**depth - 1
+    node_lo[first_leaf:] = np.minimum.reduceat(tri_lo, starts, axis=0)
+    node_hi[first_leaf:] = np.maximum.reduceat(tri_hi, starts, axis=0)
+    for level in range(depth - 1, -1, -1):
+        k = np.arange(2**level - 1, 2 ** (level + 1) - 1)
+        node_lo[k] = np.minimum(node_lo[2 * k + 1], node_lo[2 * k + 2])
+        node_hi[k] = np.maximum(node_hi[2 * k + 1], node_hi[2 * k + 2])
+    ordered = corners[perm]
+    return {
+        "node_lo": node_lo, "node_hi": node_hi,
+        "leaf_start": starts.astype(np.int32), "leaf_count": (ends - starts).astype(np.int32),
+        "tri_v0": np.ascontiguousarray(ordered[:, 0]),
+        "tri_e1": np.ascontiguousarray(ordered[:, 1] - ordered[:, 0]),
+        "tri_e2": np.ascontiguousarray(ordered[:, 2] - ordered[:, 0]),
+        "tri_face": perm.astype(np.int32), "depth": depth,
+    }
+
+
+VEC3 = ti.types.vector(3, ti.f64)
+VEC3_ARRAY = ti.types.ndarray(dtype=VEC3, ndim=1)
+F64_ARRAY = ti.types.ndarray(dtype=ti.f64, ndim=1)
+I32_ARRAY = ti.types.ndarray(dtype=ti.i32, ndim=1)
+
+
+@ti.func
+def ray_box_entry(origin, inv_dir, lo, hi, t_max):
+    """Entry parameter of the ray into the box, or a value > t_max when it misses within [0, t_max]."""
+    t0 = (lo - origin) * inv_dir
+    t1 = (hi - origin) * inv_dir
+    t_near = ti.max(ti.min(t0, t1).max(), 0.0)
+    t_far = ti.min(ti.max(t0, t1).min(), t_max)
+    result = t_near
+    if t_near > t_far:
+        result = t_max + 1.0
+    return result
+
+
+@ti.func
+def ray_triangle(origin, direction, v0, e1, e2):
+    """Moller-Trumbore: ray parameter of the hit, or -1.0 when the ray misses the triangle."""
+    p = direction.cross(e2)
+    det = e1.dot(p)
+    t = -1.0
+    if ti.abs(det) > 1e-300:
+        inv_det = 1.0 / det
+        s = origin - v0
+        u = s.dot(p) * inv_det
+        if u >= 0.0 and u <= 1.0:
+            q = s.cross(e1)
+            v = direction.dot(q) * inv_det
+            if v >= 0.0 and u + v <= 1.0:
+                t = e2.dot(q) * inv_det
+    return t
+
+
+@ti.func
+def safe_inverse(direction):
+    """Componentwise 1/d with zero components replaced by a tiny signed value (no 0 * inf = NaN)."""
+    inv = ti.Vector([0.0, 0.0, 0.0])
+    for c in ti.static(range(3)):
+        d = direction[c]
+        if ti.abs(d) < 1e-300:
+            d = 1e-300
+        inv[c] = 1.0 / d
+    return inv
+
+
+@ti.func
+def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template(), node_lo: ti.template(),
+                node_hi: ti.template(), leaf_start: ti.template(), leaf_count: ti.template(), tri_v0: ti.template(),
+                tri_e1: ti.template(), tri_e2: ti.template(), tri_face: ti.template(), first_leaf):
+    """Traverse the BVH: the nearest hit with t in (t_min, t_max) on a face other than skip_face.
+
+    Returns (t, face) with face = -1 when nothing is hit. With any_hit=1 it returns the first hit
+    found instead of the nearest (enough for occlusion).
+    """
+    inv_dir = safe_inverse(direction)
+    best_t = t_max
+    best_face = -1
+    # the stack holds nodes whose box the ray enters, with the entry parameter, so a popped node is
+    # not tested again (only skipped when a nearer hit was found since it was pushed)
+    stack = ti.Vector.zero(ti.i32, STACK_SIZE)
+    stack_t = ti.Vector.zero(ti.f64, STACK_SIZE)
+    top = 0
+    if ray_box_entry(origin, inv_dir, node_lo[0], node_hi[0], best_t) <= best_t:
+        top = 1
+    while top > 0:
+        top -= 1
+        node = stack[top]
+        if stack_t[top] <= best_t:
+            if node >= first_leaf:
+                leaf = node - first_leaf
+                for k in range(leaf_start[leaf], leaf_start[leaf] + leaf_count[leaf]):
+                    if tri_face[k] != skip_face:
+                        t = ray_triangle(origin, direction, tri_v0[k], tri_e1[k], tri_e2[k])
+                        if t > t_min and t < best_t:
+                            best_t = t
+                            best_face = tri_face[k]
+                if any_hit == 1 and best_face >= 0:
+                    top = 0
+            else:
+                left = 2 * node + 1
+                right = left + 1
+                t_left = ray_box_entry(origin, inv_dir, node_lo[left], node_hi[left], best_t)
+                t_right = ray_box_entry(origin, inv_dir, node_lo[right], node_hi[right], best_t)
+                near, far, t_near, t_far = left, right, t_left, t_right
+                if t_right < t_left:
+                    near, far, t_near, t_far = right, left, t_right, t_left
+                # push the farther child first so the nearer one is visited first
+                if t_far <= best_t:
+                    stack[top] = far
+                    stack_t[top] = t_far
+                    top += 1
+                if t_near <= best_t:
+                    stack[top] = near
+                    stack_t[top] = t_near
+                    top += 1
+    return best_t, best_face
+
+
+@ti.kernel
+def _segments_blocked_kernel(origins: VEC3_ARRAY, targets: VEC3_ARRAY, skip_face: I32_ARRAY, end_margin: ti.f64,
+                             node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, leaf_start: I32_ARRAY, leaf_count: I32_ARRAY,
+                             tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY, tri_face: I32_ARRAY,
+                             first_leaf: ti.i32, blocked: ti.types.ndarray(dtype=ti.i8, ndim=1)):
+    for i in range(origins.shape[0]):
+        direction = targets[i] - origins[i]
+        length = direction.norm()
+        t_end = 1.0 - end_margin / ti.max(length, 1e-300)
+        _, face = closest_hit(origins[i], direction, end_margin / ti.max(length, 1e-300), t_end, skip_face[i], 1,
+                              node_lo, node_hi, leaf_start, leaf_count, tri_v0, tri_e1, tri_e2, tri_face, first_leaf)
+        blocked[i] = ti.cast(1 if face >= 0 else 0, ti.i8)
+
+
+@ti.kernel
+def _first_hit_kernel(origins: VEC3_ARRAY, directions: VEC3_ARRAY, t_max: F64_ARRAY,
+                      node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, leaf_start: I32_ARRAY, leaf_count: I32_ARRAY,
+                      tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY, tri_face: I32_ARRAY,
+                      first_leaf: ti.i32, hit_t: F64_ARRAY, hit_face: I32_ARRAY):
+    for i in range(origins.shape[0]):
+        t, face = closest_hit(origins[i], directions[i], 0.0, t_max[i], -1, 0,
+                              node_lo, node_hi, leaf_start, leaf_count, tri_v0, tri_e1, tri_e2, tri_face, first_leaf)
+        hit_t[i] = t if face >= 0 else ti.math.inf
+        hit_face[i] = face
+
+
+def _device_array(values: np.ndarray, dtype, vector: bool) -> ti.Ndarray:
+    """Copy a numpy array into a Taichi ndarray that stays on the compute device between calls."""
+    values = np.ascontiguousarray(values)
+    if vector:
+        array = ti.Vector.ndarray(3, dtype, shape=len(values))
+    else:
+        array = ti.ndarray(dtype, shape=len(values))
+    array.from_numpy(values)
+    return array
+
+
+class TriangleBVH:
+    """A mesh BVH living on the compute device; answers segment-occlusion and first-hit ray queries.
+
+    vertices (n, 3) float64 mm, faces (m, 3) int. `end_margin_mm` is the distance at both ends of a
+    segment inside which hits are ignored, so a sample point on the surface does not block itself
+    through the triangles around it (default 1e-6 of the bounding-box diagonal).
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, leaf_size: int = 4, end_margin_mm: float | None = None):
+        ensure_init()
+        vertices = np.asarray(vertices, dtype=np.float64)
+        faces = np.asarray(faces, dtype=np.int64)
+        tree = build_bvh(vertices, faces, leaf_size)
+        self.depth = tree["depth"]
+        self.n_triangles = len(faces)
+        diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+        self.end_margin_mm = float(end_margin_mm if end_margin_mm is not None else 1e-6 * diagonal)
+        self._first_leaf = 2**self.depth - 1
+        self._tree_args = (
+            _device_array(tree["node_lo"], ti.f64, True), _device_array(tree["node_hi"], ti.f64, True),
+            _device_array(tree["leaf_start"], ti.i32, False), _device_array(tree["leaf_count"], ti.i32, False),
+            _device_array(tree["tri_v0"], ti.f64, True), _device_array(tree["tri_e1"], ti.f64, True),
+            _device_array(tree["tri_e2"], ti.f64, True), _device_array(tree["tri_face"], ti.i32, False),
+        )
+
+    @property
+    def tree_args(self) -> tuple:
+        """The device arrays and first-leaf index, in the argument order of `closest_hit` (for other kernels)."""
+        return (*self._tree_args, self._first_leaf)
+
+    def segments_blocked(self, origins: np.ndarray, targets: np.ndarray, skip_face: np.ndarray | None = None) -> np.ndarray:
+        """Which segments origins[i] -> targets[i] are blocked by the mesh, (k,) bool.
+
+        origins, targets (k, 3) mm; skip_face (k,) int, a face ignored for segment i (the face the
+        target lies on; -1 for none). Hits within end_margin_mm of either end are ignored.
+        """
+        origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
+        targets = np.ascontiguousarray(targets, dtype=np.float64).reshape(-1, 3)
+        if skip_face is None:
+            skip_face = np.full(len(origins), -1, dtype=np.int32)
+        skip_face = np.ascontiguousarray(skip_face, dtype=np.int32)
+        blocked = np.zeros(len(origins), dtype=np.int8)
+        if len(origins):
+            _segments_blocked_kernel(origins, targets, skip_face, self.end_margin_mm, *self.tree_args, blocked)
+        return blocked.astype(bool)
+
+    def first_hit(self, origins: np.ndarray, directions: np.ndarray, t_max: np.ndarray | float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest hit of rays origins[i] + t directions[i], 0 < t < t_max.
+
+        Returns (t (k,) float64, inf where nothing is hit; face (k,) int32, -1 where nothing is hit).
+        t is in units of the direction's length (unit directions give mm).
+        """
+        origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
+        directions = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+        t_max = np.ascontiguousarray(np.broadcast_to(np.minimum(t_max, 1e300), len(origins)), dtype=np.float64)
+        hit_t = np.empty(len(origins))
+        hit_face = np.empty(len(origins), dtype=np.int32)
+        if len(origins):
+            _first_hit_kernel(origins, directions, t_max, *self.tree_args, hit_t, hit_face)
+        return hit_t, hit_face

@@ -1,0 +1,143 @@
+"""Coating simulation: guns and sample points in, heights per sample out (thesis Eq. 2.11).
+
+Plain data (`GunSet`, `SamplePoints`, `PairList`) and functions that call the compute layer:
+`influence_pairs` culls (gun, sample) pairs by the spray cone and tests their visibility through the
+mesh BVH once; `coating_heights` then sums the deposition over the pairs, cheaply enough to be
+called in an optimiser's inner loop. `coating_heights_numpy` is the vectorised numpy reference used
+by tests and the kernel speed test.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..compute import deposition_kernels as kernels
+from ..compute.bvh import TriangleBVH
+from ..errors import GunTableError
+from .gun import GunModel
+
+
+@dataclass(frozen=True)
+class GunSet:
+    """Gun configurations: positions (G, 3) mm, unit spray directions (G, 3) pointing from the gun
+    towards the surface, spray times (G,) s."""
+
+    positions: np.ndarray
+    directions: np.ndarray
+    times: np.ndarray
+
+    def __post_init__(self):
+        positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
+        directions = np.asarray(self.directions, dtype=np.float64).reshape(-1, 3)
+        times = np.asarray(self.times, dtype=np.float64).reshape(-1)
+        if not (len(positions) == len(directions) == len(times)):
+            raise GunTableError(f"guns: {len(positions)} positions, {len(directions)} directions and {len(times)} times differ in number")
+        for label, values in (("positions", positions), ("directions", directions), ("times", times)):
+            bad = np.flatnonzero(~np.isfinite(values.reshape(len(values), -1)).all(axis=1))
+            if len(bad):
+                raise GunTableError(f"guns: {len(bad)} non-finite {label}, first at gun {bad[0]}")
+        length = np.linalg.norm(directions, axis=1)
+        zero = np.flatnonzero(length < 1e-12)
+        if len(zero):
+            raise GunTableError(f"guns: {len(zero)} spray directions have zero length, first at gun {zero[0]}")
+        negative = np.flatnonzero(times < 0.0)
+        if len(negative):
+            raise GunTableError(f"guns: {len(negative)} negative spray times, first at gun {negative[0]} ({times[negative[0]]} s)")
+        object.__setattr__(self, "positions", positions)
+        object.__setattr__(self, "directions", directions / length[:, None])
+        object.__setattr__(self, "times", times)
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    @property
+    def total_time(self) -> float:
+        return float(self.times.sum())
+
+
+@dataclass(frozen=True)
+class SamplePoints:
+    """Height sample points on the surface: positions (S, 3) mm, unit normals (S, 3), the face each
+    lies on (S,) int, and the area each represents (S,) mm^2."""
+
+    positions: np.ndarray
+    normals: np.ndarray
+    faces: np.ndarray
+    areas: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.areas)
+
+
+@dataclass(frozen=True)
+class PairList:
+    """Visible (sample, gun) pairs in CSR order by sample: the guns reaching sample i are
+    gun[sample_ptr[i]:sample_ptr[i+1]]. Also kept: how many cone pairs visibility removed."""
+
+    sample_ptr: np.ndarray
+    gun: np.ndarray
+    n_cone_pairs: int
+
+    def __len__(self) -> int:
+        return len(self.gun)
+
+    @property
+    def sample(self) -> np.ndarray:
+        """(P,) sample index of every pair."""
+        return np.repeat(np.arange(len(self.sample_ptr) - 1), np.diff(self.sample_ptr))
+
+    @property
+    def n_blocked(self) -> int:
+        return self.n_cone_pairs - len(self.gun)
+
+
+def sample_points_at_vertices(surface, normals: np.ndarray | None = None) -> SamplePoints:
+    """One sample per mesh vertex, with the mixed Voronoi areas (the thesis's choice, Sec. 2.5.3)."""
+    return SamplePoints(surface.vertices, surface.vertex_normals if normals is None else normals,
+                        surface.vertex_face, surface.vertex_areas)
+
+
+def influence_pairs(bvh: TriangleBVH, gun: GunModel, guns: GunSet, samples: SamplePoints,
+                    visibility: bool = True) -> PairList:
+    """Cone-culled, visibility-tested pairs (the delta_ij of Eq. 2.11 as a sparsity pattern)."""
+    sample_ptr, pair_gun = kernels.cone_pairs(guns.positions, guns.directions, samples.positions, samples.normals,
+                                              math.cos(gun.opening_angle))
+    n_cone = len(pair_gun)
+    if visibility and n_cone:
+        blocked = kernels.pairs_blocked(bvh, sample_ptr, pair_gun, guns.positions, samples.positions, samples.faces)
+        keep = ~blocked
+        pair_sample = np.repeat(np.arange(len(samples)), np.diff(sample_ptr))
+        counts = np.bincount(pair_sample[keep], minlength=len(samples))
+        sample_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        pair_gun = pair_gun[keep]
+    return PairList(sample_ptr.astype(np.int32), pair_gun.astype(np.int32), n_cone)
+
+
+def coating_heights(gun: GunModel, guns: GunSet, samples: SamplePoints, pairs: PairList) -> np.ndarray:
+    """Coating height at every sample, (S,) mm, h_i = sum_j f_ij delta_ij V_T t_j (Taichi kernel)."""
+    params, sticking_id, table = gun.kernel_params()
+    return kernels.deposit_pairs(pairs.sample_ptr, pairs.gun, guns.positions, guns.directions, guns.times,
+                                 samples.positions, samples.normals, params, sticking_id, table, gun.flow)
+
+
+def pair_fluxes(gun: GunModel, guns: GunSet, samples: SamplePoints, pairs: PairList) -> np.ndarray:
+    """f_ij for every pair, (P,) 1/mm^2 (the influence matrix's data in CSR order)."""
+    params, sticking_id, table = gun.kernel_params()
+    return kernels.pair_flux(pairs.sample_ptr, pairs.gun, guns.positions, guns.directions, samples.positions,
+                             samples.normals, params, sticking_id, table)
+
+
+def coating_heights_numpy(gun: GunModel, guns: GunSet, samples: SamplePoints, pairs: PairList) -> np.ndarray:
+    """Vectorised numpy reference of `coating_heights` on the same pairs, (S,) mm."""
+    pair_sample = pairs.sample
+    f = gun.flux(guns.positions[pairs.gun], guns.directions[pairs.gun], samples.positions[pair_sample],
+                 samples.normals[pair_sample])
+    return gun.flow * np.bincount(pair_sample, weights=f * guns.times[pairs.gun], minlength=len(samples))
+
+
+def deposited_volume(heights: np.ndarray, samples: SamplePoints) -> float:
+    """Coating volume, mm^3: the area-weighted sum of the sample heights."""
+    return float(np.dot(heights, samples.areas))

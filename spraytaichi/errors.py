@@ -1,0 +1,33 @@
+"""Exceptions raised for bad input.
+
+Every error a user can cause (a broken mesh, a wrong scene file, a bad gun table) is one of these, so
+the command line can print one clear line and exit non-zero instead of a traceback.
+"""
+
+
+class SprayTaichiError(Exception):
+    """Base class of all errors that report bad input or an impossible request."""
+
+
+class MeshError(SprayTaichiError):
+    """The workpiece mesh cannot be used (empty, NaN coordinates, degenerate faces, non-manifold...)."""
+
+
+class SceneError(SprayTaichiError):
+    """The scene file is wrong: unknown key, wrong type, value out of range, missing file."""
+
+
+class GunTableError(SprayTaichiError):
+    """A gun table (CSV of gun positions, directions and times) is malformed."""
+
+
+class DeviceError(SprayTaichiError):
+    """The requested compute device (Taichi arch) is not available."""
+
+
+class OutputError(SprayTaichiError):
+    """The output folder cannot be written (e.g. the path is an existing file)."""
+
+
+class RenderError(SprayTaichiError):
+    """An off-screen image could not be rendered (no usable graphics driver, bad input arrays)."""

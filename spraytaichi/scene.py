@@ -1,0 +1,316 @@
+"""Scene files: the YAML contract between users and the runner, validated with pydantic.
+
+A scene names the workpiece (a parametric `shape` or a `mesh` file), the `target` coating, the `gun`,
+a list of `tasks` and the `output`. Every mistake (unknown key, wrong type, value out of range,
+missing file) becomes one SceneError whose lines name the key path, the bad value and what is
+allowed. Paths inside a scene are relative to the scene file's folder.
+
+    name: plane-raster
+    workpiece: {shape: plane, size_mm: [200, 200], edge_mm: 2}     # or {mesh: part.stl, units: mm}
+    target: {kind: constant, thickness_mm: 0.02}                  # gaussian: base_mm, peak_mm, sigma_mm
+    gun: {opening_angle_deg: 18.33, flow_mm3_s: 300, profile: gaussian, sticking: constant}
+    tasks:
+      - simulate: {raster: {standoff_mm: 100, pitch_mm: 20, speed_mm_s: 750}}
+    output: {images: [coating_error, coating_height, guns]}
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import SceneError
+
+SHAPES = ("plane", "saddle", "cylinder", "sphere", "interior_cylinder", "interior_sphere", "hood_small", "hood_large",
+          "die_part")
+IMAGE_NAMES = ("coating_error", "coating_height", "guns")
+PLANNED_TASKS = {
+    "cover": "the gun configuration cover optimisation (thesis chapter 2)",
+    "spray_path": "spray paths from geodesic isolines (thesis chapter 3)",
+    "placement": "robot workpiece placement (thesis chapter 5)",
+}
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class Strict(BaseModel):
+    """Base of all scene models: unknown keys are errors, no NaN/inf numbers."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Workpiece(Strict):
+    """Either a parametric `shape` (with its size parameters) or a `mesh` file with `units`."""
+
+    shape: Literal[SHAPES] | None = None
+    mesh: str | None = None
+    units: Literal["mm", "cm", "m", "inch"] = "mm"
+    edge_mm: PositiveFloat | None = None
+    size_mm: tuple[PositiveFloat, PositiveFloat] | None = None
+    radius_mm: PositiveFloat | None = None
+    height_mm: PositiveFloat | None = None
+    draft_deg: Annotated[float, Field(ge=0, lt=90)] | None = None
+    fillet_mm: PositiveFloat | None = None
+    flange_mm: PositiveFloat | None = None
+    corner_radius_mm: PositiveFloat | None = None
+    jitter: Annotated[float, Field(ge=0, le=0.4)] = 0.0
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if (self.shape is None) == (self.mesh is None):
+            raise ValueError("give exactly one of 'shape' (one of " + ", ".join(SHAPES) + ") or 'mesh' (a file path)")
+        if self.mesh is not None:
+            used = [key for key in self.shape_params() if key != "edge_mm"] + (["edge_mm"] if self.edge_mm else [])
+            if used:
+                raise ValueError(f"keys {used} only apply to a parametric 'shape', not to a 'mesh' file")
+        return self
+
+    def shape_params(self) -> dict:
+        """The shape parameters that were given (None ones left out)."""
+        keys = ("edge_mm", "size_mm", "radius_mm", "height_mm", "draft_deg", "fillet_mm", "flange_mm", "corner_radius_mm")
+        return {key: getattr(self, key) for key in keys if getattr(self, key) is not None}
+
+
+class ConstantTarget(Strict):
+    kind: Literal["constant"]
+    thickness_mm: PositiveFloat
+
+
+class GaussianTarget(Strict):
+    """h = base + peak * exp(-|p - c|^2 / (2 sigma^2)), c the given centre or the surface point nearest
+    the bounding-box centre (thesis Sec. 2.8)."""
+
+    kind: Literal["gaussian"]
+    base_mm: NonNegativeFloat
+    peak_mm: float = Field(allow_inf_nan=False)
+    sigma_mm: PositiveFloat
+    center_mm: tuple[float, float, float] | None = None
+
+
+class FileTarget(Strict):
+    """One thickness per mesh vertex, mm: a .npy array or a text/CSV file with one number per line."""
+
+    kind: Literal["file"]
+    path: str
+
+
+Target = Annotated[Union[ConstantTarget, GaussianTarget, FileTarget], Field(discriminator="kind")]
+
+
+class Gun(Strict):
+    opening_angle_deg: Annotated[float, Field(gt=0, lt=90)] = 18.33
+    flow_mm3_s: PositiveFloat = 300.0
+    profile: Literal["uniform", "gaussian", "beta"] = "gaussian"
+    profile_width_deg: PositiveFloat | None = None
+    beta: Annotated[float, Field(ge=1)] = 2.0
+    sticking: Literal["constant", "cos_power"] = "constant"
+    sticking_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
+    sticking_exponent: NonNegativeFloat = 1.0
+
+
+class Raster(Strict):
+    """Straight lines above the part (spraying along -z), parallel to `direction`, `pitch_mm` apart,
+    at `standoff_mm` above the highest point, travelled at `speed_mm_s` and sampled every `sample_mm`.
+    The lines overrun the part by `margin_mm` (default: the footprint radius at the stand-off)."""
+
+    standoff_mm: PositiveFloat
+    pitch_mm: PositiveFloat
+    speed_mm_s: PositiveFloat
+    direction: Literal["x", "y"] = "x"
+    sample_mm: PositiveFloat = 2.0
+    margin_mm: NonNegativeFloat | None = None
+
+
+class SimulateTask(Strict):
+    """Simulate the coating that given guns deposit at the mesh vertices and compare with the target."""
+
+    guns_csv: str | None = None
+    raster: Raster | None = None
+    visibility: bool = True
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if (self.guns_csv is None) == (self.raster is None):
+            raise ValueError("give exactly one of 'guns_csv' (a CSV file) or 'raster' (standoff_mm, pitch_mm, speed_mm_s)")
+        return self
+
+
+class TaskEntry(Strict):
+    """One task: a mapping with a single key naming the task kind."""
+
+    simulate: SimulateTask | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_kind(cls, data):
+        if isinstance(data, dict):
+            for key in data:
+                if key in PLANNED_TASKS:
+                    raise ValueError(f"task '{key}' ({PLANNED_TASKS[key]}) is not available in this version; "
+                                     "available task kinds: simulate")
+        return data
+
+    @model_validator(mode="after")
+    def _exactly_one(self):
+        given = [name for name in type(self).model_fields if getattr(self, name) is not None]
+        if len(given) != 1:
+            raise ValueError("each task is a mapping with exactly one key, the task kind (available: simulate)")
+        return self
+
+    @property
+    def kind(self) -> str:
+        return next(name for name in type(self).model_fields if getattr(self, name) is not None)
+
+    @property
+    def spec(self) -> BaseModel:
+        return getattr(self, self.kind)
+
+
+class Output(Strict):
+    images: list[Literal[IMAGE_NAMES]] = list(IMAGE_NAMES)
+    width_px: Annotated[int, Field(ge=200, le=8000)] = 1200
+    height_px: Annotated[int, Field(ge=200, le=8000)] = 900
+    csv: bool = True
+
+
+class Scene(Strict):
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str | None = None
+    seed: int = 0
+    arch: Literal["cpu", "cuda"] | None = None
+    workpiece: Workpiece
+    target: Target
+    gun: Gun = Gun()
+    tasks: list[TaskEntry] = Field(min_length=1)
+    output: Output = Output()
+
+    @field_validator("tasks", mode="before")
+    @classmethod
+    def _tasks_list(cls, value):
+        if not isinstance(value, list):
+            raise ValueError("tasks must be a list, e.g. '- simulate: {...}'")
+        return value
+
+
+def _allowed_keys(loc: tuple) -> list[str] | None:
+    """Field names allowed at the mapping that holds loc[-1], found by walking the models."""
+    model: typing.Any = Scene
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        if isinstance(model, type) and issubclass(model, BaseModel) and part in model.model_fields:
+            model = _unwrap_model(model.model_fields[part].annotation)
+        elif model is not None:
+            # a discriminated-union tag such as 'constant' in ('target', 'constant', ...)
+            members = [m for m in _union_models(model)
+                       if "kind" in m.model_fields and part in typing.get_args(m.model_fields["kind"].annotation)]
+            model = members[0] if members else None
+    if isinstance(model, type) and issubclass(model, BaseModel):
+        return sorted(model.model_fields)
+    return None
+
+
+def _union_models(annotation) -> list:
+    found = []
+    for arg in typing.get_args(annotation):
+        found += _union_models(arg) if typing.get_args(arg) else ([arg] if isinstance(arg, type) and issubclass(arg, BaseModel) else [])
+    return found
+
+
+def _unwrap_model(annotation):
+    """The BaseModel class inside Optional[...] / list[...] / Annotated[...], or the union itself."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    models = _union_models(annotation)
+    if len(models) == 1:
+        return models[0]
+    return annotation if models else None
+
+
+def format_validation_error(error: ValidationError, source: str) -> str:
+    """One line per problem: key path, what is wrong, the bad value."""
+    lines = []
+    for item in error.errors():
+        loc = tuple(item["loc"])
+        # drop the union tag pydantic puts after 'target' (target.constant.thickness_mm -> target.thickness_mm)
+        shown_loc = loc[:1] + loc[2:] if loc[:1] == ("target",) and len(loc) > 2 else loc
+        path = ".".join(str(part) for part in shown_loc) or "(top level)"
+        if item["type"] == "extra_forbidden":
+            allowed = _allowed_keys(loc)
+            hint = f"; allowed keys here: {', '.join(allowed)}" if allowed else ""
+            lines.append(f"{path}: unknown key{hint}")
+            continue
+        message = item["msg"].removeprefix("Value error, ")
+        value = item.get("input")
+        shown = "" if isinstance(value, dict) or item["type"] == "missing" else f" (got {value!r})"
+        lines.append(f"{path}: {message}{shown}")
+    return f"{source}: invalid scene:\n  " + "\n  ".join(lines)
+
+
+def parse_scene(data: object, source: str = "scene") -> Scene:
+    """Validate a scene given as plain data (e.g. yaml.safe_load output)."""
+    if not isinstance(data, dict):
+        raise SceneError(f"{source}: a scene must be a mapping with keys name, workpiece, target, gun, tasks, output")
+    try:
+        return Scene.model_validate(data)
+    except ValidationError as error:
+        raise SceneError(format_validation_error(error, source)) from None
+
+
+def load_scene(path: str | Path) -> tuple[Scene, Path]:
+    """Read and validate a scene file; returns (scene, folder that relative paths refer to).
+
+    Files named in the scene (mesh, guns_csv, target file) are checked to exist here, so a typo fails
+    before any computation.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"scene file not found: {path.resolve()}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise SceneError(f"{path}: not valid YAML: {error}") from None
+    scene = parse_scene(data, str(path))
+    base = path.resolve().parent
+    check_files(scene, base, str(path))
+    return scene, base
+
+
+def check_files(scene: Scene, base: Path, source: str) -> None:
+    """Raise SceneError naming the key and the full path of every referenced file that is missing."""
+    referenced = []
+    if scene.workpiece.mesh is not None:
+        referenced.append(("workpiece.mesh", scene.workpiece.mesh))
+    if isinstance(scene.target, FileTarget):
+        referenced.append(("target.path", scene.target.path))
+    for index, task in enumerate(scene.tasks):
+        if task.kind == "simulate" and task.simulate.guns_csv is not None:
+            referenced.append((f"tasks.{index}.simulate.guns_csv", task.simulate.guns_csv))
+    missing = [f"{key}: file not found: {resolve(base, name)}" for key, name in referenced if not resolve(base, name).is_file()]
+    if missing:
+        raise SceneError(f"{source}: invalid scene:\n  " + "\n  ".join(missing))
+
+
+def resolve(base: Path, name: str) -> Path:
+    """A scene path: absolute as given, else relative to the scene file's folder."""
+    candidate = Path(name).expanduser()
+    return candidate if candidate.is_absolute() else base / candidate
+
+
+def gun_model_kwargs(gun: Gun) -> dict:
+    """Keyword arguments of spraytaichi.deposition.gun.GunModel for a scene's gun section."""
+    return {
+        "opening_angle": math.radians(gun.opening_angle_deg),
+        "flow": gun.flow_mm3_s,
+        "profile": gun.profile,
+        "profile_width": None if gun.profile_width_deg is None else math.radians(gun.profile_width_deg),
+        "beta": gun.beta,
+        "sticking": gun.sticking,
+        "sticking_fraction": gun.sticking_fraction,
+        "sticking_exponent": gun.sticking_exponent,
+    }

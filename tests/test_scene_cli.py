@@ -1,0 +1,208 @@
+"""Scene validation and the command line, end to end, including bad input that must fail cleanly."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+import yaml
+
+from conftest import grid_plane
+from spraytaichi.cli import main
+from spraytaichi.errors import GunTableError, SceneError
+from spraytaichi.io.guns_csv import read_guns_csv
+from spraytaichi.scene import load_scene, parse_scene
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def base_scene(**changes) -> dict:
+    scene = {
+        "name": "test-plate",
+        "workpiece": {"shape": "plane", "size_mm": [120, 120], "edge_mm": 4},
+        "target": {"kind": "constant", "thickness_mm": 0.02},
+        "gun": {"opening_angle_deg": 18.33, "flow_mm3_s": 300, "profile": "gaussian", "sticking": "constant"},
+        "tasks": [{"simulate": {"raster": {"standoff_mm": 100, "pitch_mm": 20, "speed_mm_s": 750}}}],
+        "output": {"images": []},
+    }
+    scene.update(changes)
+    return scene
+
+
+def write_scene(folder: Path, scene: dict, name: str = "scene.yaml") -> Path:
+    path = folder / name
+    path.write_text(yaml.safe_dump(scene))
+    return path
+
+
+def test_design_example_keys_validate():
+    example = {
+        "name": "saddle-gaussian",
+        "workpiece": {"shape": "saddle", "size_mm": [200, 200], "edge_mm": 4},
+        "target": {"kind": "gaussian", "base_mm": 0.1, "peak_mm": 0.05, "sigma_mm": 40},
+        "gun": {"opening_angle_deg": 18.33, "flow_mm3_s": 300, "profile": "gaussian", "sticking": "constant"},
+        "tasks": [{"simulate": {"raster": {"standoff_mm": 100, "pitch_mm": 20, "speed_mm_s": 500}}}],
+    }
+    scene = parse_scene(example)
+    assert scene.tasks[0].kind == "simulate" and scene.workpiece.shape == "saddle"
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"colour": "red"}, r"colour: unknown key; allowed keys here: arch, description"),
+    ({"gun": {"opening_angle_deg": "wide"}}, r"gun.opening_angle_deg: Input should be a valid number.*'wide'"),
+    ({"gun": {"opening_angle_deg": -5}}, r"gun.opening_angle_deg: Input should be greater than 0 \(got -5\)"),
+    ({"gun": {"nozzle": 1}}, r"gun.nozzle: unknown key; allowed keys here: beta, flow_mm3_s"),
+    ({"target": {"kind": "constant"}}, r"target.thickness_mm: Field required"),
+    ({"tasks": [{"cover": {}}]}, r"task 'cover' .* is not available in this version; available task kinds: simulate"),
+    ({"tasks": [{"simulate": {}}]}, r"tasks.0.simulate: give exactly one of 'guns_csv'"),
+    ({"workpiece": {"shape": "teapot"}}, r"workpiece.shape: Input should be 'plane', 'saddle'"),
+])
+def test_bad_scenes_name_key_and_value(change, message):
+    with pytest.raises(SceneError, match=message):
+        parse_scene(base_scene(**change), "scene.yaml")
+
+
+def test_missing_mesh_file_names_the_full_path(tmp_path):
+    path = write_scene(tmp_path, base_scene(workpiece={"mesh": "parts/missing.stl", "units": "mm"}))
+    with pytest.raises(SceneError, match=r"workpiece.mesh: file not found: .*parts/missing.stl"):
+        load_scene(path)
+
+
+def run_cli(args) -> int:
+    return main([str(a) for a in args])
+
+
+def assert_failed_cleanly(tmp_path: Path, out: Path, capsys, pattern: str):
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if ".partial-" in p.name]
+    err = capsys.readouterr().err
+    assert "error:" in err and pytest.importorskip("re").search(pattern, err), err
+
+
+def test_cli_runs_scene_and_writes_report(tmp_path, capsys):
+    scene_path = write_scene(tmp_path, base_scene())
+    out = tmp_path / "result"
+    assert run_cli(["run", scene_path, "--out", out, "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    metrics = report["tasks"][0]["metrics"]
+    for key in ("rmse_percent", "max_percent", "mean_percent", "deposited_volume_mm3"):
+        assert np.isfinite(metrics[key])
+    assert report["mesh"]["faces"] > 1000 and report["arch"] == "cpu"
+    assert set(report["tasks"][0]["timings_s"]) >= {"visibility", "deposition"}
+    table = np.loadtxt(out / "01_simulate" / "coating.csv", delimiter=",", skiprows=1)
+    # the table's volume is the report's volume
+    assert np.dot(table[:, 4], table[:, 6]) == pytest.approx(metrics["deposited_volume_mm3"], rel=1e-6)
+    guns = read_guns_csv(out / "01_simulate" / "guns.csv")
+    assert len(guns) == metrics["n_guns"]
+    # deposited volume cannot exceed what was sprayed
+    assert 0 < metrics["transfer_efficiency"] <= 1.0
+    # re-running into an earlier result replaces it
+    assert run_cli(["run", scene_path, "--out", out, "--quiet"]) == 0
+
+
+def test_cli_guns_csv_roundtrip_gives_same_coating(tmp_path):
+    scene_path = write_scene(tmp_path, base_scene())
+    first = tmp_path / "first"
+    assert run_cli(["run", scene_path, "--out", first, "--quiet"]) == 0
+    scene = base_scene(tasks=[{"simulate": {"guns_csv": str(first / "01_simulate" / "guns.csv")}}])
+    second = tmp_path / "second"
+    assert run_cli(["run", write_scene(tmp_path, scene, "again.yaml"), "--out", second, "--quiet"]) == 0
+    a = json.loads((first / "report.json").read_text())["tasks"][0]["metrics"]
+    b = json.loads((second / "report.json").read_text())["tasks"][0]["metrics"]
+    assert b["rmse_percent"] == pytest.approx(a["rmse_percent"], rel=1e-6)
+
+
+@pytest.mark.parametrize("scene_change, pattern", [
+    ({"gun": {"opening_angle_deg": -1}}, r"gun.opening_angle_deg"),
+    ({"surprise": 1}, r"surprise: unknown key"),
+    ({"gun": {"flow_mm3_s": [1, 2]}}, r"gun.flow_mm3_s: Input should be a valid number"),
+])
+def test_cli_bad_yaml_fails_cleanly(tmp_path, capsys, scene_change, pattern):
+    scene_path = write_scene(tmp_path, base_scene(**scene_change))
+    out = tmp_path / "result"
+    assert run_cli(["run", scene_path, "--out", out]) == 2
+    assert_failed_cleanly(tmp_path, out, capsys, pattern)
+
+
+def write_mesh(tmp_path: Path, vertices, faces, name: str) -> Path:
+    path = tmp_path / name
+    lines = [f"v {x} {y} {z}" for x, y, z in vertices] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("kind, pattern", [
+    ("missing", r"workpiece.mesh: file not found: .*nothing.obj"),
+    ("empty", r"the mesh is empty"),
+    ("nan", r"non-finite \(NaN or infinite\) coordinates"),
+    ("non_manifold", r"non-manifold edges"),
+])
+def test_cli_bad_mesh_fails_cleanly(tmp_path, capsys, kind, pattern):
+    vertices, faces = grid_plane(size_mm=40.0, edge_mm=4.0)
+    if kind == "missing":
+        mesh_name = "nothing.obj"
+    elif kind == "empty":
+        (tmp_path / "empty.obj").write_text("# no geometry\n")
+        mesh_name = "empty.obj"
+    elif kind == "nan":
+        vertices = vertices.copy()
+        vertices[3, 2] = np.nan
+        mesh_name = write_mesh(tmp_path, vertices, faces, "nan.obj").name
+    else:
+        vertices = np.vstack([vertices, [[1.0, 1.0, 5.0]]])
+        faces = np.vstack([faces, [[faces[0, 0], faces[0, 2], len(vertices) - 1]]])
+        mesh_name = write_mesh(tmp_path, vertices, faces, "fin.obj").name
+    scene_path = write_scene(tmp_path, base_scene(workpiece={"mesh": mesh_name, "units": "mm"}))
+    out = tmp_path / "result"
+    assert run_cli(["run", scene_path, "--out", out]) == 2
+    assert_failed_cleanly(tmp_path, out, capsys, pattern)
+
+
+@pytest.mark.parametrize("content, pattern", [
+    ("x_mm,y_mm,z_mm,dir_x,dir_y,time_s\n0,0,100,0,0,1\n", r"missing column\(s\) dir_z"),
+    ("x_mm,y_mm,z_mm,dir_x,dir_y,dir_z,time_s\n0,0,100,0,0,-1,1\n0,0,100,0,0,0,1\n", r"line 3: the direction .* zero length"),
+    ("x_mm,y_mm,z_mm,dir_x,dir_y,dir_z,time_s\n0,0,abc,0,0,-1,1\n", r"line 2, column z_mm: not a number"),
+])
+def test_cli_bad_gun_table_fails_cleanly(tmp_path, capsys, content, pattern):
+    (tmp_path / "guns.csv").write_text(content)
+    scene_path = write_scene(tmp_path, base_scene(tasks=[{"simulate": {"guns_csv": "guns.csv"}}]))
+    out = tmp_path / "result"
+    assert run_cli(["run", scene_path, "--out", out]) == 2
+    assert_failed_cleanly(tmp_path, out, capsys, pattern)
+    with pytest.raises(GunTableError):
+        read_guns_csv(tmp_path / "guns.csv")
+
+
+def test_cli_output_path_that_is_a_file(tmp_path, capsys):
+    scene_path = write_scene(tmp_path, base_scene())
+    out = tmp_path / "taken"
+    out.write_text("important")
+    assert run_cli(["run", scene_path, "--out", out]) == 2
+    assert out.read_text() == "important"
+    assert "output path is an existing file" in capsys.readouterr().err
+
+
+def test_cli_refuses_foreign_nonempty_folder(tmp_path, capsys):
+    scene_path = write_scene(tmp_path, base_scene())
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep")
+    assert run_cli(["run", scene_path, "--out", out]) == 2
+    assert (out / "notes.txt").read_text() == "keep"
+
+
+def test_console_script_validate(tmp_path):
+    scene_path = write_scene(tmp_path, base_scene())
+    done = subprocess.run([sys.executable, "-m", "spraytaichi", "validate", str(scene_path)], capture_output=True, text=True)
+    assert done.returncode == 0 and "valid scene 'test-plate'" in done.stdout
+    bad = write_scene(tmp_path, base_scene(gun={"opening_angle_deg": 95}), "bad.yaml")
+    done = subprocess.run([sys.executable, "-m", "spraytaichi", "validate", str(bad)], capture_output=True, text=True)
+    assert done.returncode == 2 and "gun.opening_angle_deg: Input should be less than 90 (got 95)" in done.stderr
+
+
+def test_repository_scenes_validate():
+    for path in sorted((REPO / "scenes").glob("*.yaml")):
+        load_scene(path)
