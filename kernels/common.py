@@ -40,7 +40,7 @@ class DieProblem:
     gun_model: object
 
 
-def die_problem(edge_mm: float = 2.9, n_samples: int = 7500, n_guns: int = 3000, standoff_mm: float = 100.0,
+def die_problem(edge_mm: float = 2.7, n_samples: int = 7500, n_guns: int = 3000, standoff_mm: float = 100.0,
                 seed: int = 0) -> DieProblem:
     from spraytaichi.deposition.coating import GunSet, SamplePoints
     from spraytaichi.deposition.gun import GunModel
