@@ -38,7 +38,10 @@ def build_surface(scene: Scene, base: Path, seed: int) -> Surface:
 
     params = workpiece.shape_params()
     edge = params.pop("edge_mm", 4.0)
-    shape = make_shape(workpiece.shape, edge_mm=edge, jitter=workpiece.jitter, seed=seed, **params)
+    try:
+        shape = make_shape(workpiece.shape, edge_mm=edge, jitter=workpiece.jitter, seed=seed, **params)
+    except MeshError as error:
+        raise SceneError(f"workpiece: {error}") from None
     return Surface(shape.vertices, shape.faces, given_normals=shape.normals, name=workpiece.shape,
                    boundary_sides=shape.boundary_sides)
 
@@ -70,6 +73,11 @@ def read_target_file(path: Path, n_points: int) -> np.ndarray:
 
 
 def check_target(target: np.ndarray) -> None:
+    """Errors are reported relative to the mean target, so it must be positive, and no value negative."""
+    if (target < 0.0).any():
+        worst = int(np.argmin(target))
+        raise SceneError(f"target: the target thickness is negative at {int((target < 0).sum())} vertices "
+                         f"(lowest {target[worst]:.4g} mm at vertex {worst}); thicknesses must be >= 0")
     if not (np.mean(target) > 0.0):
         raise SceneError("target: the target thickness is zero everywhere; errors relative to its mean are undefined")
 

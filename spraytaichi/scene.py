@@ -58,6 +58,7 @@ class Workpiece(Strict):
     fillet_mm: PositiveFloat | None = None
     flange_mm: PositiveFloat | None = None
     corner_radius_mm: PositiveFloat | None = None
+    crown_asymmetry: Annotated[float, Field(ge=-0.5, le=0.5)] | None = None
     jitter: Annotated[float, Field(ge=0, le=0.4)] = 0.0
 
     @model_validator(mode="after")
@@ -72,7 +73,8 @@ class Workpiece(Strict):
 
     def shape_params(self) -> dict:
         """The shape parameters that were given (None ones left out)."""
-        keys = ("edge_mm", "size_mm", "radius_mm", "height_mm", "draft_deg", "fillet_mm", "flange_mm", "corner_radius_mm")
+        keys = ("edge_mm", "size_mm", "radius_mm", "height_mm", "draft_deg", "fillet_mm", "flange_mm", "corner_radius_mm",
+                "crown_asymmetry")
         return {key: getattr(self, key) for key in keys if getattr(self, key) is not None}
 
 

@@ -34,14 +34,21 @@ def test_tree_covers_every_triangle_once(sphere):
     vertices, faces = sphere
     tree = build_bvh(vertices, faces, leaf_size=4)
     assert sorted(tree["tri_face"].tolist()) == list(range(len(faces)))
-    assert tree["leaf_count"].max() <= 4 and tree["leaf_count"].min() >= 1
-    # each leaf box contains its triangles
-    first_leaf = 2 ** tree["depth"] - 1
-    for leaf in range(0, len(tree["leaf_start"]), 37):
-        tri = slice(tree["leaf_start"][leaf], tree["leaf_start"][leaf] + tree["leaf_count"][leaf])
-        corners = np.concatenate([tree["tri_v0"][tri], tree["tri_v0"][tri] + tree["tri_e1"][tri], tree["tri_v0"][tri] + tree["tri_e2"][tri]])
-        assert np.all(corners >= tree["node_lo"][first_leaf + leaf] - 1e-12)
-        assert np.all(corners <= tree["node_hi"][first_leaf + leaf] + 1e-12)
+    leaves = np.flatnonzero(tree["node_child"] < 0)
+    # leaf ranges partition the triangle list
+    assert tree["node_count"][leaves].sum() == len(faces)
+    assert tree["node_count"][leaves].max() <= 4 and tree["node_count"][leaves].min() >= 1
+    corner = lambda tri: np.concatenate([tree["tri_v0"][tri], tree["tri_v0"][tri] + tree["tri_e1"][tri],
+                                         tree["tri_v0"][tri] + tree["tri_e2"][tri]])
+    for leaf in leaves:
+        tri = slice(tree["node_start"][leaf], tree["node_start"][leaf] + tree["node_count"][leaf])
+        assert np.all(corner(tri) >= tree["node_lo"][leaf] - 1e-12)
+        assert np.all(corner(tri) <= tree["node_hi"][leaf] + 1e-12)
+    # every inner box holds both children's boxes
+    inner = np.flatnonzero(tree["node_child"] >= 0)
+    for child in (tree["node_child"][inner], tree["node_child"][inner] + 1):
+        assert np.all(tree["node_lo"][inner] <= tree["node_lo"][child])
+        assert np.all(tree["node_hi"][inner] >= tree["node_hi"][child])
 
 
 def test_first_hit_matches_brute_force(sphere):
@@ -86,3 +93,15 @@ def test_segment_ending_on_surface_is_not_blocked_by_its_own_face(sphere):
     assert not bvh.segments_blocked(origins, centroids, np.arange(len(faces))).any()
     # from the far side the sphere itself blocks
     assert bvh.segments_blocked(-origins, centroids, np.arange(len(faces))).all()
+
+
+def test_identical_triangles_fall_back_to_median_splits(taichi_cpu):
+    # 50 copies of one triangle: every centroid in one bin, so SAH cannot split; the median fallback must
+    vertices = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    faces = np.tile([0, 1, 2], (50, 1))
+    tree = build_bvh(vertices, faces, leaf_size=4)
+    leaves = tree["node_child"] < 0
+    assert tree["node_count"][leaves].max() <= 4
+    bvh = TriangleBVH(vertices, faces)
+    t, face = bvh.first_hit(np.array([[0.2, 0.2, 5.0]]), np.array([[0.0, 0.0, -1.0]]))
+    assert t[0] == pytest.approx(5.0) and 0 <= face[0] < 50

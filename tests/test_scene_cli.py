@@ -206,3 +206,37 @@ def test_console_script_validate(tmp_path):
 def test_repository_scenes_validate():
     for path in sorted((REPO / "scenes").glob("*.yaml")):
         load_scene(path)
+
+
+def test_target_file_per_vertex(tmp_path, capsys):
+    vertices, faces = grid_plane(size_mm=100.0, edge_mm=4.0)
+    write_mesh(tmp_path, vertices, faces, "plate.obj")
+    thickness = 0.02 + 0.0001 * vertices[:, 0]
+    np.save(tmp_path / "target.npy", thickness)
+    scene = base_scene(workpiece={"mesh": "plate.obj", "units": "mm"}, target={"kind": "file", "path": "target.npy"})
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    table = np.loadtxt(out / "01_simulate" / "coating.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(table[:, 3], thickness, rtol=1e-8)
+    np.save(tmp_path / "short.npy", thickness[:-1])
+    scene["target"]["path"] = "short.npy"
+    out2 = tmp_path / "result2"
+    assert run_cli(["run", write_scene(tmp_path, scene, "short.yaml"), "--out", out2]) == 2
+    assert_failed_cleanly(tmp_path, out2, capsys, r"has \d+ values but the mesh has \d+ vertices")
+
+
+def test_negative_target_is_refused(tmp_path, capsys):
+    scene = base_scene(target={"kind": "gaussian", "base_mm": 0.01, "peak_mm": -0.05, "sigma_mm": 30})
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out]) == 2
+    assert_failed_cleanly(tmp_path, out, capsys, r"target thickness is negative at \d+ vertices")
+
+
+def test_cuda_without_device_is_a_clear_error(tmp_path, capsys):
+    from spraytaichi.compute.device import cuda_device_count
+
+    if cuda_device_count() > 0:
+        pytest.skip("this machine has a CUDA device")
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, base_scene()), "--out", out, "--arch", "cuda"]) == 2
+    assert_failed_cleanly(tmp_path, out, capsys, r"no CUDA device is available")

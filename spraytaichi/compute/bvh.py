@@ -1,18 +1,16 @@
 """Bounding volume hierarchy over mesh triangles, with Taichi traversal kernels.
 
-Built once in numpy: an object-median BVH in heap layout (node k has children 2k+1 and 2k+2). At every
-level each node's triangles are sorted along the longest axis of their centroids' box and split at the
-median count, so all leaves sit on the last level and hold at most `leaf_size` triangles. The build is
-vectorised over all nodes of a level (a few lexsorts), about 10 ms for 25,000 triangles. Median
-splits are a little worse than SAH trees for very uneven meshes but need no per-node Python work.
+Built once in numpy with the binned surface-area heuristic (16 bins per axis): every level of the
+tree is split in one vectorised pass over all its nodes, so there is no Python work per node; about
+0.1 s for 25,000 triangles. Leaves hold at most `leaf_size` triangles; the two children of a node
+are stored next to each other.
 
-Traversal runs in Taichi, one ray per thread with a small local stack:
+Traversal runs in Taichi, one ray per thread with a small local stack, nearer child first:
 - `segments_blocked`: is the open segment q -> p hit by any triangle other than a given one (the
   visibility term delta of Eq. 2.1)? Any-hit, so it stops at the first hit.
-- `first_hit`: nearest intersection of rays with the mesh (t and face), front-to-back traversal.
+- `first_hit`: nearest intersection of rays with the mesh (t and face).
 Triangles are tested with the Moller-Trumbore test in float64.
 """
-
 
 import numpy as np
 import taichi as ti
@@ -22,49 +20,126 @@ from .device import ensure_init
 STACK_SIZE = 64
 
 
-def build_bvh(vertices: np.ndarray, faces: np.ndarray, leaf_size: int = 4) -> dict:
-    """Build the heap-layout BVH.
+def _surface_area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Surface area of boxes (..., 3); empty boxes (lo > hi) give 0."""
+    d = np.clip(hi - lo, 0.0, None)
+    return 2.0 * (d[..., 0] * d[..., 1] + d[..., 1] * d[..., 2] + d[..., 2] * d[..., 0])
 
-    Returns a dict of numpy arrays: node_lo, node_hi (N, 3) boxes with N = 2^(depth+1) - 1;
-    leaf_start, leaf_count (2^depth,) triangle ranges of the leaves; tri_v0, tri_e1, tri_e2 (m, 3)
-    triangle corner and edge vectors in BVH order; tri_face (m,) original face index; depth (int).
+
+def _ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Concatenation of arange(s, s + c) for all (s, c), vectorised."""
+    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return offsets + np.arange(counts.sum())
+
+
+def _sah_split_sides(centroids, tri_lo, tri_hi, node_of, n_nodes, bins, median_only=False):
+    """For the triangles of a level's nodes, the binned-SAH side (0 left, 1 right) of each triangle.
+
+    centroids, tri_lo, tri_hi (k, 3) of the triangles in node order; node_of (k,) local node index.
+    Nodes whose centroids all fall in one bin on every axis (or all nodes, with median_only) are
+    split by count along their longest axis (object median) instead.
+    """
+    c_lo = np.full((n_nodes, 3), np.inf)
+    c_hi = np.full((n_nodes, 3), -np.inf)
+    np.minimum.at(c_lo, node_of, centroids)
+    np.maximum.at(c_hi, node_of, centroids)
+    extent = np.maximum(c_hi - c_lo, 1e-300)
+    bin_of = np.clip(((centroids - c_lo[node_of]) / extent[node_of] * bins).astype(np.int64), 0, bins - 1)  # (k, 3)
+    best_cost = np.full(n_nodes, np.inf)
+    best_axis = np.zeros(n_nodes, dtype=np.int64)
+    best_split = np.zeros(n_nodes, dtype=np.int64)
+    for axis in range(3):
+        key = node_of * bins + bin_of[:, axis]
+        count = np.bincount(key, minlength=n_nodes * bins).reshape(n_nodes, bins)
+        lo = np.full((n_nodes * bins, 3), np.inf)
+        hi = np.full((n_nodes * bins, 3), -np.inf)
+        np.minimum.at(lo, key, tri_lo)
+        np.maximum.at(hi, key, tri_hi)
+        lo, hi = lo.reshape(n_nodes, bins, 3), hi.reshape(n_nodes, bins, 3)
+        left_n = np.cumsum(count, axis=1)[:, :-1]
+        left_area = _surface_area(np.minimum.accumulate(lo, axis=1), np.maximum.accumulate(hi, axis=1))[:, :-1]
+        right_n = np.cumsum(count[:, ::-1], axis=1)[:, ::-1][:, 1:]
+        right_area = _surface_area(np.minimum.accumulate(lo[:, ::-1], axis=1),
+                                   np.maximum.accumulate(hi[:, ::-1], axis=1))[:, ::-1][:, 1:]
+        cost = np.where((left_n > 0) & (right_n > 0), left_area * left_n + right_area * right_n, np.inf)
+        split = np.argmin(cost, axis=1)
+        axis_cost = cost[np.arange(n_nodes), split]
+        better = axis_cost < best_cost
+        best_cost[better], best_axis[better], best_split[better] = axis_cost[better], axis, split[better]
+    side = (bin_of[np.arange(len(node_of)), best_axis[node_of]] > best_split[node_of]).astype(np.int64)
+    # fallback: object median along the longest centroid axis
+    stuck = ~np.isfinite(best_cost) | median_only
+    if stuck.any():
+        members = np.flatnonzero(stuck[node_of])
+        axis = np.argmax(c_hi - c_lo, axis=1)[node_of[members]]
+        order = np.lexsort((centroids[members, axis], node_of[members]))
+        members = members[order]
+        rank = np.arange(len(members)) - np.searchsorted(node_of[members], node_of[members])
+        size = np.bincount(node_of[members], minlength=n_nodes)[node_of[members]]
+        side[members] = (rank >= size // 2).astype(np.int64)
+    return side
+
+
+def build_bvh(vertices: np.ndarray, faces: np.ndarray, leaf_size: int = 4, bins: int = 16) -> dict:
+    """Build a binned-SAH BVH, one vectorised pass per tree level.
+
+    Returns a dict of numpy arrays: node_lo, node_hi (N, 3) boxes; node_child (N,) index of the left
+    child (the right one follows it) or -1 for a leaf; node_start, node_count (N,) the triangle range
+    of a leaf; tri_v0, tri_e1, tri_e2 (m, 3) triangle corner and edge vectors in BVH order; tri_face
+    (m,) original face index; depth (int).
     """
     n = len(faces)
     corners = vertices[faces]  # (m, 3, 3)
     centroids = corners.mean(axis=1)
-    depth = 0 if n <= leaf_size else int(np.ceil(np.log2(n / leaf_size)))
+    tri_lo, tri_hi = corners.min(axis=1), corners.max(axis=1)
     perm = np.arange(n)
-    starts, ends = np.array([0]), np.array([n])
-    for _ in range(depth):
-        segment = np.repeat(np.arange(len(starts)), ends - starts)
-        c = centroids[perm]
-        lo = np.minimum.reduceat(c, starts, axis=0)
-        hi = np.maximum.reduceat(c, starts, axis=0)
-        axis = np.argmax(hi - lo, axis=1)
-        key = c[np.arange(n), axis[segment]]
-        perm = perm[np.lexsort((key, segment))]
-        mids = (starts + ends) // 2
-        starts, ends = np.column_stack([starts, mids]).ravel(), np.column_stack([mids, ends]).ravel()
-    tri_lo = corners.min(axis=1)[perm]
-    tri_hi = corners.max(axis=1)[perm]
-    n_nodes = 2 ** (depth + 1) - 1
+    node_start, node_count, node_child = [0], [n], [-1]
+    levels = [np.array([0])]
+    active = np.array([0]) if n > leaf_size else np.array([], dtype=np.int64)
+    while len(active):
+        starts = np.asarray(node_start)[active]
+        counts = np.asarray(node_count)[active]
+        positions = _ranges(starts, counts)
+        node_of = np.repeat(np.arange(len(active)), counts)
+        tris = perm[positions]
+        # below level 40 only median splits, so the depth stays far below the traversal stack size
+        side = _sah_split_sides(centroids[tris], tri_lo[tris], tri_hi[tris], node_of, len(active), bins,
+                                median_only=len(levels) > 40)
+        perm[positions] = tris[np.lexsort((side, node_of))]
+        n_left = np.bincount(node_of, weights=1 - side, minlength=len(active)).astype(np.int64)
+        first_child = len(node_start) + 2 * np.arange(len(active))
+        for node, child in zip(active.tolist(), first_child.tolist()):
+            node_child[node] = child
+        node_start += np.column_stack([starts, starts + n_left]).ravel().tolist()
+        node_count += np.column_stack([n_left, counts - n_left]).ravel().tolist()
+        node_child += [-1] * (2 * len(active))
+        children = np.column_stack([first_child, first_child + 1]).ravel()
+        levels.append(children)
+        active = children[np.asarray(node_count)[children] > leaf_size]
+    node_start, node_count, node_child = (np.asarray(a, dtype=np.int64) for a in (node_start, node_count, node_child))
+    n_nodes = len(node_start)
     node_lo = np.empty((n_nodes, 3))
     node_hi = np.empty((n_nodes, 3))
-    first_leaf = 2**depth - 1
-    node_lo[first_leaf:] = np.minimum.reduceat(tri_lo, starts, axis=0)
-    node_hi[first_leaf:] = np.maximum.reduceat(tri_hi, starts, axis=0)
-    for level in range(depth - 1, -1, -1):
-        k = np.arange(2**level - 1, 2 ** (level + 1) - 1)
-        node_lo[k] = np.minimum(node_lo[2 * k + 1], node_lo[2 * k + 2])
-        node_hi[k] = np.maximum(node_hi[2 * k + 1], node_hi[2 * k + 2])
+    leaves = np.flatnonzero(node_child < 0)
+    leaf_tris = perm[_ranges(node_start[leaves], node_count[leaves])]
+    leaf_of = np.repeat(np.arange(len(leaves)), node_count[leaves])
+    lo, hi = np.full((len(leaves), 3), np.inf), np.full((len(leaves), 3), -np.inf)
+    np.minimum.at(lo, leaf_of, tri_lo[leaf_tris])
+    np.maximum.at(hi, leaf_of, tri_hi[leaf_tris])
+    node_lo[leaves], node_hi[leaves] = lo, hi
+    for level in reversed(levels):
+        inner = level[node_child[level] >= 0]
+        left = node_child[inner]
+        node_lo[inner] = np.minimum(node_lo[left], node_lo[left + 1])
+        node_hi[inner] = np.maximum(node_hi[left], node_hi[left + 1])
     ordered = corners[perm]
     return {
-        "node_lo": node_lo, "node_hi": node_hi,
-        "leaf_start": starts.astype(np.int32), "leaf_count": (ends - starts).astype(np.int32),
+        "node_lo": node_lo, "node_hi": node_hi, "node_child": node_child.astype(np.int32),
+        "node_start": node_start.astype(np.int32), "node_count": node_count.astype(np.int32),
         "tri_v0": np.ascontiguousarray(ordered[:, 0]),
         "tri_e1": np.ascontiguousarray(ordered[:, 1] - ordered[:, 0]),
         "tri_e2": np.ascontiguousarray(ordered[:, 2] - ordered[:, 0]),
-        "tri_face": perm.astype(np.int32), "depth": depth,
+        "tri_face": perm.astype(np.int32), "depth": len(levels) - 1,
     }
 
 
@@ -119,8 +194,8 @@ def safe_inverse(direction):
 
 @ti.func
 def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template(), node_lo: ti.template(),
-                node_hi: ti.template(), leaf_start: ti.template(), leaf_count: ti.template(), tri_v0: ti.template(),
-                tri_e1: ti.template(), tri_e2: ti.template(), tri_face: ti.template(), first_leaf):
+                node_hi: ti.template(), node_child: ti.template(), node_start: ti.template(), node_count: ti.template(),
+                tri_v0: ti.template(), tri_e1: ti.template(), tri_e2: ti.template(), tri_face: ti.template()):
     """Traverse the BVH: the nearest hit with t in (t_min, t_max) on a face other than skip_face.
 
     Returns (t, face) with face = -1 when nothing is hit. With any_hit=1 it returns the first hit
@@ -140,9 +215,8 @@ def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template
         top -= 1
         node = stack[top]
         if stack_t[top] <= best_t:
-            if node >= first_leaf:
-                leaf = node - first_leaf
-                for k in range(leaf_start[leaf], leaf_start[leaf] + leaf_count[leaf]):
+            if node_child[node] < 0:
+                for k in range(node_start[node], node_start[node] + node_count[node]):
                     if tri_face[k] != skip_face:
                         t = ray_triangle(origin, direction, tri_v0[k], tri_e1[k], tri_e2[k])
                         if t > t_min and t < best_t:
@@ -151,7 +225,7 @@ def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template
                 if any_hit == 1 and best_face >= 0:
                     top = 0
             else:
-                left = 2 * node + 1
+                left = node_child[node]
                 right = left + 1
                 t_left = ray_box_entry(origin, inv_dir, node_lo[left], node_hi[left], best_t)
                 t_right = ray_box_entry(origin, inv_dir, node_lo[right], node_hi[right], best_t)
@@ -172,26 +246,26 @@ def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template
 
 @ti.kernel
 def _segments_blocked_kernel(origins: VEC3_ARRAY, targets: VEC3_ARRAY, skip_face: I32_ARRAY, end_margin: ti.f64,
-                             node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, leaf_start: I32_ARRAY, leaf_count: I32_ARRAY,
-                             tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY, tri_face: I32_ARRAY,
-                             first_leaf: ti.i32, blocked: ti.types.ndarray(dtype=ti.i8, ndim=1)):
+                             node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, node_child: I32_ARRAY, node_start: I32_ARRAY,
+                             node_count: I32_ARRAY, tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY,
+                             tri_face: I32_ARRAY, blocked: ti.types.ndarray(dtype=ti.i8, ndim=1)):
     for i in range(origins.shape[0]):
         direction = targets[i] - origins[i]
         length = direction.norm()
         t_end = 1.0 - end_margin / ti.max(length, 1e-300)
         _, face = closest_hit(origins[i], direction, end_margin / ti.max(length, 1e-300), t_end, skip_face[i], 1,
-                              node_lo, node_hi, leaf_start, leaf_count, tri_v0, tri_e1, tri_e2, tri_face, first_leaf)
+                              node_lo, node_hi, node_child, node_start, node_count, tri_v0, tri_e1, tri_e2, tri_face)
         blocked[i] = ti.cast(1 if face >= 0 else 0, ti.i8)
 
 
 @ti.kernel
 def _first_hit_kernel(origins: VEC3_ARRAY, directions: VEC3_ARRAY, t_max: F64_ARRAY,
-                      node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, leaf_start: I32_ARRAY, leaf_count: I32_ARRAY,
-                      tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY, tri_face: I32_ARRAY,
-                      first_leaf: ti.i32, hit_t: F64_ARRAY, hit_face: I32_ARRAY):
+                      node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, node_child: I32_ARRAY, node_start: I32_ARRAY,
+                      node_count: I32_ARRAY, tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY,
+                      tri_face: I32_ARRAY, hit_t: F64_ARRAY, hit_face: I32_ARRAY):
     for i in range(origins.shape[0]):
         t, face = closest_hit(origins[i], directions[i], 0.0, t_max[i], -1, 0,
-                              node_lo, node_hi, leaf_start, leaf_count, tri_v0, tri_e1, tri_e2, tri_face, first_leaf)
+                              node_lo, node_hi, node_child, node_start, node_count, tri_v0, tri_e1, tri_e2, tri_face)
         hit_t[i] = t if face >= 0 else ti.math.inf
         hit_face[i] = face
 
@@ -224,18 +298,18 @@ class TriangleBVH:
         self.n_triangles = len(faces)
         diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
         self.end_margin_mm = float(end_margin_mm if end_margin_mm is not None else 1e-6 * diagonal)
-        self._first_leaf = 2**self.depth - 1
         self._tree_args = (
             _device_array(tree["node_lo"], ti.f64, True), _device_array(tree["node_hi"], ti.f64, True),
-            _device_array(tree["leaf_start"], ti.i32, False), _device_array(tree["leaf_count"], ti.i32, False),
+            _device_array(tree["node_child"], ti.i32, False), _device_array(tree["node_start"], ti.i32, False),
+            _device_array(tree["node_count"], ti.i32, False),
             _device_array(tree["tri_v0"], ti.f64, True), _device_array(tree["tri_e1"], ti.f64, True),
             _device_array(tree["tri_e2"], ti.f64, True), _device_array(tree["tri_face"], ti.i32, False),
         )
 
     @property
     def tree_args(self) -> tuple:
-        """The device arrays and first-leaf index, in the argument order of `closest_hit` (for other kernels)."""
-        return (*self._tree_args, self._first_leaf)
+        """The device arrays in the argument order of `closest_hit` (for other kernels)."""
+        return self._tree_args
 
     def segments_blocked(self, origins: np.ndarray, targets: np.ndarray, skip_face: np.ndarray | None = None) -> np.ndarray:
         """Which segments origins[i] -> targets[i] are blocked by the mesh, (k,) bool.

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy import integrate
@@ -89,7 +90,7 @@ class GunModel:
             shape = np.clip(1.0 - ratio**2, 0.0, None) ** (self.beta - 1.0)
         return np.where(inside, shape, 0.0)
 
-    @property
+    @cached_property
     def profile_norm(self) -> float:
         """Constant c with integral over the cone of c * shape(theta) dOmega = 1."""
         solid, _ = integrate.quad(lambda t: float(self.profile_shape(t)) * 2.0 * math.pi * math.sin(t),
@@ -130,15 +131,20 @@ class GunModel:
         cos_theta = np.linspace(math.cos(self.opening_angle), 1.0, size)
         return self.profile_density(np.minimum(np.arccos(np.clip(cos_theta, -1.0, 1.0)), self.opening_angle))
 
+    @cached_property
+    def _kernel_params(self) -> tuple[np.ndarray, int, np.ndarray]:
+        floats = np.array([math.cos(self.opening_angle), self.opening_angle, math.tan(self.opening_angle),
+                           self.profile_norm, self.sigma, self.beta, self.sticking_fraction, self.sticking_exponent])
+        return floats, STICKING[self.sticking], self.profile_table()
+
     def kernel_params(self) -> tuple[np.ndarray, int, np.ndarray]:
         """Parameters for the Taichi kernels: (floats (8,), sticking id, profile table (T,)).
 
         floats: cos(gamma), gamma, tan(gamma), Theta norm, sigma, beta, zeta0, k; sticking id:
         constant 0, cos_power 1; the table samples Theta over cos(theta) (see `profile_table`).
+        Computed once per gun model (the dataclass is frozen).
         """
-        floats = np.array([math.cos(self.opening_angle), self.opening_angle, math.tan(self.opening_angle),
-                           self.profile_norm, self.sigma, self.beta, self.sticking_fraction, self.sticking_exponent])
-        return floats, STICKING[self.sticking], self.profile_table()
+        return self._kernel_params
 
     def describe(self) -> dict:
         """Plain-data echo for reports (angles in degrees)."""
