@@ -6,11 +6,10 @@ against the vectorised numpy reference on the same pairs. Bar (issue 2): under 2
 
 from __future__ import annotations
 
-import argparse
 
 import numpy as np
 
-from common import die_problem, print_table, time_call, write_results
+from common import bench_main, time_call
 
 
 def run(problem, repeats: int = 7) -> list[dict]:
@@ -29,19 +28,5 @@ def run(problem, repeats: int = 7) -> list[dict]:
              "max_abs_difference_mm": float(difference)}]
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--arch", default=None, choices=["cpu", "cuda"])
-    parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--json", default=None)
-    args = parser.parse_args()
-    from spraytaichi.compute import device
-
-    device.init(args.arch)
-    rows = run(die_problem(), args.repeats)
-    print_table(rows)
-    write_results(args.json, rows)
-
-
 if __name__ == "__main__":
-    main()
+    bench_main(run, __doc__)

@@ -7,12 +7,11 @@ Bar (issue 2): all in-cone pairs tested in under 1.0 s on 2 cores and within 4x 
 
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
 
-from common import die_problem, print_table, time_call, write_results
+from common import bench_main, time_call
 
 
 def run(problem, repeats: int = 5) -> list[dict]:
@@ -48,7 +47,7 @@ def run(problem, repeats: int = 5) -> list[dict]:
     size = f"{len(pair_gun):,} pairs"
     return [
         {"kernel": "cone culling (guns x samples)", "size": f"{len(guns)}x{len(samples)}", "taichi": cone,
-         "reference_name": "-", "reference": {"median_s": float("nan")}, "ratio": float("nan"),
+         "reference_name": "-", "reference": None, "ratio": None,
          "pairs": int(len(pair_gun))},
         {"kernel": "occlusion of cone pairs (BVH)", "size": size, "taichi": taichi, "reference_name": "embree (trimesh)",
          "reference": reference, "ratio": taichi["median_s"] / reference["median_s"], "pairs": int(len(pair_gun)),
@@ -57,19 +56,5 @@ def run(problem, repeats: int = 5) -> list[dict]:
     ]
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--arch", default=None, choices=["cpu", "cuda"])
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--json", default=None)
-    args = parser.parse_args()
-    from spraytaichi.compute import device
-
-    device.init(args.arch)
-    rows = run(die_problem(), args.repeats)
-    print_table(rows)
-    write_results(args.json, rows)
-
-
 if __name__ == "__main__":
-    main()
+    bench_main(run, __doc__)

@@ -73,11 +73,37 @@ def write_results(path: str | Path | None, rows: list[dict]) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "results": rows},
-                               indent=2) + "\n")
+                               indent=2, allow_nan=False) + "\n")
 
 
 def print_table(rows: list[dict]) -> None:
     print(f"{'kernel':<34}{'size':>22}{'taichi ms':>12}{'reference':>22}{'ref ms':>10}{'ratio':>8}{'first s':>9}")
     for row in rows:
+        reference = f"{1e3 * row['reference']['median_s']:>10.2f}" if row["reference"] else f"{'-':>10}"
+        ratio = f"{row['ratio']:>8.2f}" if row["ratio"] is not None else f"{'-':>8}"
         print(f"{row['kernel']:<34}{row['size']:>22}{1e3 * row['taichi']['median_s']:>12.2f}{row['reference_name']:>22}"
-              f"{1e3 * row['reference']['median_s']:>10.2f}{row['ratio']:>8.2f}{row['taichi']['first_call_s']:>9.2f}")
+              f"{reference}{ratio}{row['taichi']['first_call_s']:>9.2f}")
+
+
+def bench_arguments(doc: str):
+    """Command-line options shared by the kernel speed tests."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=doc)
+    parser.add_argument("--arch", default=None, choices=["cpu", "cuda"], help="Taichi arch (default cpu)")
+    parser.add_argument("--repeats", type=int, default=5, help="timed runs after the warm-up call")
+    parser.add_argument("--json", default=None, help="also write the results to this JSON file")
+    return parser.parse_args()
+
+
+def bench_main(run, doc: str) -> None:
+    """Entry point of one kernel speed test file: run(problem, repeats) -> rows on the die problem."""
+    from spraytaichi.compute import device
+
+    args = bench_arguments(doc)
+    arch = device.init(args.arch)
+    rows = run(die_problem(), args.repeats)
+    for row in rows:
+        row["arch"] = arch
+    print_table(rows)
+    write_results(args.json, rows)

@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -14,15 +13,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_deposition  # noqa: E402
 import bench_occlusion  # noqa: E402
-from common import die_problem, print_table, write_results  # noqa: E402
+from common import bench_arguments, die_problem, print_table, write_results  # noqa: E402
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--arch", default=None, choices=["cpu", "cuda"])
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--json", default=None)
-    args = parser.parse_args()
+    args = bench_arguments(__doc__)
     from spraytaichi.compute import device
 
     arch = device.init(args.arch)
