@@ -11,6 +11,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import bench_cover  # noqa: E402
 import bench_deposition  # noqa: E402
 import bench_occlusion  # noqa: E402
 from common import bench_arguments, die_problem, print_table, write_results  # noqa: E402
@@ -25,7 +26,8 @@ def main() -> None:
     problem = die_problem()
     print(f"problem: die part {problem.surface.n_faces:,} triangles, {len(problem.samples):,} samples, "
           f"{len(problem.guns):,} guns at 100 mm (set-up {time.perf_counter() - start:.1f} s, arch {arch})")
-    rows = bench_occlusion.run(problem, args.repeats) + bench_deposition.run(problem, args.repeats)
+    rows = (bench_occlusion.run(problem, args.repeats) + bench_deposition.run(problem, args.repeats)
+            + bench_cover.run(problem, args.repeats))
     for row in rows:
         row["arch"] = arch
     print_table(rows)

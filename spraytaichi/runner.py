@@ -168,6 +168,133 @@ def render_simulate_images(scene: Scene, surface: Surface, guns: GunSet, lines: 
     return written
 
 
+def cover_options(task, scene: Scene, seed: int):
+    """CoverOptions of the planner from a scene's cover task."""
+    from .cover import CoverOptions, CoverWeights
+
+    return CoverOptions(
+        spacing_mm=task.spacing_mm, desired_mm=task.distance_mm.desired, min_mm=task.distance_mm.min,
+        max_mm=task.distance_mm.max,
+        weights=CoverWeights(task.weights.error, task.weights.distance, task.weights.time, task.weights.regular),
+        samples=task.samples, sample_spacing_mm=task.sample_spacing_mm,
+        normal_smoothing_mm2=task.normal_smoothing.tau_mm2, normal_smoothing_steps=task.normal_smoothing.steps,
+        boundary=task.boundary.mode, boundary_width_mm=task.boundary.width_mm, visibility=task.visibility,
+        visibility_every=task.visibility_every, max_iterations=task.max_iterations, ftol=task.ftol,
+        inner_iterations=task.inner_iterations, seed=seed)
+
+
+COVER_CSV_HEADER = ("base_x_mm,base_y_mm,base_z_mm,dir_x,dir_y,dir_z,distance_mm,time_density_s_mm2,spray_time_s,"
+                    "gun_x_mm,gun_y_mm,gun_z_mm,area_mm2,beyond_boundary")
+
+
+def run_cover(task, index: int, scene: Scene, base: Path, surface: Surface, bvh: TriangleBVH, gun: GunModel,
+              target: np.ndarray, folder: ResultFolder, timer: StageTimer, seed: int) -> dict:
+    """Plan a gun configuration cover; write the cover CSV, the maps, the convergence plot."""
+    import warnings
+
+    from .cover import CoverError, CoverWarning, plan_cover
+
+    prefix = f"{index + 1:02d}_cover"
+    try:
+        options = cover_options(task, scene, seed)
+    except CoverError as error:
+        raise SceneError(f"tasks.{index}.cover: {error}") from None
+    with timer.stage("cover", f"guns every {task.spacing_mm} mm, d in [{task.distance_mm.min}, {task.distance_mm.max}] mm"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", CoverWarning)
+            result = plan_cover(surface, gun, target, options, bvh=bvh, log=timer.say)
+    for text in result.warnings:
+        timer.say(f"  warning: {text}")
+    metrics = dict(result.metrics)
+    timings = metrics.pop("timings_s")
+    sprayed = gun.flow * float(np.sum(result.spray_time))
+    metrics["deposited_volume_mm3"] = float(np.dot(result.vertex_heights, surface.vertex_areas))
+    metrics["target_volume_mm3"] = float(np.dot(result.vertex_target, surface.vertex_areas))
+    metrics["sprayed_volume_mm3"] = sprayed
+    metrics["transfer_efficiency"] = metrics["deposited_volume_mm3"] / sprayed if sprayed > 0 else 0.0
+    timer.say(f"  rmse {metrics['rmse_percent']:.4f} % (from {metrics['initial_rmse_percent']:.3f} %), "
+              f"max {metrics['max_percent']:.4f} % (from {metrics['initial_max_percent']:.3f} %), "
+              f"{metrics['iterations']} iterations, {metrics['n_guns']:,} guns, {metrics['n_samples']:,} samples")
+    files = []
+    if scene.output.csv:
+        name = f"{prefix}/cover.csv"
+        table = np.column_stack([result.base, -result.axis, result.distance, result.time_density, result.spray_time,
+                                 result.position, result.area, result.beyond_boundary.astype(float)])
+        np.savetxt(folder.file(name), table, delimiter=",", fmt="%.9g", comments="", header=COVER_CSV_HEADER)
+        files.append(name)
+        name = f"{prefix}/coating.csv"
+        error = relative_error_percent(result.vertex_heights, result.vertex_target)
+        np.savetxt(folder.file(name), np.column_stack([surface.vertices, result.vertex_target, result.vertex_heights, error,
+                                                       surface.vertex_areas]),
+                   delimiter=",", fmt="%.9g", comments="", header="x_mm,y_mm,z_mm,target_mm,coating_mm,error_percent,area_mm2")
+        files.append(name)
+        name = f"{prefix}/convergence.csv"
+        keys = ["iteration", "cost", "rmse_percent", "max_percent", "mean_percent", "lam", "seconds"]
+        np.savetxt(folder.file(name), np.array([[h[k] for k in keys] for h in result.history]), delimiter=",",
+                   fmt="%.9g", comments="", header=",".join(keys))
+        files.append(name)
+    if scene.output.images:
+        with timer.stage("images", ", ".join(scene.output.images)):
+            files += render_cover_images(scene, surface, result, folder, prefix)
+    return {"kind": "cover", "options": scene.tasks[index].cover.model_dump(mode="json"), "metrics": metrics,
+            "warnings": result.warnings, "timings_s": timings, "history": result.history, "files": files}
+
+
+def render_cover_images(scene: Scene, surface: Surface, result, folder: ResultFolder, prefix: str) -> list[str]:
+    """Error, height, distance and spray-time maps and the convergence plot named in output.images."""
+    from scipy.spatial import cKDTree
+
+    size = {"width_px": scene.output.width_px, "height_px": scene.output.height_px}
+    metrics = result.metrics
+    images = scene.output.images
+    written = []
+    if "convergence" in images:
+        from .render.plots import plot_convergence
+
+        name = f"{prefix}/convergence.png"
+        plot_convergence(result.history, folder.file(name), title=f"{scene.name}: cover optimisation")
+        written.append(name)
+    wanted = [k for k in ("coating_error", "coating_height", "cover_distance", "cover_time_density") if k in images]
+    if not wanted:
+        return written
+    from .render.images import render_vertex_field
+
+    error = relative_error_percent(result.vertex_heights, result.vertex_target)
+    nearest = cKDTree(result.base).query(surface.vertices)[1]
+    on_part = ~result.beyond_boundary
+    positions = result.position
+    if "coating_error" in images:
+        name = f"{prefix}/coating_error.png"
+        render_vertex_field(surface.vertices, surface.faces, error, folder.file(name),
+                            title=f"{scene.name}: cover coating error  rmse {metrics['rmse_percent']:.4f} %  "
+                                  f"max {metrics['max_percent']:.4f} %",
+                            colorbar_label="error relative to mean target [%]", cmap="RdBu_r", symmetric=True, **size)
+        written.append(name)
+    if "coating_height" in images:
+        name = f"{prefix}/coating_height.png"
+        render_vertex_field(surface.vertices, surface.faces, result.vertex_heights, folder.file(name),
+                            title=f"{scene.name}: cover coating height", colorbar_label="coating height [mm]",
+                            cmap="viridis", symmetric=False, **size)
+        written.append(name)
+    if "cover_distance" in images:
+        name = f"{prefix}/cover_distance.png"
+        render_vertex_field(surface.vertices, surface.faces, result.distance[nearest], folder.file(name),
+                            title=f"{scene.name}: gun distance (surface: nearest gun; spheres: guns)",
+                            colorbar_label="gun distance [mm]", cmap="viridis", symmetric=False,
+                            points=positions[on_part], point_values=result.distance[on_part],
+                            point_label="gun distance [mm]", **size)
+        written.append(name)
+    if "cover_time_density" in images:
+        name = f"{prefix}/cover_time_density.png"
+        render_vertex_field(surface.vertices, surface.faces, result.time_density[nearest], folder.file(name),
+                            title=f"{scene.name}: spray time density (surface: nearest gun; spheres: guns)",
+                            colorbar_label="spray time density [s/mm^2]", cmap="magma", symmetric=False,
+                            points=positions[on_part], point_values=result.time_density[on_part],
+                            point_label="spray time density [s/mm^2]", **size)
+        written.append(name)
+    return written
+
+
 def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: str | None = None,
               seed: int | None = None, quiet: bool = False) -> dict:
     """Run every task of a scene file and write the result folder; returns the report dict."""
@@ -190,7 +317,12 @@ def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: s
         task_reports = []
         for index, task in enumerate(scene.tasks):
             timer.say(f"task {index + 1}/{len(scene.tasks)}: {task.kind}")
-            task_reports.append(run_simulate(task.spec, index, scene, base, surface, bvh, gun, target, folder, timer))
+            if task.kind == "cover":
+                task_reports.append(run_cover(task.spec, index, scene, base, surface, bvh, gun, target, folder, timer,
+                                              seed))
+            else:
+                task_reports.append(run_simulate(task.spec, index, scene, base, surface, bvh, gun, target, folder,
+                                                 timer))
         report = {
             "spraytaichi_version": __version__,
             "scene_file": str(Path(scene_path).resolve()),

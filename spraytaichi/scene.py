@@ -28,9 +28,9 @@ from .errors import SceneError
 
 SHAPES = ("plane", "saddle", "cylinder", "sphere", "interior_cylinder", "interior_sphere", "hood_small", "hood_large",
           "die_part")
-IMAGE_NAMES = ("coating_error", "coating_height", "guns")
+IMAGE_NAMES = ("coating_error", "coating_height", "guns", "cover_distance", "cover_time_density", "convergence")
+TASK_KINDS = ("simulate", "cover")
 PLANNED_TASKS = {
-    "cover": "the gun configuration cover optimisation (thesis chapter 2)",
     "spray_path": "spray paths from geodesic isolines (thesis chapter 3)",
     "placement": "robot workpiece placement (thesis chapter 5)",
 }
@@ -142,10 +142,69 @@ class SimulateTask(Strict):
         return self
 
 
+class CoverDistance(Strict):
+    """Gun distances d_s (desired, also the normaliser of Eq. 2.19/2.22) and the bounds d_min <= d <= d_max."""
+
+    desired: PositiveFloat = 100.0
+    min: PositiveFloat = 50.0
+    max: PositiveFloat = 130.0
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.min > self.max:
+            raise ValueError(f"min ({self.min} mm) must not exceed max ({self.max} mm)")
+        if not (self.min <= self.desired <= self.max):
+            raise ValueError(f"desired ({self.desired} mm) must lie in [min, max] = [{self.min}, {self.max}] mm")
+        return self
+
+
+class CoverWeightsSpec(Strict):
+    """C_e, C_d, C_t, C_sd of Eq. 2.13 (thesis Sec. 2.8 defaults)."""
+
+    error: PositiveFloat = 1.0
+    distance: NonNegativeFloat = 20.0
+    time: NonNegativeFloat = 20.0
+    regular: NonNegativeFloat = 0.008
+
+
+class NormalSmoothing(Strict):
+    """Implicit diffusion of the vertex normals before they become spray directions (Sec. 2.5.4)."""
+
+    tau_mm2: NonNegativeFloat = 0.0
+    steps: Annotated[int, Field(ge=0, le=100)] = 1
+
+
+class CoverBoundary(Strict):
+    """extend: guns also on a virtual extension of the surface (Sec. 2.5.1); exclude_band: samples within
+    width_mm of the boundary do not count in the error (Sec. 3.6.3); none: neither. width_mm default: the
+    footprint radius at the desired distance."""
+
+    mode: Literal["extend", "exclude_band", "none"] = "extend"
+    width_mm: PositiveFloat | None = None
+
+
+class CoverTask(Strict):
+    """Optimise a gun configuration cover (thesis chapter 2): one gun per spacing_mm^2 of surface."""
+
+    distance_mm: CoverDistance = CoverDistance()
+    weights: CoverWeightsSpec = CoverWeightsSpec()
+    spacing_mm: PositiveFloat = 4.0
+    samples: Literal["vertices", "resampled"] = "vertices"
+    sample_spacing_mm: PositiveFloat | None = None
+    normal_smoothing: NormalSmoothing = NormalSmoothing()
+    boundary: CoverBoundary = CoverBoundary()
+    visibility: bool = True
+    visibility_every: Annotated[int, Field(ge=0)] = 0
+    max_iterations: Annotated[int, Field(ge=0, le=1000)] = 30
+    ftol: Annotated[float, Field(gt=0, lt=1)] = 1e-6
+    inner_iterations: Annotated[int, Field(ge=1, le=100000)] = 200
+
+
 class TaskEntry(Strict):
     """One task: a mapping with a single key naming the task kind."""
 
     simulate: SimulateTask | None = None
+    cover: CoverTask | None = None
 
     @model_validator(mode="before")
     @classmethod
@@ -154,14 +213,15 @@ class TaskEntry(Strict):
             for key in data:
                 if key in PLANNED_TASKS:
                     raise ValueError(f"task '{key}' ({PLANNED_TASKS[key]}) is not available in this version; "
-                                     "available task kinds: simulate")
+                                     "available task kinds: " + ", ".join(TASK_KINDS))
         return data
 
     @model_validator(mode="after")
     def _exactly_one(self):
         given = [name for name in type(self).model_fields if getattr(self, name) is not None]
         if len(given) != 1:
-            raise ValueError("each task is a mapping with exactly one key, the task kind (available: simulate)")
+            raise ValueError("each task is a mapping with exactly one key, the task kind (available: "
+                             + ", ".join(TASK_KINDS) + ")")
         return self
 
     @property
