@@ -51,6 +51,8 @@ mesh = o3d.geometry.TriangleMesh()
 mesh.vertices = o3d.utility.Vector3dVector(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]))
 mesh.triangles = o3d.utility.Vector3iVector(np.array([[0, 1, 2]]))
 mesh.vertex_colors = o3d.utility.Vector3dVector(np.full((3, 3), 0.5))
+mesh.compute_vertex_normals()
+mesh.triangle_uvs = o3d.utility.Vector2dVector(np.zeros((3, 2)))
 material = rendering.MaterialRecord()
 material.shader = "defaultUnlit"
 renderer.scene.add_geometry("probe", mesh, material)
@@ -632,13 +634,21 @@ def _downsample(image, factor):
 def _triangle_mesh(o3d, vertices, faces, colors):
     """open3d TriangleMesh with per-vertex colours from vertices (n, 3), faces (m, 3), colors (n, 3).
 
-    Built with the constructor and open3d's own vertex normals: a mesh assembled attribute by
-    attribute rendered 50-500x slower on the software Vulkan driver here (measured, cause unknown).
+    Normals and all-zero texture coordinates are set as well. open3d's unlit material samples a
+    (white) texture; a mesh without texture coordinates leaves the shader reading undefined ones, and
+    Mesa's software Vulkan driver (llvmpipe) then spends seconds to many minutes per frame in its
+    anisotropic texture filter, at random (seen with gdb/perf: a JIT texel-gather loop). With zero
+    coordinates every frame takes the normal time.
     """
-    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.ascontiguousarray(vertices, dtype=np.float64)),
-                                     o3d.utility.Vector3iVector(np.ascontiguousarray(faces, dtype=np.int32)))
-    mesh.vertex_colors = o3d.utility.Vector3dVector(np.ascontiguousarray(np.clip(colors, 0.0, 1.0), dtype=np.float64))
+    mesh = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(np.ascontiguousarray(vertices, dtype=np.float64)),
+        o3d.utility.Vector3iVector(np.ascontiguousarray(faces, dtype=np.int32)),
+    )
+    mesh.vertex_colors = o3d.utility.Vector3dVector(
+        np.ascontiguousarray(np.clip(colors, 0.0, 1.0), dtype=np.float64)
+    )
     mesh.compute_vertex_normals()
+    mesh.triangle_uvs = o3d.utility.Vector2dVector(np.zeros((3 * len(faces), 2)))
     return mesh
 
 
