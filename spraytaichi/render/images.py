@@ -9,7 +9,7 @@ title, a colour bar for the field and, when points carry values, a second colour
 Rendering details chosen here:
 - open3d post-processing (tone mapping) is switched off and the geometry uses the unlit shader, so a
   colour in the picture is the colour of the bar. The 3-D look comes from a mild Lambert shading
-  baked into the vertex colours (a light near the camera; lit colours are at most about 35 % darker).
+  baked into the vertex colours (a light near the camera; lit colours are at most 40 % darker).
 - The picture is rendered at twice the final size and averaged down 2x2 (anti-aliasing).
 - One renderer per process, created lazily and reused (the scene is cleared between pictures); it is
   re-created only when a picture of another size is asked for and released at interpreter exit.
@@ -24,6 +24,7 @@ from __future__ import annotations
 import atexit
 import gc
 import os
+import re
 import subprocess
 import sys
 import time
@@ -37,7 +38,7 @@ SUPERSAMPLE = 2
 TILT_DEG = 35.0
 FRAME_MARGIN = 0.06
 POINT_RADIUS_FRACTION = 0.006
-AMBIENT_SHADE = 0.65
+AMBIENT_SHADE = 0.6
 BOUNDARY_COLOR = (0.35, 0.35, 0.35)
 
 _RENDERER_STATE = {"renderer": None, "size": None, "probed": False, "seconds_to_start": None}
@@ -316,15 +317,19 @@ def _extend_kind(values, lo, hi):
 
 def _value_summary(values):
     """One line with min, max and mean of values (n,) for the subtitle."""
+    scale = float(np.max(np.abs(values)))
     return (
-        f"min {_format_number(np.min(values))}   max {_format_number(np.max(values))}   "
-        f"mean {_format_number(np.mean(values))}   ({len(values)} vertices)"
+        f"min {_format_number(np.min(values), scale)}   max {_format_number(np.max(values), scale)}   "
+        f"mean {_format_number(np.mean(values), scale)}   ({len(values)} vertices)"
     )
 
 
-def _format_number(x):
-    """Short text for a float: 4 significant digits."""
-    return f"{float(x):.4g}"
+def _format_number(x, scale):
+    """Short text for a float: 4 significant digits; round-off below 1e-9 * scale shows as 0."""
+    x = float(x)
+    if abs(x) <= 1e-9 * scale:
+        x = 0.0
+    return f"{x:.4g}"
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -420,7 +425,7 @@ def fit_camera(positions, radii, view_direction, aspect):
         eye = center - distance * forward
     x_tan, y_tan = _projected_tangents(positions, radii, eye, forward, right, up)
     half_tan = max(np.abs(y_tan).max(), np.abs(x_tan).max() / aspect) * (1.0 + 2.0 * FRAME_MARGIN)
-    light = -forward + 0.35 * up - 0.25 * right
+    light = -forward + 0.5 * up - 0.35 * right
     return {
         "center": center,
         "eye": eye,
@@ -736,13 +741,22 @@ def _probe_renderer_in_child():
     except (OSError, subprocess.TimeoutExpired) as error:
         raise RenderError(f"off-screen renderer check did not finish ({error}); check {SYSTEM_PACKAGES}") from error
     if child.returncode != 0 or "RENDER_PROBE_OK" not in child.stdout:
-        output = (child.stderr + child.stdout).strip().splitlines()
-        detail = " | ".join(line.strip() for line in output[-4:]) or "no output"
+        status = f"killed by signal {-child.returncode}" if child.returncode < 0 else f"exit status {child.returncode}"
         raise RenderError(
-            f"open3d cannot create an off-screen renderer (check process exit status {child.returncode}: "
-            f"{detail}); it needs libusb and a Vulkan loader and driver: install the system packages "
-            f"{SYSTEM_PACKAGES} (apt-get install {SYSTEM_PACKAGES})"
+            f"open3d cannot create an off-screen renderer (check process {status}: "
+            f"{_failure_lines(child.stdout + chr(10) + child.stderr)}); it needs libusb and a Vulkan loader "
+            f"and driver: install the system packages {SYSTEM_PACKAGES} (apt-get install {SYSTEM_PACKAGES})"
         )
+
+
+def _failure_lines(output, limit=3):
+    """The lines of a child's output (str) that tell why it failed, ANSI colours removed, joined by ' | '."""
+    lines = [re.sub(r"\x1b\[[0-9;]*m", "", line).strip() for line in output.splitlines()]
+    lines = [line for line in lines if line and "GLFW" not in line]
+    keywords = ("error", "fail", "unable", "reason", "cannot", "abort", "terminate")
+    telling = [line for line in lines if any(word in line.lower() for word in keywords)]
+    chosen = (telling or lines)[-limit:]
+    return " | ".join(chosen) if chosen else "no output"
 
 
 class _native_output_silenced:
