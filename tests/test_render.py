@@ -1,46 +1,178 @@
-"""Off-screen images: size, colours that match the field's sign, symmetric range, bad input."""
+"""Off-screen images and line plots: size, colours that match the field's sign, ranges, bad input.
+
+The renderer is created once per process (about 1-10 s); the rendered image is module-scoped, so the
+open3d start is paid once. Two tests run a child Python to check a missing Vulkan driver and a clean
+interpreter exit after rendering.
+"""
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
 from matplotlib import image as mpimg
 
-from conftest import grid_plane
 from spraytaichi.errors import RenderError
 from spraytaichi.render.images import render_vertex_field
+from spraytaichi.render.plots import plot_xy
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def plane_grid(count=20, size_mm=100.0):
+    """A flat count x count vertex grid in z = 0 centred at the origin: vertices (n, 3), faces (m, 3)."""
+    xs = np.linspace(-size_mm / 2, size_mm / 2, count)
+    x, y = np.meshgrid(xs, xs, indexing="ij")
+    vertices = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    index = np.arange(count * count).reshape(count, count)
+    a, b = index[:-1, :-1].ravel(), index[1:, :-1].ravel()
+    c, d = index[1:, 1:].ravel(), index[:-1, 1:].ravel()
+    faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+    return vertices, faces
+
+
+def strong_red(picture):
+    """Mask (h, w) of clearly red pixels of an RGB picture (h, w, 3) in [0, 1]."""
+    r, g, b = picture[:, :, 0], picture[:, :, 1], picture[:, :, 2]
+    return (r > 0.5) & (r > g + 0.3) & (r > b + 0.3)
+
+
+def strong_blue(picture):
+    """Mask (h, w) of clearly blue pixels of an RGB picture (h, w, 3) in [0, 1]."""
+    r, g, b = picture[:, :, 0], picture[:, :, 1], picture[:, :, 2]
+    return (b > 0.45) & (b > r + 0.3)
 
 
 @pytest.fixture(scope="module")
-def plate():
-    return grid_plane(size_mm=100.0, edge_mm=5.0)
+def plane():
+    return plane_grid()
 
 
-def test_error_map_has_size_range_and_both_signs(plate, tmp_path):
-    vertices, faces = plate
-    values = vertices[:, 0] / 25.0  # -2 .. 2, negative on the left, positive on the right
-    out = tmp_path / "field.png"
-    info = render_vertex_field(vertices, faces, values, out, title="linear field", colorbar_label="value",
-                               points=vertices[::40] + [0.0, 0.0, 30.0], point_values=np.arange(len(vertices[::40])),
-                               point_label="index", width_px=640, height_px=480)
-    picture = mpimg.imread(out)[:, :, :3]
+@pytest.fixture(scope="module")
+def linear_field_image(plane, tmp_path_factory):
+    """A symmetric error-like field -2.5 .. 3 (x / 20 + y / 200) with six points, rendered once."""
+    vertices, faces = plane
+    values = vertices[:, 0] / 20.0 + vertices[:, 1] / 200.0 + 0.25
+    points = np.array([[x, y, 40.0] for x in (-30.0, 0.0, 30.0) for y in (-30.0, 30.0)])
+    out = tmp_path_factory.mktemp("render") / "linear.png"
+    info = render_vertex_field(
+        vertices, faces, values, out, title="linear field", colorbar_label="error [%]",
+        points=points, point_values=np.arange(6.0), point_label="spray time [s]",
+        width_px=640, height_px=480,
+    )  # fmt: skip
+    return info, values, mpimg.imread(out)[:, :, :3]
+
+
+def test_image_has_requested_size(linear_field_image):
+    info, _, picture = linear_field_image
+    assert Path(info["path"]).is_file()
     assert picture.shape[:2] == (480, 640)
-    assert info["range"] == [-2.0, 2.0]
-    red = (picture[:, :, 0] > 0.6) & (picture[:, :, 2] < 0.3)
-    blue = (picture[:, :, 2] > 0.5) & (picture[:, :, 0] < 0.3)
-    assert red.sum() > 500 and blue.sum() > 500
-    # the mesh's left half (x < 0) is drawn blue and its right half red
-    rows, cols = np.nonzero(red)
-    rows_b, cols_b = np.nonzero(blue[:, : int(0.8 * 640)])
-    assert np.median(cols_b) < np.median(cols[cols < int(0.8 * 640)])
+    assert (info["width_px"], info["height_px"]) == (640, 480)
 
 
-def test_non_symmetric_range_and_bad_input(plate, tmp_path):
-    vertices, faces = plate
+def test_symmetric_range_is_max_abs_value(linear_field_image):
+    info, values, _ = linear_field_image
+    a = float(np.max(np.abs(values)))
+    assert info["range"] == pytest.approx([-a, a])
+    assert info["range"][0] == -info["range"][1]
+
+
+def test_both_signs_show_red_and_blue_on_their_sides(linear_field_image):
+    _, _, picture = linear_field_image
+    mesh_part = picture[:, : int(0.8 * picture.shape[1])]  # left of the colour bars
+    red, blue = strong_red(mesh_part), strong_blue(mesh_part)
+    assert red.sum() > 2000 and blue.sum() > 2000
+    # x < 0 (negative values) lies left in the default front view, x > 0 (positive) right
+    assert np.median(np.nonzero(blue)[1]) < np.median(np.nonzero(red)[1])
+
+
+def test_non_symmetric_and_given_ranges(plane, tmp_path):
+    vertices, faces = plane
     values = 1.0 + vertices[:, 1] / 100.0
     info = render_vertex_field(vertices, faces, values, tmp_path / "h.png", title="height", colorbar_label="mm",
-                               cmap="viridis", symmetric=False, width_px=400, height_px=300)
+                               cmap="viridis", symmetric=False, width_px=640, height_px=480)  # fmt: skip
     assert info["range"] == pytest.approx([0.5, 1.5])
-    bad = values.copy()
-    bad[[3, 7]] = np.nan
-    with pytest.raises(RenderError, match="2 NaN"):
-        render_vertex_field(vertices, faces, bad, tmp_path / "nan.png", title="x", colorbar_label="x")
+    info = render_vertex_field(vertices, faces, values, tmp_path / "h2.png", title="height", colorbar_label="mm",
+                               cmap="viridis", symmetric=False, vmin=0.0, vmax=2.0,
+                               polylines=[vertices[:20] + [0.0, 0.0, 1.0]], width_px=640, height_px=480)  # fmt: skip
+    assert info["range"] == [0.0, 2.0]
+    assert mpimg.imread(tmp_path / "h2.png").shape[:2] == (480, 640)
+
+
+def test_nan_field_raises_and_writes_nothing(plane, tmp_path):
+    vertices, faces = plane
+    values = vertices[:, 0].copy()
+    values[[3, 7, 11]] = np.nan
+    with pytest.raises(RenderError, match="3 NaN"):
+        render_vertex_field(vertices, faces, values, tmp_path / "nan.png", title="x", colorbar_label="x")
     assert not (tmp_path / "nan.png").exists()
+
+
+def test_bad_shapes_raise(plane, tmp_path):
+    vertices, faces = plane
+    out = tmp_path / "bad.png"
+    with pytest.raises(RenderError, match="vertex_values"):
+        render_vertex_field(vertices, faces, vertices[:-1, 0], out, title="x", colorbar_label="x")
+    with pytest.raises(RenderError, match="faces"):
+        render_vertex_field(vertices, faces[:, :2], vertices[:, 0], out, title="x", colorbar_label="x")
+    with pytest.raises(RenderError, match="point_values"):
+        render_vertex_field(vertices, faces, vertices[:, 0], out, title="x", colorbar_label="x",
+                            points=vertices[:4], point_values=np.ones(3))  # fmt: skip
+
+
+def test_missing_open3d_names_system_packages(plane, tmp_path, monkeypatch):
+    vertices, faces = plane
+    monkeypatch.setitem(sys.modules, "open3d", None)  # makes `import open3d` fail
+    with pytest.raises(RenderError, match="libusb-1.0-0 libvulkan1 mesa-vulkan-drivers"):
+        render_vertex_field(vertices, faces, vertices[:, 0], tmp_path / "x.png", title="x", colorbar_label="x")
+
+
+def run_child(code, extra_env=None, timeout=120):
+    """Run code in a fresh Python with the repository on sys.path; returns the CompletedProcess."""
+    env = dict(os.environ, PYTHONPATH=str(REPO), **(extra_env or {}))
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                          env=env, timeout=timeout)  # fmt: skip
+
+
+CHILD_RENDER = """
+    import sys, numpy as np
+    import spraytaichi.render.images
+    print("open3d imported by module import:", "open3d" in sys.modules)
+    from spraytaichi.errors import RenderError
+    from spraytaichi.render.images import render_vertex_field
+    vertices = np.array([[0.0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    try:
+        render_vertex_field(vertices, faces, vertices[:, 0] - 5, "{out}",
+                            title="t", colorbar_label="c", width_px=400, height_px=300)
+        print("RENDERED")
+    except RenderError as error:
+        print("RENDER_ERROR", error)
+"""
+
+
+def test_missing_vulkan_driver_raises_render_error(tmp_path):
+    child = run_child(CHILD_RENDER.format(out=tmp_path / "x.png"), {"VK_ICD_FILENAMES": str(tmp_path / "none.json")})
+    assert child.returncode == 0, child.stderr[-2000:]
+    assert "RENDER_ERROR" in child.stdout and "mesa-vulkan-drivers" in child.stdout, child.stdout
+
+
+def test_module_import_is_cheap_and_process_exits_cleanly(tmp_path):
+    child = run_child(CHILD_RENDER.format(out=tmp_path / "ok.png"), timeout=180)
+    assert child.returncode == 0, child.stderr[-2000:]
+    assert "open3d imported by module import: False" in child.stdout
+    assert "RENDERED" in child.stdout, child.stdout
+    assert mpimg.imread(tmp_path / "ok.png").shape[:2] == (300, 400)
+
+
+def test_plot_xy_writes_png(tmp_path):
+    iterations = np.arange(1, 8)
+    out = plot_xy(tmp_path / "curve.png", {"rmse %": (iterations, 2.0 ** -iterations), "max %": (iterations, 3.0 ** -iterations)},
+                  title="convergence", xlabel="iteration", ylabel="error [%]", logy=True)  # fmt: skip
+    assert Path(out).is_file()
+    assert mpimg.imread(out).ndim == 3
+    with pytest.raises(RenderError):
+        plot_xy(tmp_path / "bad.png", {"a": ([1, 2, 3], [1, 2])}, title="t", xlabel="x", ylabel="y")

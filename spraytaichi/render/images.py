@@ -143,7 +143,7 @@ def render_vertex_field(
         sphere_mesh = merged_spheres(points, point_radius_mm, point_colors, camera["light"])
     line_sets = [(boundary_edge_polylines(vertices, faces), BOUNDARY_COLOR, 1.5)]
     if polylines:
-        line_sets.append((polylines, tuple(float(c) for c in polyline_color), 3.0))
+        line_sets.append((polylines, tuple(float(c) for c in polyline_color), 2.5))
 
     picture = _render_picture(
         (vertices, faces, mesh_colors), sphere_mesh, line_sets, camera, image_w, image_h
@@ -357,17 +357,18 @@ def vertex_normals(vertices, faces):
 def default_view_direction(vertices, faces):
     """Unit (3,) direction towards the camera: the area-weighted mean face normal tilted by TILT_DEG.
 
-    The tilt turns the normal towards world +z (towards -y when the normal is vertical), so a flat part
-    is seen at an angle and a 3-D shape reads well. A closed mesh (mean normal ~0) is seen from
-    (1, -1, 1) tilted the same way.
+    The tilt turns the normal towards world +z, so a wall is seen from a little above. A normal within
+    20 degrees of +z or -z (a part lying flat) is tilted towards -y (+y for -z) instead, so the camera
+    looks from the front and the x axis runs left to right. A closed mesh (mean normal ~0) is seen
+    from (1, -1, 1) tilted the same way.
     """
-    mean_normal = _face_normals_scaled(vertices, faces).sum(axis=0)
-    total_area2 = np.linalg.norm(_face_normals_scaled(vertices, faces), axis=1).sum()
-    if np.linalg.norm(mean_normal) <= 1e-3 * max(total_area2, 1e-300):
+    scaled = _face_normals_scaled(vertices, faces)
+    mean_normal = scaled.sum(axis=0)
+    if np.linalg.norm(mean_normal) <= 1e-3 * max(np.linalg.norm(scaled, axis=1).sum(), 1e-300):
         mean_normal = np.array([1.0, -1.0, 1.0])
     normal = mean_normal / np.linalg.norm(mean_normal)
     axis = np.cross(normal, np.array([0.0, 0.0, 1.0]))
-    if np.linalg.norm(axis) < 1e-6:
+    if np.linalg.norm(axis) < np.sin(np.radians(20.0)):
         axis = np.array([1.0, 0.0, 0.0])
     axis /= np.linalg.norm(axis)
     return _rotate(normal, axis, np.radians(TILT_DEG))
@@ -547,20 +548,20 @@ def compose_png(out_png, picture, layout, *, title, subtitle, field, point_bar):
 
     field = (cmap, lo, hi, label, extend); point_bar = the same tuple for the points, or None.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     width_px, height_px = layout["size_px"]
     dpi = 100.0
     figure = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi, facecolor="white")
+    FigureCanvasAgg(figure)
     image_axes = figure.add_axes(_fraction_box(layout["image_box"], layout))
     image_axes.imshow(picture, interpolation="none", aspect="auto")
     image_axes.set_axis_off()
     font_scale = min(width_px / 1200.0, height_px / 900.0) ** 0.5
-    figure.text(0.5, layout["title_y"] / height_px, title, ha="center", va="center",
-                fontsize=17 * font_scale, fontweight="bold")  # fmt: skip
+    title_text = figure.text(0.5, layout["title_y"] / height_px, title, ha="center", va="center",
+                             fontsize=17 * font_scale, fontweight="bold")  # fmt: skip
+    _shrink_to_width(figure, title_text, 0.92 * width_px)
     figure.text(0.5, layout["subtitle_y"] / height_px, subtitle, ha="center", va="center",
                 fontsize=11 * font_scale, color="0.35")  # fmt: skip
     field_box = layout["field_bar_box"] if point_bar is not None else layout["field_bar_box_alone"]
@@ -571,6 +572,13 @@ def compose_png(out_png, picture, layout, *, title, subtitle, field, point_bar):
         figure.savefig(out_png, dpi=dpi, facecolor="white")
     except OSError as error:
         raise RenderError(f"cannot write image {out_png}: {error}") from error
+
+
+def _shrink_to_width(figure, text, max_width_px):
+    """Reduce the font size of a matplotlib Text so it is at most max_width_px wide (long titles)."""
+    width = text.get_window_extent(renderer=figure.canvas.get_renderer()).width
+    if width > max_width_px:
+        text.set_fontsize(text.get_fontsize() * max_width_px / width)
 
 
 def _fraction_box(box_px, layout):
@@ -765,13 +773,19 @@ class _native_output_silenced:
     def __enter__(self):
         sys.stdout.flush()
         sys.stderr.flush()
-        self._saved = [os.dup(1), os.dup(2)]
+        try:
+            self._saved = [os.dup(1), os.dup(2)]
+        except OSError:  # no standard file descriptors (daemon): nothing to silence
+            self._saved = None
+            return self
         self._sink = os.open(os.devnull, os.O_WRONLY)
         os.dup2(self._sink, 1)
         os.dup2(self._sink, 2)
         return self
 
     def __exit__(self, *exc_info):
+        if self._saved is None:
+            return False
         sys.stdout.flush()
         sys.stderr.flush()
         os.dup2(self._saved[0], 1)

@@ -1,10 +1,16 @@
-"""Line plots with matplotlib (Agg backend): convergence of the cover optimisation."""
+"""Line plots with matplotlib (Agg backend): convergence curves, timings, cover optimisation history.
+
+`plot_xy` draws named (x, y) series on one axis; `plot_convergence` draws an LM history with the
+objective on the left axis and the coating errors on the right. Both write a PNG and return its path.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+
+from spraytaichi.errors import RenderError
 
 
 def plot_convergence(history: list[dict], out_png: str | Path, *, title: str) -> str:
@@ -36,4 +42,35 @@ def plot_convergence(history: list[dict], out_png: str | Path, *, title: str) ->
     figure.tight_layout()
     figure.savefig(out_png)
     plt.close(figure)
+    return str(out_png)
+
+
+def plot_xy(out_png: str | Path, series: dict, *, title: str, xlabel: str, ylabel: str, logy: bool = False) -> str:
+    """Line plot of named series: series maps a legend label to (x (k,), y (k,)) arrays.
+
+    Each series is drawn as a line with markers; logy=True uses a logarithmic y axis (values <= 0 are
+    not drawn there). Returns the path written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(7, 4.5), dpi=120)
+    axes = figure.add_subplot(1, 1, 1)
+    for label, (x, y) in series.items():
+        x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        if x.shape != y.shape or x.ndim != 1:
+            raise RenderError(f"series {label!r}: x and y must be 1-D arrays of one length, got {x.shape}, {y.shape}")
+        axes.plot(x, y, "o-", markersize=3.5, label=str(label))
+    if logy:
+        axes.set_yscale("log")
+    axes.set_title(title)
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel(ylabel)
+    axes.grid(True, which="both", alpha=0.3)
+    if series:
+        axes.legend(loc="best")
+    figure.tight_layout()
+    figure.savefig(out_png)
     return str(out_png)
