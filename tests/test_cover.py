@@ -119,20 +119,28 @@ def test_plan_cover_small_plane_converges(taichi_cpu):
     np.testing.assert_allclose(result.position, result.base + result.axis * result.distance[:, None])
 
 
+TABLE_2_1 = {  # thesis Table 2.1: rmse %, max % for a Gaussian-plus-constant target
+    "plane": (0.017, 0.068), "saddle": (0.021, 0.066), "cylinder": (0.017, 0.089), "sphere": (0.012, 0.049),
+    "interior_cylinder": (0.015, 0.108), "interior_sphere": (0.017, 0.115),
+}
+
+
 @pytest.mark.slow
-def test_plane_table_2_1(taichi_cpu):
-    """Thesis Table 2.1 plane row. With the thesis's weights our planner stops at about 0.26 % rmse on this
-    target (the C_t = 20 spray-time smoothness term dominates; C_t = 0 reaches 0.016 %), so the bar of
-    0.017 % / 0.068 % is recorded as an expected failure until that gap is understood."""
-    surface = _surface("plane", 200.0)
+@pytest.mark.parametrize("shape", list(TABLE_2_1))
+def test_table_2_1(taichi_cpu, shape):
+    """Thesis Table 2.1 with its weights (1, 20, 20, 0.008), gamma 18.33 deg, V_T 300, the default Gaussian
+    profile (sigma = gamma / 4) and the target 0.1 + 0.05 exp(-r^2 / (2 * 40^2)) mm on 200 x 200 mm
+    patches (edge 4 mm). Measured on 2026-12-14: rmse 0.0109-0.0134 %, max 0.040-0.049 %."""
+    make = make_shape(shape, edge_mm=4.0)
+    surface = Surface(make.vertices, make.faces, given_normals=make.normals, name=shape)
     target = gaussian_target(surface.vertices, 0.1, 0.05, 40.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CoverWarning)
         result = plan_cover(surface, GunModel(), target, CoverOptions())
-    assert result.metrics["rmse_percent"] < 0.3
-    if not (result.metrics["rmse_percent"] <= 0.017 and result.metrics["max_percent"] <= 0.068):
-        pytest.xfail(f"Table 2.1 plane bar missed: rmse {result.metrics['rmse_percent']:.4f} %, "
-                     f"max {result.metrics['max_percent']:.4f} %")
+    m = result.metrics
+    rmse_bar, max_bar = TABLE_2_1[shape]
+    assert m["rmse_percent"] <= rmse_bar and m["max_percent"] <= max_bar, (m["rmse_percent"], m["max_percent"])
+    assert m["initial_rmse_percent"] > 10.0  # the optimisation, not the start, reaches the bar
 
 
 # ----- bad input -----

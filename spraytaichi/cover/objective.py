@@ -12,8 +12,8 @@ with rho_j = 1 / A_j, W the row-normalised cotangent 1-ring interpolation over t
 number of samples whose error counts (samples of an excluded boundary band have weight 0 and do not
 count in m). The Jacobian is exact: df_ij/dd_j comes from the Taichi kernel in
 compute.cover_kernels (analytic, not the difference quotient of Sec. 2.7), and the t-smoothness rows
-use d/dt_M,k (1/t_M,j - sum_l W_jl / t_M,l) = (-delta_jk + W_jk) / t_M,k^2 (the thesis prints the
-second term with the wrong sign; the formula here is the derivative). Everything per pair is one kernel
+use d/dt_M,k (1/t_M,j - sum_l W_jl / t_M,l) = (-delta_jk + W_jk) / t_M,k^2, which is the thesis's
+-1/t_M,k^2 - dv_j,int/dt_M,k with dv_j,int/dt_M,k = -W_jk / t_M,k^2 (the thesis omits the delta_jk). Everything per pair is one kernel
 launch plus numpy vector operations; nothing loops over guns or samples in Python.
 """
 

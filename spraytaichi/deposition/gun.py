@@ -41,7 +41,10 @@ class GunModel:
     opening_angle: half-angle gamma of the spray cone (0 < gamma < pi/2).
     flow: volume flow rate V_T.
     profile / profile_width / beta: the spray profile Theta (see the module docstring); profile_width
-      is the Gaussian's sigma in radians (default gamma / 2), beta the beta profile's exponent (> 1).
+      is the Gaussian's sigma in radians (default gamma / 4, so the profile has fallen to exp(-8),
+      3e-4 of its peak, at the cone edge: a wider Gaussian is cut off by a step there, and that step,
+      summed over irregularly placed guns, leaves a coating noisy at the gun spacing), beta the beta
+      profile's exponent (> 1).
     sticking / sticking_fraction / sticking_exponent: zeta = zeta0 (* cos^k of the impact angle).
     """
 
@@ -75,7 +78,7 @@ class GunModel:
     @property
     def sigma(self) -> float:
         """Width of the Gaussian profile, radians."""
-        return self.profile_width if self.profile_width is not None else self.opening_angle / 2.0
+        return self.profile_width if self.profile_width is not None else self.opening_angle / 4.0
 
     def profile_shape(self, theta: np.ndarray) -> np.ndarray:
         """Un-normalised Theta(theta) for theta in [0, gamma]; zero outside the cone."""
