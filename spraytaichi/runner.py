@@ -276,21 +276,18 @@ def render_cover_images(scene: Scene, surface: Surface, result, folder: ResultFo
                             title=f"{scene.name}: cover coating height", colorbar_label="coating height [mm]",
                             cmap="viridis", symmetric=False, **size)
         written.append(name)
-    if "cover_distance" in images:
-        name = f"{prefix}/cover_distance.png"
-        render_vertex_field(surface.vertices, surface.faces, result.distance[nearest], folder.file(name),
-                            title=f"{scene.name}: gun distance (surface: nearest gun; spheres: guns)",
-                            colorbar_label="gun distance [mm]", cmap="viridis", symmetric=False,
-                            points=positions[on_part], point_values=result.distance[on_part],
-                            point_label="gun distance [mm]", **size)
-        written.append(name)
-    if "cover_time_density" in images:
-        name = f"{prefix}/cover_time_density.png"
-        render_vertex_field(surface.vertices, surface.faces, result.time_density[nearest], folder.file(name),
-                            title=f"{scene.name}: spray time density (surface: nearest gun; spheres: guns)",
-                            colorbar_label="spray time density [s/mm^2]", cmap="magma", symmetric=False,
-                            points=positions[on_part], point_values=result.time_density[on_part],
-                            point_label="spray time density [s/mm^2]", **size)
+    gun_maps = (  # image name, per-gun values, title, unit label, colour map
+        ("cover_distance", result.distance, "gun distance", "gun distance [mm]", "viridis"),
+        ("cover_time_density", result.time_density, "spray time density", "spray time density [s/mm^2]", "magma"),
+    )
+    for key, values, label, unit, cmap in gun_maps:
+        if key not in images:
+            continue
+        name = f"{prefix}/{key}.png"
+        render_vertex_field(surface.vertices, surface.faces, values[nearest], folder.file(name),
+                            title=f"{scene.name}: {label} (surface: nearest gun; spheres: guns)",
+                            colorbar_label=unit, cmap=cmap, symmetric=False, points=positions[on_part],
+                            point_values=values[on_part], point_label=unit, **size)
         written.append(name)
     return written
 

@@ -10,8 +10,9 @@ ray = p - q (so d ray / dd = s), r = |ray|, c_t = cos(theta) = ray.s / r and c_i
     f = c_i Theta(c_t) zeta(c_i) / r^2,
     df/dd = [dc_i Theta zeta + c_i Theta'(c_t) dc_t zeta + c_i Theta dzeta] / r^2 - 2 f c_t / r.
 
-Theta is the same linearly interpolated table over cos(theta) as in deposition_kernels.flux, so Theta'
-is the slope of the table segment and the derivative is exact for the function actually evaluated.
+Theta and zeta (with their derivatives) come from deposition_kernels.profile_density and
+sticking_fraction, the same functions the coating sum uses, so the derivative is exact for the
+function actually evaluated.
 Pairs with the sample outside the (current) cone or facing away give 0 for both.
 
 Array conventions: as in deposition_kernels (CSR pair list by sample, float64, (k, 3) vectors).
@@ -21,6 +22,7 @@ import numpy as np
 import taichi as ti
 
 from .bvh import F64_ARRAY, I32_ARRAY, VEC3_ARRAY
+from .deposition_kernels import profile_density, sticking_fraction
 from .device import ensure_init
 
 
@@ -29,9 +31,6 @@ def _flux_and_distance_derivative(sample_ptr: I32_ARRAY, pair_gun: I32_ARRAY, gu
                                   gun_axis: VEC3_ARRAY, gun_distance: F64_ARRAY, sample_pos: VEC3_ARRAY,
                                   sample_normal: VEC3_ARRAY, gun_params: F64_ARRAY, sticking_id: ti.i32,
                                   profile_table: F64_ARRAY, flux: F64_ARRAY, dflux: F64_ARRAY):
-    cos_gamma = gun_params[0]
-    last = profile_table.shape[0] - 1
-    table_scale = last / (1.0 - cos_gamma)
     for i in range(sample_pos.shape[0]):
         p = sample_pos[i]
         n = sample_normal[i]
@@ -40,25 +39,14 @@ def _flux_and_distance_derivative(sample_ptr: I32_ARRAY, pair_gun: I32_ARRAY, gu
             s = -gun_axis[j]
             q = gun_base[j] + gun_axis[j] * gun_distance[j]
             ray = p - q
-            r2 = ray.dot(ray)
-            inv_r = 1.0 / ti.sqrt(r2)
+            inv_r = 1.0 / ti.sqrt(ray.dot(ray))
             ct = ray.dot(s) * inv_r
             ci = -ray.dot(n) * inv_r
             value = 0.0
             deriv = 0.0
-            if ci > 0.0 and ct >= cos_gamma:
-                u = (ct - cos_gamma) * table_scale
-                m = ti.min(ti.cast(u, ti.i32), last - 1)
-                frac = ti.min(u - m, 1.0)
-                slope = profile_table[m + 1] - profile_table[m]
-                theta = profile_table[m] + frac * slope
-                dtheta_dct = slope * table_scale
-                zeta = gun_params[6]
-                dzeta_dci = 0.0
-                if sticking_id == 1:
-                    zeta = gun_params[6] * ci ** gun_params[7]
-                    if gun_params[7] != 0.0:
-                        dzeta_dci = gun_params[6] * gun_params[7] * ci ** (gun_params[7] - 1.0)
+            if ci > 0.0 and ct >= gun_params[0]:
+                theta, dtheta_dct = profile_density(ct, gun_params, profile_table)
+                zeta, dzeta_dci = sticking_fraction(ci, gun_params, sticking_id)
                 dct = (1.0 - ct * ct) * inv_r
                 dci = (-s.dot(n) - ci * ct) * inv_r
                 inv_r2 = inv_r * inv_r

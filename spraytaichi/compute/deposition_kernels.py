@@ -24,28 +24,43 @@ I8_ARRAY = ti.types.ndarray(dtype=ti.i8, ndim=1)
 
 
 @ti.func
-def flux(gun_pos, spray_dir, point, normal, gun_params: ti.template(), sticking_id, profile_table: ti.template()):
-    """f(p, q) of Eq. 2.1 in 1/mm^2; zero outside the cone or on the back side.
+def profile_density(cos_theta, gun_params: ti.template(), profile_table: ti.template()):
+    """Theta and dTheta/dcos(theta) from `profile_table`, the normalised profile sampled at equal steps
+    of cos(theta) over [cos(gamma), 1] and interpolated linearly: every profile is smooth in
+    cos(theta), and the table avoids an acos and an exp per pair. The derivative is the slope of the
+    table segment, so it is exact for the function actually evaluated."""
+    last = profile_table.shape[0] - 1
+    scale = last / (1.0 - gun_params[0])
+    u = (cos_theta - gun_params[0]) * scale
+    k = ti.min(ti.cast(u, ti.i32), last - 1)
+    frac = ti.min(u - k, 1.0)
+    slope = profile_table[k + 1] - profile_table[k]
+    return profile_table[k] + frac * slope, slope * scale
 
-    Theta is read from `profile_table`, the normalised profile sampled at equal steps of cos(theta)
-    over [cos(gamma), 1] and interpolated linearly: every profile is smooth in cos(theta), and the
-    table avoids an acos and an exp per pair.
-    """
+
+@ti.func
+def sticking_fraction(cos_impact, gun_params: ti.template(), sticking_id):
+    """zeta and dzeta/dcos(theta_imp): constant zeta0 (id 0) or zeta0 cos^k (id 1)."""
+    zeta = gun_params[6]
+    dzeta = 0.0
+    if sticking_id == 1:
+        zeta = gun_params[6] * cos_impact ** gun_params[7]
+        if gun_params[7] != 0.0:
+            dzeta = gun_params[6] * gun_params[7] * cos_impact ** (gun_params[7] - 1.0)
+    return zeta, dzeta
+
+
+@ti.func
+def flux(gun_pos, spray_dir, point, normal, gun_params: ti.template(), sticking_id, profile_table: ti.template()):
+    """f(p, q) of Eq. 2.1 in 1/mm^2; zero outside the cone or on the back side."""
     ray = point - gun_pos
-    r2 = ray.dot(ray)
-    inv_r = 1.0 / ti.sqrt(r2)
+    inv_r = 1.0 / ti.sqrt(ray.dot(ray))
     cos_theta = ray.dot(spray_dir) * inv_r
     cos_impact = -ray.dot(normal) * inv_r
     value = 0.0
     if cos_impact > 0.0 and cos_theta >= gun_params[0]:
-        last = profile_table.shape[0] - 1
-        u = (cos_theta - gun_params[0]) / (1.0 - gun_params[0]) * last
-        k = ti.min(ti.cast(u, ti.i32), last - 1)
-        frac = ti.min(u - k, 1.0)
-        theta_density = profile_table[k] + frac * (profile_table[k + 1] - profile_table[k])
-        zeta = gun_params[6]
-        if sticking_id == 1:
-            zeta = zeta * cos_impact ** gun_params[7]
+        theta_density, _ = profile_density(cos_theta, gun_params, profile_table)
+        zeta, _ = sticking_fraction(cos_impact, gun_params, sticking_id)
         value = cos_impact * theta_density * zeta * inv_r * inv_r
     return value
 
