@@ -5,15 +5,21 @@ Problem: the small hood of scenes/placement_hood_small.yaml (780 x 850 x 100 mm,
 36 x 36 x 30 grid x 28 upper-hemisphere HEALPix directions).
 
 - `placement evaluation`: the in-loop evaluation of one feasible placement (the best regular-sampling
-  placement): IK at every pose, continuous tracks, the sphere clearance (culled by link bounds) and
-  the Jacobian terms from shared joint frames (`placement._Worker.evaluate`). Reference: the same
-  result through the public API, step by step (solve_joint_path, objectives.best_branch with
-  robot.jacobian, the sphere clearance without shared frames).
+  placement): IK at every pose, continuous tracks, the sphere clearance and the Jacobian terms
+  (`placement._Worker.evaluate`). Reference: the same result through the public API, step by step
+  (solve_joint_path, objectives.best_branch with robot.jacobian, the numpy sphere clearance).
+- `arm sphere collisions` (Taichi, `compute.arm_kernels.arm_sphere_collisions`): the arm's spheres
+  against the workpiece distance grid at every pose of that placement's joint path. Reference: the
+  numpy version (`SphereClearance.reference_collisions`: joint frames, then culled sphere lookups).
+- `arm Jacobian measures` (Taichi, `arm_jacobian_measures`): |det J| and sigma_min / sigma_max at every
+  pose of that path. Reference: numpy (`objectives.jacobian_measures_numpy`: frames, J, LAPACK's
+  eigenvalues of J^T J).
 - `placement pre-filter`: IK + joint limits at the 32 pre-check tool poses and the sphere test of every
   IK solution there, for a batch of candidates in one vectorised call (`placement.precheck`).
   Reference: the same pre-filter called once per candidate.
-Numpy on the CPU (no Taichi kernel in the loop: the evaluator runs in forked worker processes, where
-a Taichi runtime inherited from the parent hangs); Taichi only builds the reduction grid.
+The evaluator's worker processes run these kernels single-threaded (SPRAYTAICHI_CPU_THREADS=1), so
+the kernel rows are timed that way too: set SPRAYTAICHI_CPU_THREADS=1 for the numbers the regular
+sampling sees (run_all and `make bench` use Taichi's default, all cores).
 
     python kernels/bench_placement.py [--arch cpu] [--repeats N] [--json F] [--batch N]
 """
@@ -71,6 +77,32 @@ def _public_api_evaluation(worker, x):
     return math.inf
 
 
+def kernel_rows(worker, x, repeats: int) -> list[dict]:
+    """The sphere-collision and Jacobian-measure kernels on the joint path of placement x against numpy."""
+    from spraytaichi.robot.objectives import jacobian_measures, jacobian_measures_numpy
+    from spraytaichi.robot.placement import base_pose_in_workpiece
+
+    problem, robot = worker.problem, worker.robot
+    q = worker.evaluate(x[None], keep_path=True)[0].q
+    base = base_pose_in_workpiece(problem.project(x))
+    clearance = problem.clearance
+    collide = time_call(lambda: clearance.collisions(robot, q, base), repeats)
+    collide_numpy = time_call(lambda: clearance.reference_collisions(robot, q, base), repeats)
+    measures = time_call(lambda: jacobian_measures(robot, q), repeats)
+    measures_numpy = time_call(lambda: jacobian_measures_numpy(robot, q), repeats)
+    w_c, w_c_numpy = jacobian_measures(robot, q)[1], jacobian_measures_numpy(robot, q)[1]
+    size = f"{len(q):,} configurations"
+    return [
+        {"kernel": "arm sphere collisions", "size": size, "taichi": collide, "reference_name": "numpy, culled",
+         "reference": collide_numpy, "ratio": collide["median_s"] / collide_numpy["median_s"],
+         "same_answer": bool(np.array_equal(clearance.collisions(robot, q, base),
+                                            clearance.reference_collisions(robot, q, base)))},
+        {"kernel": "arm Jacobian measures", "size": size, "taichi": measures, "reference_name": "numpy + LAPACK",
+         "reference": measures_numpy, "ratio": measures["median_s"] / measures_numpy["median_s"],
+         "max_condition_difference": float(np.max(np.abs(w_c - w_c_numpy)))},
+    ]
+
+
 def run(repeats: int = 5, batch: int = 4096, seed: int = 0) -> list[dict]:
     from spraytaichi.robot.placement import _Worker, precheck
 
@@ -89,11 +121,12 @@ def run(repeats: int = 5, batch: int = 4096, seed: int = 0) -> list[dict]:
     reach, blocked = precheck(worker.robot, problem, X, flange)
     size = f"{len(problem.tool_poses):,} tool poses"
     return [
-        {"kernel": "placement evaluation (numpy)", "size": size, "taichi": ours,
+        {"kernel": "placement evaluation", "size": size, "taichi": ours,
          "reference_name": "public-API path", "reference": reference, "ratio": ours["median_s"] / reference["median_s"],
          "fitness": float(fitness), "reference_fitness": float(reference_fitness),
          "candidates_in_regular_sampling": int(len(candidates))},
-        {"kernel": "placement pre-filter, batch (numpy)", "size": f"{batch:,} candidates", "taichi": batched,
+        *kernel_rows(worker, x, repeats),
+        {"kernel": "placement pre-filter, batch", "size": f"{batch:,} candidates", "taichi": batched,
          "reference_name": "one call per candidate", "reference": one_by_one,
          "ratio": batched["median_s"] / one_by_one["median_s"],
          "passed_reach": int(np.sum(reach == 1.0)), "rejected_by_collision": int(np.sum(blocked))},
@@ -102,7 +135,7 @@ def run(repeats: int = 5, batch: int = 4096, seed: int = 0) -> list[dict]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--arch", default=None, choices=["cpu", "cuda"], help="Taichi arch of the reduction grid")
+    parser.add_argument("--arch", default=None, choices=["cpu", "cuda"], help="Taichi arch (reduction grid, arm kernels)")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs after the warm-up call")
     parser.add_argument("--json", default=None, help="also write the results to this JSON file")
     parser.add_argument("--batch", type=int, default=4096, help="candidates in the pre-filter batch")
@@ -113,12 +146,13 @@ def main() -> None:
     start = time.perf_counter()
     rows = run(args.repeats, args.batch)
     for row in rows:
-        row["arch"] = "numpy"
+        row["arch"] = device.current_arch()
     print_table(rows)
-    row = rows[0]
-    print(f"fitness {row['fitness']:.9g} (public API {row['reference_fitness']:.9g}); pre-filter: "
-          f"{rows[1]['passed_reach']} of {args.batch} reach every pre-check pose, {rows[1]['rejected_by_collision']} of "
-          f"those collide there  [{time.perf_counter() - start:.1f} s]")
+    row, prefilter = rows[0], rows[-1]
+    print(f"fitness {row['fitness']:.9g} (public API {row['reference_fitness']:.9g}); collisions equal to numpy: "
+          f"{rows[1]['same_answer']}; largest sigma_min/sigma_max difference {rows[2]['max_condition_difference']:.1e}; "
+          f"pre-filter: {prefilter['passed_reach']} of {args.batch} reach every pre-check pose, "
+          f"{prefilter['rejected_by_collision']} of those collide there  [{time.perf_counter() - start:.1f} s]")
     write_results(args.json, rows)
 
 

@@ -121,7 +121,7 @@ def run_methods(spec, evaluator, reduction, directions: np.ndarray, seed: int, s
             continue
         say(f"  method {name} ...")
         if name == "regular_sampling":
-            result = m.regular_sampling(evaluator, positions, directions)
+            result = m.regular_sampling(evaluator, positions, directions, progress=say)
         elif name == "lhs":
             result = m.latin_hypercube(evaluator, grid_lo, grid_hi, budgets.lhs_samples, max_tilt=max_tilt, seed=seed)
         elif name == "cma_es" and own_design:

@@ -236,6 +236,28 @@ def test_a_reachable_placement_is_feasible_and_its_joint_path_follows_the_tool(h
     assert not far.feasible and far.reason.startswith("unreachable") and far.fitness >= 1e3
 
 
+def test_worker_processes_evaluate_exactly_as_this_process(hood_problem):
+    """Placements around a reachable one, evaluated in 2 worker processes (fresh interpreters with their
+    own Taichi runtime) and in this process: the same feasibility, fitness and reasons; a failure inside a
+    worker comes back as one RuntimeError naming it, and the evaluator keeps working."""
+    from spraytaichi.robot.placement import PlacementEvaluator
+
+    problem, _ = hood_problem
+    rng = np.random.default_rng(3)
+    X = np.array([-1.3, 0.0, -0.6, 0.0, 0.0]) + rng.normal(0.0, [0.2, 0.2, 0.2, 0.15, 0.15], (24, 5))
+    with PlacementEvaluator(problem, workers=1) as local:
+        expected = local.evaluate(X)
+    with PlacementEvaluator(problem, workers=2) as evaluator:
+        got = evaluator.evaluate(X)
+        with pytest.raises(RuntimeError, match="placement worker process failed"):
+            evaluator.evaluate(np.zeros((4, 2)))
+        again = evaluator.evaluate(X[:3])
+    assert 5 < sum(e.feasible for e in expected) < 20  # both outcomes are exercised
+    assert [(e.feasible, e.fitness, e.reason) for e in got] == [(e.feasible, e.fitness, e.reason) for e in expected]
+    assert [e.fitness for e in again] == [e.fitness for e in expected[:3]]
+    assert evaluator.n_evaluations == 24 + 4 + 3
+
+
 def test_projection_is_applied_before_evaluation(hood_problem):
     problem, _ = hood_problem
     x = np.array([2.0, 0.0, 0.5, 0.0, 1.8])  # tilted past the hemisphere and the workpiece below the base
@@ -369,7 +391,7 @@ def test_vectorised_nearest_tracks_equal_the_pose_by_pose_walk():
 def test_frame_jacobian_and_manipulability_helpers_equal_the_public_api():
     """The batch helpers used in the loop agree with joint_frames / jacobian / det / eigvalsh to 1e-12."""
     from spraytaichi.robot import irb4600
-    from spraytaichi.robot.objectives import jacobian_measures
+    from spraytaichi.robot.objectives import jacobian_measures, jacobian_measures_numpy
 
     robot = irb4600()
     q = np.random.default_rng(5).uniform(robot.lower, robot.upper, (2000, 6))
@@ -380,9 +402,36 @@ def test_frame_jacobian_and_manipulability_helpers_equal_the_public_api():
     J = robot.jacobian(q)
     np.testing.assert_allclose(robot.jacobian_from_frames(R, o), J, atol=1e-12)
     np.testing.assert_allclose(robot.manipulability_from_frames(R, o), np.abs(np.linalg.det(J)), atol=1e-12)
-    w_m, w_c = jacobian_measures(robot, q)
-    np.testing.assert_allclose(w_m, robot.manipulability(q), atol=1e-12)
-    np.testing.assert_allclose(w_c, robot.condition(q), rtol=1e-6, atol=1e-9)  # eigvalsh of J^T J vs SVD
+    for measures in (jacobian_measures, jacobian_measures_numpy):  # the Taichi kernel and its numpy reference
+        w_m, w_c = measures(robot, q)
+        np.testing.assert_allclose(w_m, robot.manipulability(q), atol=1e-12)
+        np.testing.assert_allclose(w_c, robot.condition(q), rtol=1e-6, atol=1e-9)  # eigenvalues of J^T J vs SVD
+
+
+def test_kernel_condition_number_near_singular_configurations():
+    """The kernel's sigma_min / sigma_max (Householder + Newton on the extreme eigenvalues of J^T J) against
+    numpy's SVD of J, near the wrist singularity (q5 -> 0), the elbow singularity (wrist centre in the
+    plane of axes 2 and 3) and the shoulder singularity (wrist centre on the axis of joint 1): the error
+    stays at the round-off of J^T J (about 1e-8 in sigma_min / sigma_max), and at the exact wrist
+    singularity the measure is 0 to that round-off."""
+    from spraytaichi.robot import irb4600
+    from spraytaichi.robot.objectives import jacobian_measures
+
+    robot = irb4600()
+    rng = np.random.default_rng(11)
+    q = rng.uniform(0.5 * robot.lower, 0.5 * robot.upper, (3000, 6))
+    elbow = -math.atan2(robot.a2, robot.c3)  # q3 that stretches the arm (axis 3, joint 4 and wrist in line)
+    for column, values in ((4, rng.normal(0.0, 1e-3, 3000)), (2, elbow + rng.normal(0.0, 1e-4, 3000))):
+        near = q.copy()
+        near[:, column] = values
+        _, w_c = jacobian_measures(robot, near)
+        expected = robot.condition(near)
+        assert expected.min() < 1e-3  # the configurations are close to singular
+        np.testing.assert_allclose(w_c, expected, rtol=1e-6, atol=1e-8)
+    at_wrist_singularity = q[:10].copy()
+    at_wrist_singularity[:, 4] = 0.0
+    w_m, w_c = jacobian_measures(robot, at_wrist_singularity)
+    assert np.all(w_c < 1e-7) and np.all(w_m < 1e-12)
 
 
 def _brute_force_collisions(clearance, robot, q, base_in_workpiece):
@@ -411,10 +460,18 @@ def test_culled_sphere_collisions_equal_testing_every_sphere(hood_problem):
     base = base_pose_in_workpiece(np.array([-1.3, 0.0, -0.6, 0.0, 0.0]))
     q = rng.uniform(robot.lower, robot.upper, (600, 6))
     q[:, 3:] *= 0.3
-    got = problem.clearance.collisions(robot, q, base)
+    got = problem.clearance.collisions(robot, q, base)  # the Taichi kernel
     expected = _brute_force_collisions(problem.clearance, robot, q, base)
     np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(problem.clearance.reference_collisions(robot, q, base), expected)
     assert 50 < expected.sum() < 550  # both outcomes are exercised
+    # one placement per row (as the pre-filter asks): rows with the base far away never collide
+    bases = np.stack([base, base_pose_in_workpiece(np.array([-9.0, 0.0, -0.6, 0.0, 0.0]))])[rng.integers(0, 2, len(q))]
+    per_row = problem.clearance.collisions(robot, q, bases)
+    np.testing.assert_array_equal(per_row, problem.clearance.reference_collisions(robot, q, bases))
+    far = bases[:, 0, 3] < -5.0
+    np.testing.assert_array_equal(per_row[~far], expected[~far])
+    np.testing.assert_array_equal(per_row[far], _brute_force_collisions(problem.clearance, robot, q[far], bases[far][0]))
 
 
 def test_prefilter_rejects_only_what_the_full_evaluation_rejects(hood_problem):

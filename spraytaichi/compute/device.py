@@ -4,7 +4,8 @@ The architecture comes from, in this order: the `arch` argument (CLI `--arch`, s
 environment variable SPRAYTAICHI_ARCH, else "cpu". Only "cpu" and "cuda" are accepted: `ti.gpu` and
 `ti.opengl`/`ti.vulkan` crash the process on machines without a GPU, so they are never chosen
 implicitly. "cuda" is checked against the CUDA driver first, so asking for it on a machine without a
-CUDA device gives a clear DeviceError instead of a silent fallback.
+CUDA device gives a clear DeviceError instead of a silent fallback. SPRAYTAICHI_CPU_THREADS, when set,
+caps Taichi's CPU threads (the placement evaluator's worker processes run with 1).
 """
 
 from __future__ import annotations
@@ -53,8 +54,11 @@ def init(arch: str | None = None) -> str:
         return name
     if name == "cuda" and cuda_device_count() == 0:
         raise DeviceError("arch 'cuda' was requested but no CUDA device is available on this machine; use --arch cpu")
+    options = {}
+    if os.environ.get("SPRAYTAICHI_CPU_THREADS"):  # worker processes that share the cores ask for one each
+        options["cpu_max_num_threads"] = int(os.environ["SPRAYTAICHI_CPU_THREADS"])
     ti.init(arch=ti.cuda if name == "cuda" else ti.cpu, default_fp=ti.f64, default_ip=ti.i32,
-            offline_cache=True, log_level=ti.WARN)
+            offline_cache=True, log_level=ti.WARN, **options)
     _state["arch"] = name
     return name
 

@@ -174,18 +174,26 @@ def uniform_cap_directions(n: int, max_tilt: float, rng: np.random.Generator) ->
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
-def _in_batches(track: _Tracker, X: np.ndarray, batch: int) -> None:
+def _in_batches(track: _Tracker, X: np.ndarray, batch: int, progress=None, every_s: float = 30.0) -> None:
+    """Evaluate X (k, 5) in batches; progress(text), when given, hears about it every `every_s` seconds."""
+    last = time.perf_counter()
     for start in range(0, len(X), batch):
         track(X[start:start + batch])
+        if progress is not None and time.perf_counter() - last >= every_s and start + batch < len(X):
+            last = time.perf_counter()
+            feasible = int(sum(f.sum() for f in track.feasible))
+            progress(f"    {track.n:,} of {len(X):,} candidates, {feasible:,} feasible, best fitness "
+                     f"{track.best_fitness:.6g}, {last - track.start:.0f} s")
 
 
 def regular_sampling(f: BatchObjective, positions: np.ndarray, directions: np.ndarray, *, batch: int = 4096,
-                     remarks: str = "") -> MethodResult:
-    """Every position (p, 3) m with every base axis (d, 3): p * d placements (Sec. 5.5.2)."""
+                     remarks: str = "", progress=None) -> MethodResult:
+    """Every position (p, 3) m with every base axis (d, 3): p * d placements (Sec. 5.5.2). progress(text)
+    is told how far it is every 30 s."""
     tilts = tilts_from_directions(directions)
     X = np.concatenate([np.column_stack([positions, np.repeat(t[None], len(positions), axis=0)]) for t in tilts])
     track = _Tracker(f)
-    _in_batches(track, X, batch)
+    _in_batches(track, X, batch, progress)
     return track.result("regular sampling", remarks or f"{len(positions)} positions x {len(directions)} directions")
 
 

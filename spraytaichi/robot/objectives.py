@@ -145,22 +145,30 @@ def path_sub_objectives(q: np.ndarray, times: np.ndarray, lower: np.ndarray, upp
                          collision=collision, colliding_samples=colliding)
 
 
-def jacobian_measures(robot, q: np.ndarray, frames: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(w_m, w_c) (n,) from one Jacobian evaluation of q (n, 6): |det J| and sigma_min / sigma_max, the
-    singular values from the eigenvalues of J^T J (about 3x faster than an SVD for 6 x 6 batches; the
-    lost precision below w_c ~ 1e-8 is far under the eps = 1e-6 of L_c). frames: the joint frames
-    robot.frame_rotations_origins(q) when the caller has them already (the same Jacobian, no recompute)."""
-    frames = robot.frame_rotations_origins(q) if frames is None else frames
+def jacobian_measures(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(w_m, w_c) (n,) at the configurations q (n, 6): |det J| and sigma_min / sigma_max of the flange
+    Jacobian, from the Taichi kernel `compute.arm_kernels.arm_jacobian_measures` (the reference is
+    `jacobian_measures_numpy`)."""
+    from ..compute.arm_kernels import arm_jacobian_measures
+
+    return arm_jacobian_measures(q, robot.joint_origins)
+
+
+def jacobian_measures_numpy(robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`jacobian_measures` in numpy: |det J| by the wrist's block structure
+    (RobotModel.manipulability_from_frames) and the singular values from LAPACK's eigenvalues of J^T J
+    (about 3x faster than an SVD for 6 x 6 batches; the lost precision below w_c ~ 1e-8 is far under
+    the eps = 1e-6 of L_c)."""
+    frames = robot.frame_rotations_origins(q)
     J = robot.jacobian_from_frames(*frames)
     eig = np.clip(np.linalg.eigvalsh(np.swapaxes(J, -1, -2) @ J), 0.0, None)
-    # |det J| by the wrist's block structure (RobotModel.manipulability_from_frames), not an LU
     return robot.manipulability_from_frames(*frames), np.sqrt(eig[..., 0] / eig[..., -1])
 
 
-def robot_path_sub_objectives(robot, q: np.ndarray, times: np.ndarray, distance: np.ndarray | None = None,
-                              frames: tuple | None = None) -> SubObjectives:
-    """path_sub_objectives with the robot's limits and Jacobian measures (frames: see jacobian_measures)."""
-    w_m, w_c = jacobian_measures(robot, q, frames)
+def robot_path_sub_objectives(robot, q: np.ndarray, times: np.ndarray,
+                              distance: np.ndarray | None = None) -> SubObjectives:
+    """path_sub_objectives with the robot's limits and Jacobian measures."""
+    w_m, w_c = jacobian_measures(robot, q)
     return path_sub_objectives(q, times, robot.lower, robot.upper, w_m, w_c, distance)
 
 

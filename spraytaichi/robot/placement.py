@@ -15,19 +15,23 @@ whole batch of placements in one vectorised call (`precheck`: IK and joint limit
 tool poses of the van der Corput order, and the sphere test of every IK solution there), which
 rejects only placements the full evaluation rejects too. A survivor gets IK at every pose, its
 continuous in-limit tracks (`joint_path.continuous_tracks`), and, tracks in the order of a lower
-bound of their fitness, the collision test and the Jacobian terms from joint frames computed once
-per track: the fitness is the lowest over the collision-free tracks (the thesis's inner problem).
-A batch of placements runs in parallel over processes, each holding its own robot (and pybullet
-world).
+bound of their fitness, the collision test and the Jacobian terms (Taichi kernels of
+`compute.arm_kernels`): the fitness is the lowest over the collision-free tracks (the thesis's inner
+problem).
+A batch of placements runs in parallel over worker processes, each holding its own robot, pybullet
+world and Taichi runtime (`evaluation_worker`).
 """
 
 from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+import pickle
+import queue
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-import multiprocessing
 
 import numpy as np
 
@@ -222,6 +226,25 @@ class SphereClearance:
         self._culls = self._bounds + math.sqrt(3.0) * self.spacing + largest + self.margin + 1e-6
         # ... nor with the floor where the centre is this high (links 0 and 1 are not tested against it)
         self._floor_clear = np.where(np.array(self._moving) >= 1, self._bounds + largest + 1e-9, -np.inf)
+        self._kernel_arrays = self._arrays_for_kernel()
+
+    def _arrays_for_kernel(self) -> dict:
+        """The grid and spheres in the layout of `compute.arm_kernels.arm_sphere_collisions`: spheres
+        sorted by group (0 = base, 1 + l = link l) with the group starts, and per group the bounding
+        centre, bounding radius, cull value and floor clearance of `sphere_collisions`."""
+        first, centres, radii = [0], [], []
+        bounds = np.zeros((7, 6))
+        for group, link in enumerate(range(-1, 6)):
+            mask = self.links == link
+            centres.append(self.centres[mask])
+            radii.append(self.radii[mask])
+            first.append(first[-1] + int(mask.sum()))
+            if link >= 0 and link in self._moving:
+                k = self._moving.index(link)
+                bounds[group] = [*self._middles[k], self._bounds[k], self._culls[k], self._floor_clear[k]]
+        grid = np.r_[self.grid_origin, self.spacing, self._upper]
+        return {"padded_distance": self._padded, "grid": grid, "first": np.array(first), "centres": np.concatenate(centres),
+                "radii": np.concatenate(radii), "link_bounds": bounds, "margin": self.margin}
 
     def lookup(self, points: np.ndarray) -> np.ndarray:
         """Distance (...) m at the grid node nearest to each point (..., 3) m in the workpiece frame (inf outside
@@ -232,27 +255,34 @@ class SphereClearance:
         return self._padded.ravel()[i @ self._strides]
 
     def first_hit(self, robot, q: np.ndarray, base_in_workpiece: np.ndarray, order: np.ndarray | None = None,
-                  first_chunk: int = 0, frames: tuple | None = None) -> int:
+                  first_chunk: int = 64) -> int:
         """A pose index of the joint path q (n, 6) where the arm collides (elbow fold, floor, or a sphere
         touching the workpiece), -1 when none does; base_in_workpiece (4, 4) is P_T_M. The poses are
         tested in `order` (default: path order), the first `first_chunk` of them alone first, so a
-        colliding path is usually rejected early. frames: robot.frame_rotations_origins(q) if known."""
-        folded = np.flatnonzero((q[:, 2] < self.q3_range[0]) | (q[:, 2] > self.q3_range[1]))
-        if len(folded):
-            return int(folded[0])
+        colliding path is usually rejected early."""
         order = np.arange(len(q)) if order is None else np.asarray(order)
-        R, o = robot.frame_rotations_origins(q) if frames is None else frames
         if first_chunk and len(q) > 4 * first_chunk:  # a colliding path often shows it early
             chunk = order[:first_chunk]
-            hit = np.flatnonzero(self.sphere_collisions(R[chunk], o[chunk], base_in_workpiece))
+            hit = np.flatnonzero(self.collisions(robot, q[chunk], base_in_workpiece))
             if len(hit):
                 return int(chunk[hit[0]])
-        hits = self.sphere_collisions(R, o, base_in_workpiece)[order]
+        hits = self.collisions(robot, q, base_in_workpiece)[order]
         return int(order[np.argmax(hits)]) if hits.any() else -1
 
     def collisions(self, robot, q: np.ndarray, base_in_workpiece: np.ndarray) -> np.ndarray:
         """Per configuration q (m, 6) whether the arm collides (elbow fold, floor, workpiece spheres), (m,)
-        bool; base_in_workpiece (4, 4) or (m, 4, 4). Invariant to whole turns of joints 4 and 6."""
+        bool; base_in_workpiece (4, 4) or (m, 4, 4). Invariant to whole turns of joints 4 and 6. The
+        sphere test is the Taichi kernel `arm_sphere_collisions` (equal to `reference_collisions`)."""
+        from ..compute.arm_kernels import arm_sphere_collisions
+
+        q = np.asarray(q, float)
+        B = np.asarray(base_in_workpiece, float)
+        rows = np.zeros(len(q), np.int32) if B.ndim == 2 else np.arange(len(q), dtype=np.int32)
+        folded = (q[:, 2] < self.q3_range[0]) | (q[:, 2] > self.q3_range[1])
+        return folded | arm_sphere_collisions(q, robot.joint_origins, B.reshape(-1, 4, 4), rows, **self._kernel_arrays)
+
+    def reference_collisions(self, robot, q: np.ndarray, base_in_workpiece: np.ndarray) -> np.ndarray:
+        """`collisions` in numpy (joint frames, then `sphere_collisions`): the reference of the kernel."""
         R, o = robot.frame_rotations_origins(q)
         folded = (q[:, 2] < self.q3_range[0]) | (q[:, 2] > self.q3_range[1])
         return folded | self.sphere_collisions(R, o, base_in_workpiece)
@@ -505,16 +535,15 @@ class _Worker:
             if best is not None and bound >= best[0]:
                 break
             q = tracks[branch]
-            frames = robot.frame_rotations_origins(q)
             hit = -1
             if world is not None:  # exact: pybullet at every pose, in van der Corput order
                 hit = next((int(i) for i in problem.precheck_order if world.collides(q[i])), -1)
             elif problem.clearance is not None:
-                hit = problem.clearance.first_hit(robot, q, base_in_workpiece, problem.precheck_order, frames=frames)
+                hit = problem.clearance.first_hit(robot, q, base_in_workpiece, problem.precheck_order)
             if hit >= 0:
                 first_hit = first_hit if first_hit is not None else (hit, branch)
                 continue
-            sub = with_jacobian_terms(*terms[branch], *jacobian_measures(robot, q, frames), dt)
+            sub = with_jacobian_terms(*terms[branch], *jacobian_measures(robot, q), dt)
             fitness = sub.fitness(weights)
             if best is None or fitness < best[0]:
                 best = (fitness, sub, q)
@@ -529,16 +558,51 @@ class _Worker:
             self.world = None
 
 
-_PROCESS_WORKER: _Worker | None = None
+class _WorkerProcess:
+    """One `evaluation_worker` process: a fresh interpreter holding its own robot and Taichi runtime."""
 
+    def __init__(self, problem: PlacementProblem):
+        package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        env = dict(os.environ, SPRAYTAICHI_ARCH="cpu", SPRAYTAICHI_CPU_THREADS="1", OMP_NUM_THREADS="1",
+                   OPENBLAS_NUM_THREADS="1")
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [package_root, os.environ.get("PYTHONPATH")]))
+        self.process = subprocess.Popen([sys.executable, "-m", "spraytaichi.robot.evaluation_worker"],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        self._send(problem)
 
-def _init_process(problem: PlacementProblem) -> None:
-    global _PROCESS_WORKER
-    _PROCESS_WORKER = _Worker(problem)
+    def _send(self, message) -> None:
+        try:
+            pickle.dump(message, self.process.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            self.process.stdin.flush()
+        except BrokenPipeError:
+            self._died()
 
+    def _died(self):
+        code = self.process.wait()
+        raise RuntimeError(f"a placement worker process ended unexpectedly (exit code {code}); its error output is above")
 
-def _evaluate_in_process(X: np.ndarray) -> list[Evaluation]:
-    return _PROCESS_WORKER.evaluate(X)
+    def evaluate(self, X: np.ndarray) -> list[Evaluation]:
+        self._send(X)
+        try:
+            status, answer = pickle.load(self.process.stdout)
+        except EOFError:
+            self._died()
+        if status != "ok":
+            raise RuntimeError(f"a placement worker process failed:\n{answer}")
+        return answer
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            try:
+                self._send(None)
+                self.process.stdin.close()
+                self.process.wait(timeout=30)
+            except (RuntimeError, OSError, subprocess.TimeoutExpired):
+                self.process.kill()
+                self.process.wait()
+        for stream in (self.process.stdin, self.process.stdout):
+            if not stream.closed:
+                stream.close()
 
 
 class PlacementEvaluator:
@@ -548,9 +612,10 @@ class PlacementEvaluator:
             results = evaluator.evaluate(X)          # X (k, 5) -> list of Evaluation
             fitness, feasible = evaluator(X)         # the plain arrays optimisers need
 
-    Counts every evaluation in `n_evaluations`. Worker processes are forked (so scripts need no
-    `if __name__ == "__main__"` guard and start in milliseconds); each builds its own robot and pybullet
-    world in its initialiser and never calls Taichi, so a Taichi runtime in the parent is not touched.
+    Counts every evaluation in `n_evaluations`. The worker processes are fresh interpreters
+    (`evaluation_worker`, started in about a second), each with its own robot, pybullet world and
+    single-threaded Taichi runtime; a batch is cut into 4 chunks per worker, handed out as workers
+    become free.
     """
 
     def __init__(self, problem: PlacementProblem, workers: int | None = None, robot=None):
@@ -559,11 +624,14 @@ class PlacementEvaluator:
         self.n_evaluations = 0
         self._robot = robot
         self._local: _Worker | None = None
-        self._pool = None
+        self._processes: list[_WorkerProcess] = []
         if self.workers > 1:
-            context = multiprocessing.get_context("fork")
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=context, initializer=_init_process,
-                                             initargs=(problem,))
+            try:
+                for _ in range(self.workers):
+                    self._processes.append(_WorkerProcess(problem))
+            except BaseException:
+                self.close()
+                raise
 
     def __enter__(self) -> "PlacementEvaluator":
         return self
@@ -572,9 +640,9 @@ class PlacementEvaluator:
         self.close()
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        for process in self._processes:
+            process.close()
+        self._processes = []
         if self._local is not None:
             self._local.close()
 
@@ -582,13 +650,26 @@ class PlacementEvaluator:
         """Evaluations of placements X (k, 5), in order."""
         X = np.atleast_2d(np.asarray(X, float))
         self.n_evaluations += len(X)
-        if self._pool is None or len(X) == 1:
+        if not self._processes or len(X) == 1:
             return self.local_worker().evaluate(X)
-        chunks = np.array_split(X, min(len(X), 4 * self.workers))
-        results = []
-        for part in self._pool.map(_evaluate_in_process, chunks):
-            results.extend(part)
-        return results
+        chunks = np.array_split(X, min(len(X), 4 * len(self._processes)))
+        answers: list = [None] * len(chunks)
+        pending = queue.SimpleQueue()
+        for index in range(len(chunks)):
+            pending.put(index)
+
+        def serve(process: _WorkerProcess) -> None:
+            while True:
+                try:
+                    index = pending.get_nowait()
+                except queue.Empty:
+                    return
+                answers[index] = process.evaluate(chunks[index])
+
+        with ThreadPoolExecutor(len(self._processes)) as threads:
+            for done in [threads.submit(serve, process) for process in self._processes]:
+                done.result()  # re-raises a worker's failure here
+        return [evaluation for part in answers for evaluation in part]
 
     def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The batch objective the methods take: (fitness (k,), feasible (k,) bool, objectives (k, 3)) of
