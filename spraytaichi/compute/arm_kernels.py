@@ -176,7 +176,8 @@ def arm_jacobian_measures(q: np.ndarray, joint_origins: np.ndarray) -> tuple[np.
 @ti.func
 def _lookup(distance: F64_3, grid: F64_1, p):
     """Value of the padded distance grid at the node nearest to p (workpiece frame); grid = (origin x,
-    y, z, spacing, nx, ny, nz): indices clip to [-1, n], where the padding holds +inf."""
+    y, z, spacing, nx, ny, nz): indices clip to [-1, n], where the padding holds +inf. (ti.round and
+    numpy's rint differ only on exact half-cell ties, which the grid's margin covers either way.)"""
     value = 0.0
     index = ti.Vector([0, 0, 0])
     for a in ti.static(range(3)):
