@@ -8,18 +8,22 @@ user's main script, so scripts need no `if __name__ == "__main__"` guard.
 Protocol on stdin / stdout, one pickle per message: first the PlacementProblem, then placements X
 (k, 5), each answered by ("ok", [Evaluation, ...]) or ("error", traceback text); None ends the process.
 Anything libraries print goes to /dev/null (pybullet and Taichi write banners to stdout, which would
-break the protocol); error output stays on stderr.
+break the protocol); error output stays on stderr. Ctrl-C is left to the parent, which stops handing
+out chunks and ends its workers.
 """
 
 from __future__ import annotations
 
 import os
 import pickle
+import signal
 import sys
 import traceback
 
 
 def main() -> None:
+    # Ctrl-C reaches the whole process group: the parent handles it and ends its workers
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     messages_out = os.fdopen(os.dup(1), "wb")
     messages_in = sys.stdin.buffer
     quiet = os.open(os.devnull, os.O_WRONLY)

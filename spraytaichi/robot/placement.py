@@ -667,8 +667,16 @@ class PlacementEvaluator:
                 answers[index] = process.evaluate(chunks[index])
 
         with ThreadPoolExecutor(len(self._processes)) as threads:
-            for done in [threads.submit(serve, process) for process in self._processes]:
-                done.result()  # re-raises a worker's failure here
+            try:
+                for done in [threads.submit(serve, process) for process in self._processes]:
+                    done.result()  # re-raises a worker's failure here
+            except BaseException as error:  # a failure or Ctrl-C: hand out no more chunks
+                while not pending.empty():
+                    pending.get_nowait()
+                if isinstance(error, KeyboardInterrupt):  # and stop at once, not after the running chunks
+                    for process in self._processes:
+                        process.process.kill()
+                raise
         return [evaluation for part in answers for evaluation in part]
 
     def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
