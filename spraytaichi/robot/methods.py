@@ -364,9 +364,17 @@ def mu_plus_lambda_es(f: BatchObjective, population: np.ndarray, stds: np.ndarra
 def mo_cma_es(f: BatchObjective, starts: np.ndarray, stds: np.ndarray, *, iterations: int = 50, seed: int = 0,
               reference_point: np.ndarray | None = None, label: str = "MO-CMA-ES") -> MethodResult:
     """Multi-objective CMA-ES (comocma.Sofomore, one CMA-ES kernel per start point (k, 5)) on the
-    objectives of f; returns the final Pareto set, and as best fitness the lowest fitness in it (the
-    sub-objectives combined with the single-objective weights, as in Tables 5.1/5.2)."""
+    objectives of f; returns the Pareto set (the non-dominated feasible evaluations), and as best
+    fitness the lowest fitness in it (the sub-objectives combined with the single-objective weights,
+    as in Tables 5.1/5.2).
+
+    For 3 and 4 objectives the kernels' uncrowded hypervolume improvement comes from moarchiving's
+    archives (comocma's own dependency, same authors) instead of comocma's `NonDominatedList`, which
+    computes every hypervolume in exact fractions: on the placement's 3 objectives that took two
+    thirds of the run. Both give the same improvement for non-dominated points; for dominated ones
+    both use the distance to the empirical front, computed differently."""
     import comocma
+    from moarchiving import MOArchive3obj, MOArchive4obj
 
     track = _Tracker(f)
     starts = np.atleast_2d(np.asarray(starts, float))
@@ -378,6 +386,7 @@ def mo_cma_es(f: BatchObjective, starts: np.ndarray, stds: np.ndarray, *, iterat
     kernels = comocma.get_cmas([list(x) for x in starts], 1.0,
                                {"CMA_stds": list(stds), "verbose": -9, "seed": seed + 1})
     moes = comocma.Sofomore(kernels, reference_point=list(reference_point), opts={"verb_disp": 0})
+    moes.NDA = {3: MOArchive3obj, 4: MOArchive4obj}.get(len(reference_point))  # None: comocma's default
     lookup = {}
     for _ in range(iterations):
         X = np.array(moes.ask("all"))
@@ -389,14 +398,11 @@ def mo_cma_es(f: BatchObjective, starts: np.ndarray, stds: np.ndarray, *, iterat
         moes.tell(list(X), [list(row) for row in objectives])
         if moes.stop() and track.n > n_before:
             break
-    pareto_X = np.array(moes.pareto_set_cut, float).reshape(-1, starts.shape[1])
-    pareto_F = np.array(moes.pareto_front_cut, float).reshape(-1, len(reference_point))
-    if len(pareto_X) == 0 or len(pareto_X) != len(pareto_F):
-        # comocma keeps no archive inside the reference box: fall back to the non-dominated evaluations
-        all_F = np.concatenate(track.objectives)
-        all_X = np.concatenate(track.X)
-        keep = pareto_mask(all_F) & np.concatenate(track.feasible)
-        pareto_X, pareto_F = all_X[keep], all_F[keep]
+    # the kernels' final means are not evaluated yet, so the Pareto set is taken from the evaluations
+    all_F = np.concatenate(track.objectives)
+    all_X = np.concatenate(track.X)
+    keep = pareto_mask(all_F) & np.concatenate(track.feasible)
+    pareto_X, pareto_F = all_X[keep], all_F[keep]
     result = track.result(label, f"{len(starts)} kernels, {iterations} iterations", pareto_X=pareto_X,
                           pareto_objectives=pareto_F)
     values = [lookup.get(np.asarray(x, float).tobytes(), math.inf) for x in pareto_X]
