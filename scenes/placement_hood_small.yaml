@@ -14,7 +14,7 @@ tasks:
       healpix_nside: 2
       methods: [regular_sampling, lhs, mo_cma_es_rs, mo_cma_es_lhs, cma_es, mu_plus_lambda, nelder_mead,
                 gradient_fd, gradient_rs]
-      budgets: {lhs_samples: 5000, cma_max_evaluations: 6500, cma_design_samples: 3000, cma_starts: 8,
+      budgets: {lhs_samples: 5000, cma_max_evaluations: 9000, cma_design_samples: 3000, cma_starts: 12,
                 cma_first_round: 120, es_mu: 25, es_lambda: 50, es_generations: 50,
                 nelder_mead_max_evaluations: 1500, gradient_max_iterations: 50, mo_kernels: 25, mo_iterations: 50}
       start_step_mm: 50

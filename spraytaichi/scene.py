@@ -266,9 +266,9 @@ class PlacementBudgets(Strict):
     """Sizes and budgets of the placement methods (thesis Sec. 5.5-5.7 defaults)."""
 
     lhs_samples: Annotated[int, Field(ge=1, le=10000000)] = 5000
-    cma_max_evaluations: Annotated[int, Field(ge=1, le=10000000)] = 6500
+    cma_max_evaluations: Annotated[int, Field(ge=1, le=10000000)] = 9000
     cma_design_samples: Annotated[int, Field(ge=0, le=10000000)] = 3000  # 0: start from the best LHS point
-    cma_starts: Annotated[int, Field(ge=1, le=1000)] = 8
+    cma_starts: Annotated[int, Field(ge=1, le=1000)] = 12
     cma_first_round: Annotated[int, Field(ge=1, le=10000000)] = 120
     es_mu: Annotated[int, Field(ge=1, le=10000)] = 25
     es_lambda: Annotated[int, Field(ge=1, le=100000)] = 50
