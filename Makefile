@@ -13,6 +13,7 @@ demo: bootstrap
 	$(BIN)/spraytaichi run scenes/demo.yaml --out results/demo
 
 test: bootstrap
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
 test-fast: bootstrap

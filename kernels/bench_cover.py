@@ -8,7 +8,6 @@ vectorised numpy reference GunModel.flux (no derivative) as the reference.
 from __future__ import annotations
 
 import numpy as np
-
 from common import bench_main, time_call
 
 

@@ -6,9 +6,7 @@ against the vectorised numpy reference on the same pairs. Bar (issue 2): under 2
 
 from __future__ import annotations
 
-
 import numpy as np
-
 from common import bench_main, time_call
 
 

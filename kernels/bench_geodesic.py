@@ -25,7 +25,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-
 from common import bench_arguments, print_table, time_call, write_results
 
 

@@ -31,7 +31,6 @@ import math
 import time
 
 import numpy as np
-
 from common import print_table, time_call, write_results
 
 # the best regular-sampling placement of the small hood (Table 5.1 re-run): base origin (m) and tilt (rad)

@@ -14,8 +14,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 
 def time_call(function, repeats: int = 7) -> dict:
     """Median wall time of `function()` after one warm-up call; also min, first call, all runs."""

@@ -17,7 +17,7 @@ from . import __version__
 from .compute import device
 from .compute.bvh import TriangleBVH
 from .deposition import targets
-from .deposition.coating import (GunSet, coating_heights, influence_pairs, sample_points_at_vertices)
+from .deposition.coating import GunSet, coating_heights, influence_pairs, sample_points_at_vertices
 from .deposition.gun import GunModel
 from .deposition.metrics import coating_metrics, relative_error_percent
 from .errors import MeshError, SceneError

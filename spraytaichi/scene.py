@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import typing
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -98,7 +98,7 @@ class FileTarget(Strict):
     path: str
 
 
-Target = Annotated[Union[ConstantTarget, GaussianTarget, FileTarget], Field(discriminator="kind")]
+Target = Annotated[ConstantTarget | GaussianTarget | FileTarget, Field(discriminator="kind")]
 
 
 class Gun(Strict):
@@ -225,11 +225,11 @@ class SprayPathTask(Strict):
     """
 
     pattern: Literal["direction_parallel", "contour_parallel"] = "direction_parallel"
-    seed: Union[str, PolylineSeed, PointSeed] = "boundary_lower"
+    seed: str | PolylineSeed | PointSeed = "boundary_lower"
     spiral: bool = False
     spacing_mm: PositiveFloat = 10.0
     first_offset: Annotated[float, Field(ge=0, le=1)] = 0.5
-    edge_passes: Union[Annotated[int, Field(ge=0, le=50)], Literal["auto"]] = "auto"
+    edge_passes: Annotated[int, Field(ge=0, le=50)] | Literal["auto"] = "auto"
     overrun_mm: NonNegativeFloat | None = None
     method: Literal["constant", "velocity"] = "constant"
     standoff_mm: PositiveFloat = 100.0

@@ -14,8 +14,14 @@ import numpy as np
 from .deposition.metrics import relative_error_percent
 from .errors import GeodesicError, PathError, SceneError
 from .paths import patterns
-from .paths.spray_path import (add_overruns, constant_speed_path, cover_at_vertices, path_guns, speed_for_height,
-                               velocity_adapted_path)
+from .paths.spray_path import (
+    add_overruns,
+    constant_speed_path,
+    cover_at_vertices,
+    path_guns,
+    speed_for_height,
+    velocity_adapted_path,
+)
 
 PATH_CSV_HEADER = ("gun_x_mm,gun_y_mm,gun_z_mm,dir_x,dir_y,dir_z,speed_mm_s,time_s,spray_time_s,impact_to_next,segment,"
                    "surface_x_mm,surface_y_mm,surface_z_mm,on_surface,distance_mm,interval_mm,time_density_s_mm2")

@@ -4,12 +4,19 @@ import math
 
 import numpy as np
 import pytest
+from conftest import cylinder_patch, grid_plane
 from scipy import integrate
 
-from conftest import cylinder_patch, grid_plane
 from spraytaichi.compute.bvh import TriangleBVH
-from spraytaichi.deposition.coating import (GunSet, coating_heights, coating_heights_numpy, deposited_volume,
-                                            influence_pairs, pair_fluxes, sample_points_at_vertices)
+from spraytaichi.deposition.coating import (
+    GunSet,
+    coating_heights,
+    coating_heights_numpy,
+    deposited_volume,
+    influence_pairs,
+    pair_fluxes,
+    sample_points_at_vertices,
+)
 from spraytaichi.deposition.gun import GunModel
 from spraytaichi.errors import GunTableError
 from spraytaichi.surface.mesh import Surface

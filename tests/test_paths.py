@@ -11,8 +11,14 @@ from spraytaichi.deposition.coating import coating_heights, influence_pairs, sam
 from spraytaichi.deposition.gun import GunModel
 from spraytaichi.errors import PathError
 from spraytaichi.paths.patterns import CLOSING_WEIGHT_MIN, contour_parallel, direction_parallel, seed_sources
-from spraytaichi.paths.spray_path import (add_overruns, constant_speed_path, cover_at_vertices, path_guns,
-                                          speed_for_height, velocity_adapted_path)
+from spraytaichi.paths.spray_path import (
+    add_overruns,
+    constant_speed_path,
+    cover_at_vertices,
+    path_guns,
+    speed_for_height,
+    velocity_adapted_path,
+)
 from spraytaichi.paths.tour import order_segments, travel_length
 from spraytaichi.surface.mesh import Surface
 from spraytaichi.surface.shapes import make_shape

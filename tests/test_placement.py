@@ -6,10 +6,16 @@ import numpy as np
 import pytest
 
 from spraytaichi.robot import methods as m
-from spraytaichi.robot.objectives import (ObjectiveWeights, joint_accelerations, joint_limit_barrier,
-                                          lift_above_base_plane, path_sub_objectives, rotate_axis_into_cone,
-                                          time_weights)
-from spraytaichi.robot.placement import (axis_from_tilt, base_pose_in_workpiece, tilt_from_axis, workpiece_pose)
+from spraytaichi.robot.objectives import (
+    ObjectiveWeights,
+    joint_accelerations,
+    joint_limit_barrier,
+    lift_above_base_plane,
+    path_sub_objectives,
+    rotate_axis_into_cone,
+    time_weights,
+)
+from spraytaichi.robot.placement import axis_from_tilt, base_pose_in_workpiece, tilt_from_axis, workpiece_pose
 
 LOWER = np.radians([-180.0, -90.0, -180.0, -400.0, -125.0, -400.0])
 UPPER = np.radians([180.0, 150.0, 75.0, 400.0, 120.0, 400.0])

@@ -7,8 +7,7 @@ import pytest
 
 from spraytaichi.compute.bvh import TriangleBVH
 from spraytaichi.compute.grid_eikonal import blocked_edge_masks, grid_distances, grid_nodes
-from spraytaichi.robot.reduction import (ball_intersection_mask, ball_mask, grid_around, max_reach,
-                                         reduce_search_space)
+from spraytaichi.robot.reduction import ball_intersection_mask, ball_mask, grid_around, max_reach, reduce_search_space
 
 H = 0.1
 ORIGIN = np.array([-1.5, -1.5, -1.5])

@@ -42,7 +42,7 @@ def strong_red(picture):
 
 def strong_blue(picture):
     """Mask (h, w) of clearly blue pixels of an RGB picture (h, w, 3) in [0, 1]."""
-    r, g, b = picture[:, :, 0], picture[:, :, 1], picture[:, :, 2]
+    r, _, b = picture[:, :, 0], picture[:, :, 1], picture[:, :, 2]
     return (b > 0.45) & (b > r + 0.3)
 
 

@@ -11,8 +11,8 @@ from scipy.spatial import cKDTree
 from spraytaichi.errors import MeshError
 from spraytaichi.surface.resample import (
     SurfaceSamples,
-    _project_locally,
     _face_rings,
+    _project_locally,
     resample_uniform,
     samples_at_vertices,
 )

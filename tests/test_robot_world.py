@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import grid_plane
+
 from spraytaichi.errors import RobotError
 from spraytaichi.robot.joint_path import solve_joint_path
 from spraytaichi.robot.kinematics import irb4600, spray_tcp_poses

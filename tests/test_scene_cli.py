@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 import yaml
-
 from conftest import grid_plane
+
 from spraytaichi.cli import main
 from spraytaichi.errors import GunTableError, SceneError
 from spraytaichi.io.guns_csv import read_guns_csv

@@ -27,7 +27,7 @@ DEFAULT_EDGE = {name: (2.9 if name == "die_part" else 4.0) for name in SHAPE_NAM
 JITTER_EDGE = {**DEFAULT_EDGE, "hood_small": 12.0, "hood_large": 16.0}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def built(name: str, edge: float | None = None, jitter: float = 0.0, seed: int = 0):
     """(ShapeMesh, trimesh.Trimesh, build seconds) for a shape at default parameters, cached."""
     edge = DEFAULT_EDGE[name] if edge is None else edge

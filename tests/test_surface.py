@@ -5,8 +5,8 @@ import warnings
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import cylinder_patch, grid_plane
+
 from spraytaichi.errors import MeshError
 from spraytaichi.surface import operators
 from spraytaichi.surface.mesh import Surface, boundary_loops, load_surface

@@ -41,7 +41,7 @@ class Isoline:
     normals: np.ndarray
     closed: bool
     on_surface: np.ndarray | None = None  # (k,) bool; False for points moved off the mesh by a path planner
-    source: "Isoline | None" = None  # the isoline this one was copied from, for copies made by path planners
+    source: Isoline | None = None  # the isoline this one was copied from, for copies made by path planners
 
     def __post_init__(self):
         if self.on_surface is None:

@@ -40,7 +40,7 @@ class ResultFolder:
         check_destination(self.destination)
         self.path: Path | None = None
 
-    def __enter__(self) -> "ResultFolder":
+    def __enter__(self) -> ResultFolder:
         parent = self.destination.resolve().parent
         try:
             parent.mkdir(parents=True, exist_ok=True)

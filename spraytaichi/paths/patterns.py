@@ -63,7 +63,7 @@ class SurfacePath:
         if self.spray_weight is None:
             self.spray_weight = np.ones(len(self.points))
 
-    def take(self, rows: np.ndarray) -> "SurfacePath":
+    def take(self, rows: np.ndarray) -> SurfacePath:
         """A new path made of the given rows (k',) of this one, in that order."""
         return SurfacePath(**{name: getattr(self, name)[rows] for name in
                               ("points", "face", "bary", "normals", "segment", "interval", "iso_value", "on_surface",

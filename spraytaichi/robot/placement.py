@@ -36,9 +36,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .joint_path import van_der_corput_order
-from .objectives import (ObjectiveWeights, SubObjectives, jacobian_measures, lift_above_base_plane,
-                         limit_and_acceleration, placement_constraints_violated, rotate_axis_into_cone,
-                         time_weights, with_jacobian_terms)
+from .objectives import (
+    ObjectiveWeights,
+    SubObjectives,
+    jacobian_measures,
+    lift_above_base_plane,
+    limit_and_acceleration,
+    placement_constraints_violated,
+    rotate_axis_into_cone,
+    time_weights,
+    with_jacobian_terms,
+)
 
 # Fitness of an infeasible placement: above any feasible fitness; 1e3 plus up to 1e3 more for the share
 # of pre-checked tool poses no IK branch reaches, so that "closer" infeasible placements rank first.
@@ -179,7 +187,7 @@ class SphereClearance:
 
     @classmethod
     def build(cls, vertices_mm: np.ndarray, faces: np.ndarray, tool: np.ndarray | None, margin: float,
-              spacing: float = 0.03, extent: float = 0.5, sample: float = 0.005) -> "SphereClearance":
+              spacing: float = 0.03, extent: float = 0.5, sample: float = 0.005) -> SphereClearance:
         import trimesh
         from scipy.spatial import cKDTree
 
@@ -633,7 +641,7 @@ class PlacementEvaluator:
                 self.close()
                 raise
 
-    def __enter__(self) -> "PlacementEvaluator":
+    def __enter__(self) -> PlacementEvaluator:
         return self
 
     def __exit__(self, *exc) -> None:

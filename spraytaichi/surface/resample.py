@@ -40,8 +40,8 @@ Everything is vectorised over points and faces; only the iterations are a Python
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Optional
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -94,7 +94,7 @@ def resample_uniform(
     *,
     seed: int = 0,
     iterations: int = 30,
-    progress: Optional[Callable[[int, int], None]] = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> SurfaceSamples:
     """Place about one point per ``spacing_mm^2`` of surface, evenly spread by surface-bound repulsion.
 
