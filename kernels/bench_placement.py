@@ -40,7 +40,7 @@ BEST_REGULAR_SAMPLING = np.array([0.24091762660947258, 0.7909177026154375, -0.67
 
 def hood_problem():
     """(PlacementProblem, candidates (N, 5)) of the small-hood scene at full size."""
-    from spraytaichi.placement_task import raster_tool_path
+    from spraytaichi.paths.tool_path import raster_tool_path
     from spraytaichi.robot import irb4600
     from spraytaichi.robot.methods import healpix_directions, tilts_from_directions
     from spraytaichi.robot.placement import PlacementProblem

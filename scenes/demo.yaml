@@ -3,7 +3,7 @@
 # is about 1.8 sigma of the Gaussian footprint at 100 mm (sigma = gamma / 4): the stripes show in the error.
 name: demo-plane-raster
 description: straight-line raster at 100 mm stand-off over a flat plate
-seed: 0
+random_seed: 0
 workpiece: {shape: plane, size_mm: [200, 200], edge_mm: 2}
 target: {kind: constant, thickness_mm: 0.02}
 gun: {opening_angle_deg: 18.33, flow_mm3_s: 300, profile: gaussian, sticking: constant}

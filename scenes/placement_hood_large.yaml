@@ -3,7 +3,7 @@ description: >
   Thesis Table 5.2: workpiece placement for the large hood panel (1200 x 1300 x 154 mm) in front of an
   ABB IRB 4600 with a spray gun, every method of Sec. 5.5-5.7. Tool path: a zigzag raster 200 mm above
   the panel (lines along x, 75 mm pitch, 500 mm/s) re-sampled to the thesis's 3,714 tool poses.
-seed: 0
+random_seed: 0
 workpiece: {shape: hood_large, edge_mm: 30}
 target: {kind: constant, thickness_mm: 0.02}     # not used by the placement task
 tasks:

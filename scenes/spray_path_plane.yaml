@@ -6,5 +6,5 @@ workpiece: {shape: plane, size_mm: [200, 200], edge_mm: 2}
 target: {kind: constant, thickness_mm: 0.02}
 gun: {opening_angle_deg: 18.33, flow_mm3_s: 300, profile: gaussian, sticking: constant}
 tasks:
-  - spray_path: {pattern: direction_parallel, seed: boundary_lower, spacing_mm: 10, method: constant, standoff_mm: 100}
+  - spray_path: {pattern: direction_parallel, seed_curve: boundary_lower, spacing_mm: 10, method: constant, standoff_mm: 100}
 output: {images: [coating_error, path]}

@@ -60,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
             from .scene import load_scene
 
             scene, _ = load_scene(args.scene)
+            for note in scene.deprecations:
+                print(f"warning: {note}", file=sys.stderr)
             print(f"{args.scene}: valid scene '{scene.name}' with {len(scene.tasks)} task(s): "
                   + ", ".join(task.kind for task in scene.tasks))
             return 0

@@ -22,14 +22,15 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from .errors import SceneError
+from .tasks import TASK_MODULES
 
 SHAPES = ("plane", "saddle", "cylinder", "sphere", "interior_cylinder", "interior_sphere", "hood_small", "hood_large",
           "die_part")
 IMAGE_NAMES = ("coating_error", "coating_height", "guns", "cover_distance", "cover_time_density", "convergence", "path")
-TASK_KINDS = ("simulate", "cover", "spray_path", "placement")
+TASK_KINDS = tuple(TASK_MODULES)  # the kinds that have a task module (spraytaichi.tasks)
 PLANNED_TASKS: dict = {}
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -212,7 +213,7 @@ class PointSeed(Strict):
 class SprayPathTask(Strict):
     """A spray path along isolines of a geodesic distance (thesis Sec. 3.3-3.4, 3.6.1), simulated.
 
-    pattern direction_parallel: isolines of the distance to `seed` (a boundary side such as
+    pattern direction_parallel: isolines of the distance to `seed_curve` (a boundary side such as
     'boundary_lower', 'boundary', a polyline or a point) joined as a zigzag; contour_parallel: loops
     parallel to the boundary, concentric or (`spiral: true`) as a spiral. Isolines are `spacing_mm`
     apart, the first at first_offset * spacing from the seed. `edge_passes` extra lines run beside the
@@ -225,7 +226,7 @@ class SprayPathTask(Strict):
     """
 
     pattern: Literal["direction_parallel", "contour_parallel"] = "direction_parallel"
-    seed: str | PolylineSeed | PointSeed = "boundary_lower"
+    seed_curve: str | PolylineSeed | PointSeed = "boundary_lower"
     spiral: bool = False
     spacing_mm: PositiveFloat = 10.0
     first_offset: Annotated[float, Field(ge=0, le=1)] = 0.5
@@ -328,6 +329,8 @@ class TaskEntry(Strict):
         if len(given) != 1:
             raise ValueError("each task is a mapping with exactly one key, the task kind (available: "
                              + ", ".join(TASK_KINDS) + ")")
+        if given[0] not in TASK_MODULES:
+            raise ValueError(f"task kind '{given[0]}' has no task module in spraytaichi.tasks")
         return self
 
     @property
@@ -349,13 +352,19 @@ class Output(Strict):
 class Scene(Strict):
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str | None = None
-    seed: int = 0
+    random_seed: int = 0
     arch: Literal["cpu", "cuda"] | None = None
     workpiece: Workpiece
     target: Target
     gun: Gun = Gun()
     tasks: list[TaskEntry] = Field(min_length=1)
     output: Output = Output()
+    # one line per renamed key found in the file (the old name still works for this release)
+    _deprecations: list[str] = PrivateAttr(default_factory=list)
+
+    @property
+    def deprecations(self) -> list[str]:
+        return list(self._deprecations)
 
     @field_validator("tasks", mode="before")
     @classmethod
@@ -420,14 +429,52 @@ def format_validation_error(error: ValidationError, source: str) -> str:
     return f"{source}: invalid scene:\n  " + "\n  ".join(lines)
 
 
+RENAMED_KEYS = {  # key path (a task kind for task keys) -> (old name, new name); old names work for one release
+    "": ("seed", "random_seed"),
+    "spray_path": ("seed", "seed_curve"),
+}
+
+
+def rename_deprecated_keys(data: dict) -> tuple[dict, list[str]]:
+    """A copy of the scene data with renamed keys under their new names, and one note per rename.
+    A mapping that holds both the old and the new name is left as it is (validation then names the
+    unknown old key)."""
+    data, notes = dict(data), []
+
+    def rename(mapping: dict, where: str, old: str, new: str) -> dict:
+        if old in mapping and new not in mapping:
+            mapping = dict(mapping)
+            mapping[new] = mapping.pop(old)
+            notes.append(f"{where}{old}: this key is now called '{new}'; the old name is deprecated and will be "
+                         "removed in the next release")
+        return mapping
+
+    old, new = RENAMED_KEYS[""]
+    data = rename(data, "", old, new)
+    tasks = data.get("tasks")
+    if isinstance(tasks, list):
+        data["tasks"] = list(tasks)
+        for index, task in enumerate(tasks):
+            if not isinstance(task, dict):
+                continue
+            for kind, (old, new) in RENAMED_KEYS.items():
+                if kind and isinstance(task.get(kind), dict):
+                    data["tasks"][index] = {**task, kind: rename(task[kind], f"tasks.{index}.{kind}.", old, new)}
+    return data, notes
+
+
 def parse_scene(data: object, source: str = "scene") -> Scene:
-    """Validate a scene given as plain data (e.g. yaml.safe_load output)."""
+    """Validate a scene given as plain data (e.g. yaml.safe_load output). Renamed keys are accepted
+    under their old names and listed in Scene.deprecations."""
     if not isinstance(data, dict):
         raise SceneError(f"{source}: a scene must be a mapping with keys name, workpiece, target, gun, tasks, output")
+    data, notes = rename_deprecated_keys(data)
     try:
-        return Scene.model_validate(data)
+        scene = Scene.model_validate(data)
     except ValidationError as error:
         raise SceneError(format_validation_error(error, source)) from None
+    scene._deprecations = notes
+    return scene
 
 
 def load_scene(path: str | Path) -> tuple[Scene, Path]:

@@ -75,8 +75,15 @@ def test_fig_2_5_work_grows_linearly_with_area(quick_study):
         fit = linear_fit(area, np.array(t[key], dtype=float))
         # one gun and one sample per 16 mm^2: 62.5 per 1,000 mm^2, within the re-sampling's rounding
         assert fit["r2"] > 0.99 and fit["slope"] == pytest.approx(62.5, rel=0.15), (key, fit)
-    for key in ("fit_wall_s", "fit_cpu_s"):
-        assert np.isfinite(t[key]["slope"]) and np.isfinite(t[key]["r2"]), t[key]
+    from scipy.stats import linregress
+
+    for key in ("wall_s", "cpu_s"):  # the stored time lines are the least-squares lines of the stored times
+        reference = linregress(area, np.array(t[key], dtype=float))
+        fit = t[f"fit_{key}"]
+        assert fit["slope"] == pytest.approx(reference.slope, rel=1e-6), (key, fit, reference)
+        assert fit["intercept"] == pytest.approx(reference.intercept, rel=1e-6, abs=1e-9), (key, fit, reference)
+        assert fit["r2"] == pytest.approx(reference.rvalue ** 2, rel=1e-6, abs=1e-9), (key, fit, reference)
+        assert min(t[key]) > 0.0
 
 
 @pytest.mark.slow

@@ -199,7 +199,7 @@ def test_box_behnken_quadratic_fit_is_exact():
 
 @pytest.fixture(scope="module")
 def hood_problem():
-    from spraytaichi.placement_task import raster_tool_path
+    from spraytaichi.paths.tool_path import raster_tool_path
     from spraytaichi.robot.placement import PlacementProblem
     from spraytaichi.surface.shapes import make_shape
 
@@ -209,7 +209,7 @@ def hood_problem():
 
 
 def test_tool_path_has_the_requested_poses_and_timing():
-    from spraytaichi.placement_task import raster_tool_path
+    from spraytaichi.paths.tool_path import raster_tool_path
     from spraytaichi.surface.shapes import make_shape
 
     shape = make_shape("hood_small", edge_mm=40)

@@ -90,7 +90,10 @@ def test_cli_runs_scene_and_writes_report(tmp_path, capsys):
     for key in ("rmse_percent", "max_percent", "mean_percent", "deposited_volume_mm3"):
         assert np.isfinite(metrics[key])
     assert report["mesh"]["faces"] > 1000 and report["arch"] == "cpu"
-    assert set(report["tasks"][0]["timings_s"]) >= {"visibility", "deposition"}
+    # the task's stage timings are positive and fit inside the run's wall time
+    timings = report["tasks"][0]["timings_s"]
+    assert {"visibility", "deposition"} <= set(timings) and min(timings.values()) > 0
+    assert sum(timings.values()) <= report["wall_time_s"]
     table = np.loadtxt(out / "01_simulate" / "coating.csv", delimiter=",", skiprows=1)
     # the table's volume is the report's volume
     assert np.dot(table[:, 4], table[:, 6]) == pytest.approx(metrics["deposited_volume_mm3"], rel=1e-6)

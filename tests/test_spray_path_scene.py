@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from test_scene_cli import REPO, assert_failed_cleanly, base_scene, run_cli, write_scene
 
-PATH_TASK = {"pattern": "direction_parallel", "seed": "boundary_lower", "spacing_mm": 10, "method": "constant",
+PATH_TASK = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "method": "constant",
              "standoff_mm": 100}
 
 
@@ -37,9 +37,9 @@ def test_spray_path_task_writes_path_and_meets_the_planned_height(tmp_path, taic
 
 @pytest.mark.parametrize("change, pattern", [
     ({"method": "velocity"}, r"method 'velocity' takes gun poses .* put a 'cover' task before this one"),
-    ({"seed": "boundary_top"}, r"no boundary side 'top'; named sides: boundary_left"),
+    ({"seed_curve": "boundary_top"}, r"no boundary side 'top'; named sides: boundary_left"),
     ({"spacing_mm": 1000}, r"spacing 1000 mm is larger than the part"),
-    ({"seed": {"polyline": [[0, 0, 50], [10, 0, 50]]}}, r"polyline 0 is 50 mm from the surface"),
+    ({"seed_curve": {"polyline": [[0, 0, 50], [10, 0, 50]]}}, r"polyline 0 is 50 mm from the surface"),
 ])
 def test_spray_path_bad_input_fails_cleanly(tmp_path, capsys, taichi_cpu, change, pattern):
     scene = base_scene(tasks=[{"spray_path": {**PATH_TASK, **change}}])

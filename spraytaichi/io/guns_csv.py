@@ -55,7 +55,12 @@ def read_guns_csv(path: str | Path) -> GunSet:
     return GunSet(table[:, :3], table[:, 3:6], table[:, 6])
 
 
+def gun_table(guns: GunSet) -> tuple[str, np.ndarray]:
+    """The CSV header and the rows (n_guns, 7) of a gun table, in GUN_COLUMNS order."""
+    return ",".join(GUN_COLUMNS), np.column_stack([guns.positions, guns.directions, guns.times])
+
+
 def write_guns_csv(path: str | Path, guns: GunSet) -> None:
     """Write a gun table that read_guns_csv reads back."""
-    table = np.column_stack([guns.positions, guns.directions, guns.times])
-    np.savetxt(path, table, delimiter=",", header=",".join(GUN_COLUMNS), comments="", fmt="%.9g")
+    header, table = gun_table(guns)
+    np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.9g")

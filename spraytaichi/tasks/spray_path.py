@@ -1,0 +1,138 @@
+"""Scene task `spray_path`: an isoline path on the part, gun poses and speeds, and its simulated coating.
+
+Wiring only: the planners are spraytaichi.paths.patterns (the surface path) and spraytaichi.paths.spray_path
+(gun poses, speeds, dense gun sampling); the coating comes from the same deposition kernels as the
+`simulate` task. Method `velocity` takes its gun poses and spray time densities from the latest `cover`
+task. Hands on the SprayPath. Outputs: path.csv, coating.csv and the images named in output.images.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..deposition.metrics import coating_metrics, relative_error_percent
+from ..errors import GeodesicError, PathError, SceneError
+from ..paths import patterns
+from ..paths.spray_path import (
+    add_overruns,
+    constant_speed_path,
+    cover_at_vertices,
+    path_guns,
+    speed_for_height,
+    velocity_adapted_path,
+)
+from ..scene import SprayPathTask
+from .coating import coating_map_images, coating_table, field_image, simulate_coating
+from .context import Table, TaskContext, TaskResult
+
+KIND = "spray_path"
+PATH_CSV_HEADER = ("gun_x_mm,gun_y_mm,gun_z_mm,dir_x,dir_y,dir_z,speed_mm_s,time_s,spray_time_s,impact_to_next,segment,"
+                   "surface_x_mm,surface_y_mm,surface_z_mm,on_surface,distance_mm,interval_mm,time_density_s_mm2")
+
+
+def build_surface_path(spec: SprayPathTask, surface, gun, standoff_mm: float):
+    """The ordered surface path of a spray_path task (isolines, edge passes, overruns), the number of
+    edge passes and the overrun length (mm)."""
+    passes = spec.edge_passes
+    if passes == "auto":
+        passes = int(math.ceil(gun.footprint_radius(standoff_mm) / spec.spacing_mm))
+    seed = spec.seed_curve if isinstance(spec.seed_curve, str) else spec.seed_curve.model_dump()
+    if spec.pattern == "direction_parallel":
+        path = patterns.direction_parallel(surface, seed, spec.spacing_mm, first_offset=spec.first_offset,
+                                           edge_passes=passes, smoothing_radius_mm=spec.smoothing_radius_mm)
+    else:
+        path = patterns.contour_parallel(surface, spec.spacing_mm, spiral=spec.spiral, first_offset=spec.first_offset,
+                                         edge_passes=passes, smoothing_radius_mm=spec.smoothing_radius_mm)
+    overrun = spec.overrun_mm if spec.overrun_mm is not None else gun.footprint_radius(standoff_mm)
+    return add_overruns(path, overrun, surface), passes, overrun
+
+
+def plan_spray(spec: SprayPathTask, context: TaskContext, cover):
+    """The surface path and the spray path (gun poses, speeds) of the task, and facts for the report."""
+    timer, surface, gun = context.timer, context.surface, context.gun
+    standoff = spec.standoff_mm if spec.method == "constant" else float(np.mean(cover.distance))
+    with timer.stage("path", f"{spec.pattern}, spacing {spec.spacing_mm:g} mm"):
+        path, passes, overrun = build_surface_path(spec, surface, gun, standoff)
+    timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
+              f"non-impact {path.travel_length:,.0f} mm")
+    if spec.method == "constant":
+        speed = spec.speed_mm_s or speed_for_height(gun, float(np.mean(context.target)), spec.spacing_mm)
+        spray = constant_speed_path(path, standoff_mm=spec.standoff_mm, speed_mm_s=speed)
+    else:
+        spray = velocity_adapted_path(path, surface.faces, cover_at_vertices(cover, surface.vertices), cover)
+    facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun}
+    return path, spray, standoff, facts
+
+
+def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
+    """Plan the path, simulate its coating; the report, tables and images."""
+    prefix = context.prefix(KIND)
+    cover_result = context.results.get("cover")
+    cover = cover_result.handed_on if cover_result is not None else None
+    if spec.method == "velocity" and cover is None:
+        raise SceneError(f"tasks.{context.index}.spray_path: method 'velocity' takes gun poses and spray time "
+                         "densities from a cover; put a 'cover' task before this one (or use method 'constant')")
+    try:
+        path, spray, standoff, facts = plan_spray(spec, context, cover)
+        guns = path_guns(spray, spec.sample_mm)
+    except (PathError, GeodesicError) as error:
+        raise SceneError(f"tasks.{context.index}.spray_path: {error}") from None
+    heights, metrics = simulate_coating(guns, context, spec.visibility)
+    band = spec.error_band_mm if spec.error_band_mm is not None else context.gun.footprint_radius(standoff)
+    metrics["interior"] = interior_metrics(context.surface, heights, context.target, band)
+    if metrics["interior"]:
+        context.say(f"  at least {band:.3g} mm from the boundary: rmse {metrics['interior']['rmse_percent']:.3f} %, "
+                    f"max {metrics['interior']['max_percent']:.3f} %")
+    facts.update({"simulated_gun_samples": len(guns), **spray.summary()})
+    outputs = []
+    if context.scene.output.csv:
+        outputs += [path_table(f"{prefix}/path.csv", spray, path),
+                    coating_table(f"{prefix}/coating.csv", context, context.target, heights)]
+    if context.scene.output.images:
+        label = f"{spec.pattern.replace('_', '-')}{' spiral' if spec.spiral else ''}, {spec.method} path"
+        outputs += coating_map_images(context, prefix, heights, context.target, metrics, label)
+        if "path" in context.scene.output.images:
+            segments = f"{path.n_segments} segment{'s' if path.n_segments != 1 else ''}"
+            outputs.append(field_image(f"{prefix}/path.png", context, relative_error_percent(heights, context.target),
+                                       title=f"{context.scene.name}: {label} ({segments}) over the coating error",
+                                       colorbar_label="coating error [%]", cmap="RdBu_r", symmetric=True,
+                                       polylines=impact_polylines(path)))
+    return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=spray, outputs=outputs)
+
+
+def interior_metrics(surface, heights: np.ndarray, target: np.ndarray, band_mm: float) -> dict:
+    """Coating metrics over the vertices at least band_mm (geodesic) from the boundary, as in the thesis's
+    evaluation of spray paths (Fig. 3.14-3.16, a boundary band of about the footprint radius left out);
+    {} when the surface has no boundary or no vertex is that far inside."""
+    loops = surface.boundary_loops
+    if not loops or band_mm <= 0:
+        return {}
+    from ..geodesic import distance
+
+    boundary = [surface.vertices[np.append(loop, loop[0])] for loop in loops]
+    to_boundary, _ = distance(surface.vertices, surface.faces, boundary)
+    inside = to_boundary >= band_mm
+    if not inside.any():
+        return {}
+    result = coating_metrics(heights[inside], target[inside], surface.vertex_areas[inside])
+    result.update({"band_mm": float(band_mm), "n_vertices": int(inside.sum())})
+    return result
+
+
+def path_table(name: str, spray, path) -> Table:
+    """path.csv: one row per path point (gun pose, speed, time, spray time, surface point, interval)."""
+    impact_next = np.concatenate([spray.impact_move, [False]]).astype(float)
+    rows = np.column_stack([spray.gun_position, spray.gun_direction, spray.speed, spray.time_stamps,
+                            spray.point_spray_times, impact_next, spray.segment, spray.points,
+                            path.on_surface.astype(float), spray.distance, spray.interval, spray.time_density])
+    return Table(name, PATH_CSV_HEADER, rows)
+
+
+def impact_polylines(path) -> list[np.ndarray]:
+    """The impact segments of a path as polylines (k_i, 3), lifted 0.3 mm along the normals so that they
+    are drawn over the surface."""
+    lifted = path.points + 0.3 * path.normals
+    cuts = np.flatnonzero(~path.impact_move) + 1
+    return [piece for piece in np.split(lifted, cuts) if len(piece) >= 2]
