@@ -31,7 +31,6 @@ module only runs planners and collects numbers.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 import warnings
@@ -44,6 +43,7 @@ from ..cover import CoverOptions, CoverWarning, CoverWeights, plan_cover
 from ..deposition.gun import GunModel
 from ..deposition.targets import gaussian_target
 from ..errors import OutputError
+from ..io.output import write_json
 from ..surface.mesh import Surface
 from ..surface.shapes import make_shape
 
@@ -261,10 +261,10 @@ def run_cover_figures(out_dir: str | Path, quick: bool = False, log=None) -> dic
     history = numbers["weights"]["thesis_weights_run"]["history"]
     numbers["objective"] = {"iteration": [h["iteration"] for h in history], "objective": [h["cost"] for h in history],
                             "rmse_percent": [h["rmse_percent"] for h in history]}
-    numbers["load_average_1min_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    numbers["load_average_1min_end"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     numbers["seconds"] = time.perf_counter() - start
     numbers["images"] = [Path(f).name for f in write_plots(numbers, out)]
-    (out / "cover_figures.json").write_text(json.dumps(numbers, indent=1))
+    write_json(out / "cover_figures.json", numbers)
     wall, cpu = numbers["time_area"]["fit_wall_s"], numbers["time_area"]["fit_cpu_s"]
     say(f"time against area: wall {wall['slope']:.3g} s per 1,000 mm^2 (R^2 {wall['r2']:.4f}), CPU {cpu['slope']:.3g} s "
         f"per 1,000 mm^2 (R^2 {cpu['r2']:.4f}); study {numbers['seconds']:.0f} s")

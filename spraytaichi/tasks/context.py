@@ -11,14 +11,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..deposition.gun import GunModel
 from ..progress import StageTimer
-from ..scene import Scene
 from ..surface.mesh import Surface
+
+if TYPE_CHECKING:  # the scene schema is a layer above the tasks: used for annotations only
+    from ..scene import Scene
 
 
 @dataclass
@@ -49,6 +51,11 @@ class TaskContext:
 
     def say(self, text: str) -> None:
         self.timer.say(text)
+
+    def resolve(self, name: str) -> Path:
+        """A path named in the scene: absolute as given, else relative to the scene file's folder."""
+        candidate = Path(name).expanduser()
+        return candidate if candidate.is_absolute() else self.base / candidate
 
 
 @dataclass

@@ -7,15 +7,18 @@ coating.csv, convergence.csv, and the maps and the convergence plot named in out
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..cover import CoverError, CoverOptions, CoverWarning, CoverWeights, plan_cover
 from ..deposition.metrics import relative_error_percent
 from ..errors import SceneError
-from ..scene import CoverTask
 from .coating import coating_table, field_image
 from .context import Image, Table, TaskContext, TaskResult
+
+if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
+    from ..scene import CoverTask
 
 KIND = "cover"
 COVER_CSV_HEADER = ("base_x_mm,base_y_mm,base_z_mm,dir_x,dir_y,dir_z,distance_mm,time_density_s_mm2,spray_time_s,"

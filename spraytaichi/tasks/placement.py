@@ -17,13 +17,15 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..paths.tool_path import raster_tool_path
-from ..scene import PlacementTask
 from .context import Image, Records, TaskContext, TaskResult, Text
+
+if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
+    from ..scene import PlacementTask
 
 KIND = "placement"
 THESIS_TABLES = {  # Tables 5.1 / 5.2: method -> (time s, fitness), Intel i7-2600, 4 cores
@@ -81,10 +83,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
 
     prefix, timer, say = context.prefix(KIND), context.timer, context.say
     timings = {}
-    tool = spec.tool
-    if tool is not None and not Path(tool).is_absolute():
-        tool = Path(context.base) / tool
-    robot = irb4600(tool=tool)
+    robot = irb4600(tool=None if spec.tool is None else context.resolve(spec.tool))
     vertices, faces = context.surface.vertices, context.surface.faces
     with timer.stage("placement tool path"):
         tp = raster_tool_path(vertices, n_poses=spec.tool_path.n_poses, standoff_mm=spec.tool_path.standoff_mm,

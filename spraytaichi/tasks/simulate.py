@@ -5,15 +5,19 @@ Outputs: coating.csv, guns.csv, and the error map, height map and guns picture n
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..deposition.coating import GunSet
 from ..deposition.metrics import relative_error_percent
 from ..io.guns_csv import gun_table, read_guns_csv
 from ..paths.raster import raster_guns
-from ..scene import SimulateTask, resolve
 from .coating import coating_map_images, coating_table, field_image, simulate_coating
 from .context import Table, TaskContext, TaskResult
+
+if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
+    from ..scene import SimulateTask
 
 KIND = "simulate"
 
@@ -21,7 +25,7 @@ KIND = "simulate"
 def simulate_guns(spec: SimulateTask, context: TaskContext) -> tuple[GunSet, list, dict]:
     """The guns of a simulate task, the raster polylines (k_i, 3) (for pictures) and facts for the report."""
     if spec.guns_csv is not None:
-        path = resolve(context.base, spec.guns_csv)
+        path = context.resolve(spec.guns_csv)
         return read_guns_csv(path), [], {"source": "guns_csv", "guns_csv": str(path)}
     raster = spec.raster
     margin = raster.margin_mm if raster.margin_mm is not None else context.gun.footprint_radius(raster.standoff_mm)

@@ -9,6 +9,7 @@ task. Hands on the SprayPath. Outputs: path.csv, coating.csv and the images name
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,9 +24,11 @@ from ..paths.spray_path import (
     speed_for_height,
     velocity_adapted_path,
 )
-from ..scene import SprayPathTask
 from .coating import coating_map_images, coating_table, field_image, simulate_coating
 from .context import Table, TaskContext, TaskResult
+
+if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
+    from ..scene import SprayPathTask
 
 KIND = "spray_path"
 PATH_CSV_HEADER = ("gun_x_mm,gun_y_mm,gun_z_mm,dir_x,dir_y,dir_z,speed_mm_s,time_s,spray_time_s,impact_to_next,segment,"
