@@ -343,6 +343,7 @@ def run_placement(spec, index: int, scene, surface, folder, timer, seed: int, ba
 
 def _plots(results, reduction, best, prefix, folder, scene_name, say) -> list[str]:
     from .render.robot_plots import plot_fitness_history, plot_objective_projections, plot_reduction
+    from .robot.methods import pareto_mask
 
     files = []
     name = f"{prefix}/fitness_vs_evaluations.png"
@@ -353,6 +354,7 @@ def _plots(results, reduction, best, prefix, folder, scene_name, say) -> list[st
             mo = results.get(f"mo_cma_es_{'rs' if key == 'regular_sampling' else 'lhs'}")
             name = f"{prefix}/projections_{key}.png"
             plot_objective_projections(results[key], folder.file(name), mo=mo,
+                                       sampling_front=pareto_mask(results[key].objectives[results[key].feasible]),
                                        title=f"{scene_name}: sub-objectives of {results[key].method}")
             files.append(name)
     single = [r for k, r in results.items() if k not in ("regular_sampling", "lhs") and not k.startswith("mo_")]
@@ -370,13 +372,15 @@ def _plots(results, reduction, best, prefix, folder, scene_name, say) -> list[st
 def _images(robot, best, vertices, faces, prefix, folder, scene_name, say) -> list[str]:
     from .errors import RenderError
     from .render.robot_images import render_robot_cell
+    from .robot.arm_meshes import arm_meshes
     from .robot.placement import workpiece_pose
 
     files = []
     picks = np.unique(np.round(np.linspace(0, len(best.q) - 1, 3)).astype(int))
     name = f"{prefix}/robot_cell.png"
     try:
-        render_robot_cell(robot, best.q[picks], workpiece_pose(best.x_used), vertices, faces, folder.file(name),
+        render_robot_cell(arm_meshes(robot, best.q[picks]), workpiece_pose(best.x_used), vertices, faces,
+                          folder.file(name),
                           title=f"{scene_name}: best placement, robot at poses {picks.tolist()}")
         files.append(name)
     except RenderError as error:

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from spraytaichi.errors import RenderError
+
 OBJECTIVE_LABELS = ("lambda_l F_l (joint limits)", "lambda_alpha F_alpha (acceleration)", "lambda_c F_c (condition)")
 PAIRS = ((0, 1), (0, 2), (1, 2))
 
@@ -37,20 +39,25 @@ def _log_if_wide(ax) -> None:
             setter("log")
 
 
-def plot_objective_projections(sampling, out_png: str | Path, *, title: str, mo=None, others=()) -> str:
+def plot_objective_projections(sampling, out_png: str | Path, *, title: str, sampling_front=None, mo=None,
+                               others=()) -> str:
     """Three 2-D projections of the sub-objectives: the feasible samples of `sampling` (red) with their
     Pareto front (blue), the Pareto set of a multi-objective run `mo` (green), and the feasible
-    evaluations of `others` (one colour each)."""
-    from ..robot.methods import pareto_mask
+    evaluations of `others` (one colour each).
 
+    sampling_front (f,) bool: which of the f feasible samples `sampling.objectives[sampling.feasible]`
+    form the Pareto front (e.g. `pareto_mask` of them); needed when sampling has feasible samples."""
+    sampled = None
+    if sampling is not None and sampling.n_feasible:
+        sampled = sampling.objectives[sampling.feasible]
+        front = _front_mask(sampling_front, len(sampled))
     plt = _pyplot()
     figure, axes = plt.subplots(1, 3, figsize=(15, 4.6), dpi=110)
     for ax, (i, j) in zip(axes, PAIRS):
-        if sampling is not None and sampling.n_feasible:
-            F = sampling.objectives[sampling.feasible]
-            front = pareto_mask(F)
-            ax.scatter(F[:, i], F[:, j], s=4, c="tab:red", alpha=0.4, label=f"{sampling.method} ({len(F)} feasible)")
-            ax.scatter(F[front, i], F[front, j], s=14, c="tab:blue", label=f"Pareto front ({front.sum()})")
+        if sampled is not None:
+            ax.scatter(sampled[:, i], sampled[:, j], s=4, c="tab:red", alpha=0.4,
+                       label=f"{sampling.method} ({len(sampled)} feasible)")
+            ax.scatter(sampled[front, i], sampled[front, j], s=14, c="tab:blue", label=f"Pareto front ({front.sum()})")
         if mo is not None and mo.pareto_objectives is not None and len(mo.pareto_objectives):
             P = mo.pareto_objectives
             ax.scatter(P[:, i], P[:, j], s=14, c="tab:green", marker="^", label=f"{mo.method} Pareto set ({len(P)})")
@@ -68,6 +75,16 @@ def plot_objective_projections(sampling, out_png: str | Path, *, title: str, mo=
     figure.savefig(out_png)
     plt.close(figure)
     return str(out_png)
+
+
+def _front_mask(front, n_feasible: int) -> np.ndarray:
+    """front as a (n_feasible,) bool array, or RenderError when it is missing or has another length."""
+    if front is None:
+        raise RenderError("plot_objective_projections needs sampling_front, the Pareto mask of the feasible samples")
+    front = np.asarray(front, dtype=bool)
+    if front.shape != (n_feasible,):
+        raise RenderError(f"sampling_front must have shape ({n_feasible},), got {front.shape}")
+    return front
 
 
 def plot_fitness_history(results: dict, out_png: str | Path, *, title: str) -> str:
