@@ -10,7 +10,9 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from types import SimpleNamespace
 
+import matplotlib
 import numpy as np
 import pytest
 from matplotlib import image as mpimg
@@ -18,6 +20,8 @@ from matplotlib import image as mpimg
 from spraytaichi.errors import RenderError
 from spraytaichi.render.images import render_vertex_field
 from spraytaichi.render.plots import plot_xy
+from spraytaichi.render.robot_images import render_robot_cell
+from spraytaichi.render.robot_plots import plot_objective_projections
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -38,6 +42,37 @@ def strong_red(picture):
     """Mask (h, w) of clearly red pixels of an RGB picture (h, w, 3) in [0, 1]."""
     r, g, b = picture[:, :, 0], picture[:, :, 1], picture[:, :, 2]
     return (r > 0.5) & (r > g + 0.3) & (r > b + 0.3)
+
+
+TAB_BLUE = np.array([0x1F, 0x77, 0xB4]) / 255.0
+TAB_ORANGE = np.array([0xFF, 0x7F, 0x0E]) / 255.0
+VIRIDIS = matplotlib.colormaps["viridis"](np.array([0.0, 1.0]))[:, :3]
+VIRIDIS_MIDDLE = np.array(matplotlib.colormaps["viridis"](0.5)[:3])
+
+
+def near_color(picture, rgb, tolerance=0.08):
+    """Mask (h, w) of pixels of picture (h, w, 3) in [0, 1] within tolerance of rgb (3,) on every channel."""
+    return np.all(np.abs(picture - rgb) < tolerance, axis=-1)
+
+
+def shade_factor(colour, rgb):
+    """Least-squares factor f with colour (..., 3) ~ f * rgb (3,): how much a shaded colour is darkened."""
+    return colour @ rgb / (rgb @ rgb)
+
+
+def shaded_like(picture, rgb, tolerance=0.03):
+    """Mask (h, w) of pixels that are rgb (3,) darkened by a Lambert factor 0.6..1 (the renderer's shading)."""
+    factor = shade_factor(picture, rgb)
+    residual = np.linalg.norm(picture - factor[..., None] * rgb, axis=-1)
+    return (residual < tolerance) & (factor > 0.58) & (factor < 1.02)
+
+
+def lowest_pixel_slope(mask):
+    """Slope (rows per column) of a line fitted to the lowest pixel of mask (h, w) in each column, and the
+    columns (sorted) that have one. The lowest pixel skips legend entries, which lie above the curves."""
+    columns = np.nonzero(mask.any(axis=0))[0]
+    lowest = np.array([np.nonzero(mask[:, column])[0].max() for column in columns])
+    return np.polyfit(columns, lowest, 1)[0], columns
 
 
 def strong_blue(picture):
@@ -168,11 +203,82 @@ def test_module_import_is_cheap_and_process_exits_cleanly(tmp_path):
     assert mpimg.imread(tmp_path / "ok.png").shape[:2] == (300, 400)
 
 
-def test_plot_xy_writes_png(tmp_path):
+def test_plot_xy_has_its_size_and_draws_the_data(tmp_path):
+    """Two geometric series on a log axis: straight lines going down, slopes in the ratio log 3 / log 2."""
     iterations = np.arange(1, 8)
     out = plot_xy(tmp_path / "curve.png", {"rmse %": (iterations, 2.0 ** -iterations), "max %": (iterations, 3.0 ** -iterations)},
                   title="convergence", xlabel="iteration", ylabel="error [%]", logy=True)  # fmt: skip
-    assert Path(out).is_file()
-    assert mpimg.imread(out).ndim == 3
+    picture = mpimg.imread(out)[:, :, :3]
+    assert picture.shape == (540, 840, 3)  # 7 x 4.5 inch at 120 dpi
+    first, second = near_color(picture, TAB_BLUE), near_color(picture, TAB_ORANGE)
+    slope_first, columns_first = lowest_pixel_slope(first)
+    slope_second, columns_second = lowest_pixel_slope(second)
+    assert slope_first > 0 and slope_second > 0  # image rows grow downwards: both curves fall
+    assert slope_second / slope_first == pytest.approx(np.log(3.0) / np.log(2.0), rel=0.02)
+    np.testing.assert_array_equal(columns_first[[0, -1]], columns_second[[0, -1]])  # the same x range
+    right_end = columns_first[-1]
+    assert np.nonzero(second[:, right_end])[0].max() > np.nonzero(first[:, right_end])[0].max() + 100
     with pytest.raises(RenderError):
         plot_xy(tmp_path / "bad.png", {"a": ([1, 2, 3], [1, 2])}, title="t", xlabel="x", ylabel="y")
+
+
+def test_constant_field_is_one_colour(plane, tmp_path):
+    """A flat plate with one value: the middle of the colour map, one shade, over the whole plate."""
+    vertices, faces = plane
+    info = render_vertex_field(vertices, faces, np.full(len(vertices), 7.0), tmp_path / "c.png", title="constant",
+                               colorbar_label="mm", cmap="viridis", symmetric=False, width_px=640, height_px=480)  # fmt: skip
+    assert info["range"] == pytest.approx([6.93, 7.07])
+    picture = mpimg.imread(tmp_path / "c.png")[:, :, :3]
+    mesh_part = np.round(255 * picture[:, : int(0.8 * picture.shape[1])]).astype(int).reshape(-1, 3)
+    coloured = mesh_part[mesh_part.max(axis=1) - mesh_part.min(axis=1) > 30]  # not white, grey or black
+    colours, counts = np.unique(coloured, axis=0, return_counts=True)
+    dominant = colours[np.argmax(counts)]
+    assert counts.max() > 50000 and counts.max() > 0.98 * len(coloured)  # edge pixels blend with the outline
+    factor = shade_factor(dominant / 255.0, VIRIDIS_MIDDLE)
+    assert 0.6 <= factor <= 1.0
+    np.testing.assert_allclose(dominant / 255.0, factor * VIRIDIS_MIDDLE, atol=1.5 / 255)
+
+
+def test_robot_cell_draws_the_given_meshes(plane, tmp_path):
+    """A workpiece and two 'arm' cubes: the workpiece in the low end of viridis, the poses in order."""
+    plate_vertices, plate_faces = plane
+    cube_vertices = 100.0 * np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+    cube_faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                           [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])  # fmt: skip
+    left_cube = (cube_vertices + [-400.0, 0.0, 0.0], cube_faces)
+    right_cube = (cube_vertices + [300.0, 0.0, 0.0], cube_faces)
+    pose = np.eye(4)
+    pose[:3, 3] = [0.0, 0.3, 0.0]  # m: the plate behind the cubes
+    info = render_robot_cell([left_cube, right_cube], pose, 3.0 * plate_vertices, plate_faces, tmp_path / "cell.png",
+                             title="cell", width_px=640, height_px=480)  # fmt: skip
+    assert info["range"] == [0.0, 2.0]
+    picture = mpimg.imread(tmp_path / "cell.png")[:, : int(0.8 * 640), :3]
+    workpiece = shaded_like(picture, VIRIDIS[0])
+    first, second = shaded_like(picture, VIRIDIS_MIDDLE), shaded_like(picture, VIRIDIS[-1])
+    assert workpiece.sum() > 2000 and first.sum() > 1000 and second.sum() > 1000
+    # pose 1 at -x left of pose 2 at +x in the cell's view from (0.6, -1, 0.5)
+    assert np.median(np.nonzero(first)[1]) < np.median(np.nonzero(second)[1])
+
+
+def feasible_samples(n=200, seed=0):
+    """A stand-in for a sampling method's result: n feasible samples of three objectives in [0.1, 1.1)."""
+    objectives = 0.1 + np.random.default_rng(seed).random((n, 3))
+    return SimpleNamespace(method="lhs", objectives=objectives, feasible=np.ones(n, dtype=bool), n_feasible=n)
+
+
+def test_objective_projections_draw_the_given_front(tmp_path):
+    """The blue 'Pareto front' is the mask the caller gives: high first objectives plot right of low ones."""
+    sampling = feasible_samples()
+    first_objective = sampling.objectives[:, 0]
+    blue_columns = []
+    for name, mask in (("high", first_objective > 0.9), ("low", first_objective < 0.3)):
+        out = plot_objective_projections(sampling, tmp_path / f"{name}.png", title=name, sampling_front=mask)
+        picture = mpimg.imread(out)[:, :, :3]
+        assert picture.shape == (506, 1650, 3)  # 15 x 4.6 inch at 110 dpi
+        first_axes = picture[:, : picture.shape[1] // 3]
+        blue_columns.append(np.median(np.nonzero(near_color(first_axes, TAB_BLUE))[1]))
+    assert blue_columns[0] > blue_columns[1] + 150
+    with pytest.raises(RenderError, match="sampling_front"):
+        plot_objective_projections(sampling, tmp_path / "none.png", title="t")
+    with pytest.raises(RenderError, match="shape"):
+        plot_objective_projections(sampling, tmp_path / "short.png", title="t", sampling_front=np.ones(5, dtype=bool))
