@@ -151,6 +151,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
 def plot_images(results: dict, reduction, prefix: str, scene_name: str) -> list[Image]:
     """Fitness against evaluations, sub-objective projections with Pareto fronts, feasible grid nodes."""
     from ..render.robot_plots import plot_fitness_history, plot_objective_projections, plot_reduction
+    from ..robot.methods import pareto_mask
 
     images = [Image(f"{prefix}/fitness_vs_evaluations.png",
                     lambda path: plot_fitness_history(results, path,
@@ -159,9 +160,11 @@ def plot_images(results: dict, reduction, prefix: str, scene_name: str) -> list[
         if key in results and results[key].n_feasible:
             mo = results.get(f"mo_cma_es_{'rs' if key == 'regular_sampling' else 'lhs'}")
             sampling = results[key]
+            front = pareto_mask(sampling.objectives[sampling.feasible])
             images.append(Image(f"{prefix}/projections_{key}.png",
-                                lambda path, sampling=sampling, mo=mo: plot_objective_projections(
-                                    sampling, path, mo=mo, title=f"{scene_name}: sub-objectives of {sampling.method}")))
+                                lambda path, sampling=sampling, front=front, mo=mo: plot_objective_projections(
+                                    sampling, path, sampling_front=front, mo=mo,
+                                    title=f"{scene_name}: sub-objectives of {sampling.method}")))
     single = [r for k, r in results.items() if k not in ("regular_sampling", "lhs") and not k.startswith("mo_")]
     if single:
         images.append(Image(f"{prefix}/projections_single_objective.png",
@@ -177,12 +180,14 @@ def plot_images(results: dict, reduction, prefix: str, scene_name: str) -> list[
 def robot_cell_images(robot, best, vertices, faces, prefix: str, scene_name: str) -> list[Image]:
     """The robot at three poses of the best placement with the workpiece (skipped if no renderer)."""
     from ..render.robot_images import render_robot_cell
+    from ..robot.arm_meshes import arm_meshes
     from ..robot.placement import workpiece_pose
 
     picks = np.unique(np.round(np.linspace(0, len(best.q) - 1, 3)).astype(int))
+    meshes = arm_meshes(robot, best.q[picks])
 
     def draw(path):
-        return render_robot_cell(robot, best.q[picks], workpiece_pose(best.x_used), vertices, faces, path,
+        return render_robot_cell(meshes, workpiece_pose(best.x_used), vertices, faces, path,
                                  title=f"{scene_name}: best placement, robot at poses {picks.tolist()}")
 
     return [Image(f"{prefix}/robot_cell.png", draw, optional=True)]
