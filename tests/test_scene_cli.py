@@ -7,34 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from conftest import grid_plane
+from scene_helpers import REPO, assert_failed_cleanly, base_scene, run_cli, write_scene
 
-from spraytaichi.cli import main
 from spraytaichi.errors import GunTableError, SceneError
 from spraytaichi.io.guns_csv import read_guns_csv
 from spraytaichi.scene import load_scene, parse_scene
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def base_scene(**changes) -> dict:
-    scene = {
-        "name": "test-plate",
-        "workpiece": {"shape": "plane", "size_mm": [120, 120], "edge_mm": 4},
-        "target": {"kind": "constant", "thickness_mm": 0.02},
-        "gun": {"opening_angle_deg": 18.33, "flow_mm3_s": 300, "profile": "gaussian", "sticking": "constant"},
-        "tasks": [{"simulate": {"raster": {"standoff_mm": 100, "pitch_mm": 20, "speed_mm_s": 750}}}],
-        "output": {"images": []},
-    }
-    scene.update(changes)
-    return scene
-
-
-def write_scene(folder: Path, scene: dict, name: str = "scene.yaml") -> Path:
-    path = folder / name
-    path.write_text(yaml.safe_dump(scene))
-    return path
 
 
 def test_design_example_keys_validate():
@@ -68,17 +46,6 @@ def test_missing_mesh_file_names_the_full_path(tmp_path):
     path = write_scene(tmp_path, base_scene(workpiece={"mesh": "parts/missing.stl", "units": "mm"}))
     with pytest.raises(SceneError, match=r"workpiece.mesh: file not found: .*parts/missing.stl"):
         load_scene(path)
-
-
-def run_cli(args) -> int:
-    return main([str(a) for a in args])
-
-
-def assert_failed_cleanly(tmp_path: Path, out: Path, capsys, pattern: str):
-    assert not out.exists()
-    assert not [p for p in tmp_path.iterdir() if ".partial-" in p.name]
-    err = capsys.readouterr().err
-    assert "error:" in err and pytest.importorskip("re").search(pattern, err), err
 
 
 def test_cli_runs_scene_and_writes_report(tmp_path, capsys):

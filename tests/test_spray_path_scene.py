@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from test_scene_cli import REPO, assert_failed_cleanly, base_scene, run_cli, write_scene
+from scene_helpers import REPO, assert_failed_cleanly, base_scene, run_cli, write_scene
 
 PATH_TASK = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "method": "constant",
              "standoff_mm": 100}
