@@ -24,6 +24,7 @@ def run(repeats: int = 5, n_poses: int = 100_000, n_reference: int = 1_000, seed
     import pybullet
 
     from spraytaichi.robot.kinematics import irb4600
+    from spraytaichi.robot.rotations import quaternion_xyzw
     from spraytaichi.robot.urdf import write_urdf
 
     robot = irb4600()
@@ -41,7 +42,7 @@ def run(repeats: int = 5, n_poses: int = 100_000, n_reference: int = 1_000, seed
         urdf = write_urdf(robot)
         body = pybullet.loadURDF(str(urdf), useFixedBase=True, physicsClientId=client)
         subset = poses[:n_reference]
-        targets = [(T[:3, 3].tolist(), _quaternion(T[:3, :3])) for T in subset]
+        targets = [(T[:3, 3].tolist(), quaternion_xyzw(T[:3, :3])) for T in subset]
         lower, upper = robot.lower.tolist(), robot.upper.tolist()
         ranges = (robot.upper - robot.lower).tolist()
 
@@ -102,12 +103,6 @@ def run_joint_path(repeats: int = 5, seed: int = 0) -> list[dict]:
          "reference": plain, "ratio": culled["median_s"] / plain["median_s"], "feasible": bool(feasible),
          "workpiece_parts": int(parts), "hood_triangles": int(len(hood.faces))},
     ]
-
-
-def _quaternion(R: np.ndarray) -> list:
-    from spraytaichi.robot.world import _quaternion as quaternion
-
-    return quaternion(R)
 
 
 def main() -> None:

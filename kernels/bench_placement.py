@@ -6,7 +6,7 @@ Problem: the small hood of scenes/placement_hood_small.yaml (780 x 850 x 100 mm,
 
 - `placement evaluation`: the in-loop evaluation of one feasible placement (the best regular-sampling
   placement): IK at every pose, continuous tracks, the sphere clearance and the Jacobian terms
-  (`placement._Worker.evaluate`). Reference: the same result through the public API, step by step
+  (`placement_evaluation.PlacementWorker.evaluate`). Reference: the same result through the public API, step by step
   (solve_joint_path, objectives.best_branch with robot.jacobian, the numpy sphere clearance).
 - `arm sphere collisions` (Taichi, `compute.arm_kernels.arm_sphere_collisions`): the arm's spheres
   against the workpiece distance grid at every pose of that placement's joint path. Reference: the
@@ -15,7 +15,7 @@ Problem: the small hood of scenes/placement_hood_small.yaml (780 x 850 x 100 mm,
   pose of that path. Reference: numpy (`objectives.jacobian_measures_numpy`: frames, J, LAPACK's
   eigenvalues of J^T J).
 - `placement pre-filter`: IK + joint limits at the 32 pre-check tool poses and the sphere test of every
-  IK solution there, for a batch of candidates in one vectorised call (`placement.precheck`).
+  IK solution there, for a batch of candidates in one vectorised call (`placement_evaluation.precheck`).
   Reference: the same pre-filter called once per candidate.
 The evaluator's worker processes run these kernels single-threaded (SPRAYTAICHI_CPU_THREADS=1), so
 the kernel rows are timed that way too: set SPRAYTAICHI_CPU_THREADS=1 for the numbers the regular
@@ -42,8 +42,9 @@ def hood_problem():
     """(PlacementProblem, candidates (N, 5)) of the small-hood scene at full size."""
     from spraytaichi.placement_task import raster_tool_path
     from spraytaichi.robot import irb4600
-    from spraytaichi.robot.methods import healpix_directions, tilts_from_directions
-    from spraytaichi.robot.placement import PlacementProblem
+    from spraytaichi.robot.designs import healpix_directions
+    from spraytaichi.robot.placement_chart import tilts_from_directions
+    from spraytaichi.robot.placement_evaluation import PlacementProblem
     from spraytaichi.robot.reduction import max_reach, reduce_search_space
     from spraytaichi.surface.shapes import make_shape
 
@@ -65,7 +66,7 @@ def _public_api_evaluation(worker, x):
     """The fitness of placement x through the public API, step by step (the reference)."""
     from spraytaichi.robot.joint_path import solve_joint_path
     from spraytaichi.robot.objectives import best_branch
-    from spraytaichi.robot.placement import base_pose_in_workpiece, workpiece_pose
+    from spraytaichi.robot.placement_chart import base_pose_in_workpiece, workpiece_pose
 
     problem, robot = worker.problem, worker.robot
     x = problem.project(x)
@@ -79,7 +80,7 @@ def _public_api_evaluation(worker, x):
 def kernel_rows(worker, x, repeats: int) -> list[dict]:
     """The sphere-collision and Jacobian-measure kernels on the joint path of placement x against numpy."""
     from spraytaichi.robot.objectives import jacobian_measures, jacobian_measures_numpy
-    from spraytaichi.robot.placement import base_pose_in_workpiece
+    from spraytaichi.robot.placement_chart import base_pose_in_workpiece
 
     problem, robot = worker.problem, worker.robot
     q = worker.evaluate(x[None], keep_path=True)[0].q
@@ -103,10 +104,10 @@ def kernel_rows(worker, x, repeats: int) -> list[dict]:
 
 
 def run(repeats: int = 5, batch: int = 4096, seed: int = 0) -> list[dict]:
-    from spraytaichi.robot.placement import _Worker, precheck
+    from spraytaichi.robot.placement_evaluation import PlacementWorker, precheck
 
     problem, candidates = hood_problem()
-    worker = _Worker(problem)
+    worker = PlacementWorker(problem)
     x = BEST_REGULAR_SAMPLING
     ours = time_call(lambda: worker.evaluate(x[None]), repeats)
     reference = time_call(lambda: _public_api_evaluation(worker, x), repeats)

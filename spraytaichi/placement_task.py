@@ -102,7 +102,9 @@ def _feasible_starts(results: dict, keys: tuple, k: int) -> np.ndarray | None:
 
 def run_methods(spec, evaluator, reduction, directions: np.ndarray, seed: int, say) -> dict:
     """Run spec.methods in the thesis's order; returns {method key: MethodResult}."""
-    from .robot import methods as m
+    from .robot.designs import latin_hypercube, regular_sampling
+    from .robot.evolution_strategies import cma_es, cma_es_restarts, mo_cma_es, mu_plus_lambda_es
+    from .robot.local_descent import gradient_descent_fd, gradient_descent_response_surface, nelder_mead
 
     budgets = spec.budgets
     steps = np.r_[np.full(3, spec.start_step_mm * 1e-3), np.full(2, math.radians(spec.start_step_deg))]
@@ -121,14 +123,14 @@ def run_methods(spec, evaluator, reduction, directions: np.ndarray, seed: int, s
             continue
         say(f"  method {name} ...")
         if name == "regular_sampling":
-            result = m.regular_sampling(evaluator, positions, directions, progress=say)
+            result = regular_sampling(evaluator, positions, directions, progress=say)
         elif name == "lhs":
-            result = m.latin_hypercube(evaluator, grid_lo, grid_hi, budgets.lhs_samples, max_tilt=max_tilt, seed=seed)
+            result = latin_hypercube(evaluator, grid_lo, grid_hi, budgets.lhs_samples, max_tilt=max_tilt, seed=seed)
         elif name == "cma_es" and own_design:
-            result = m.cma_es_restarts(evaluator, grid_lo, grid_hi, steps, design_samples=budgets.cma_design_samples,
-                                       starts=budgets.cma_starts, first_round=budgets.cma_first_round,
-                                       max_evaluations=budgets.cma_max_evaluations, max_tilt=max_tilt, seed=seed,
-                                       project=evaluator.problem.project)
+            result = cma_es_restarts(evaluator, grid_lo, grid_hi, steps, design_samples=budgets.cma_design_samples,
+                                     starts=budgets.cma_starts, first_round=budgets.cma_first_round,
+                                     max_evaluations=budgets.cma_max_evaluations, max_tilt=max_tilt, seed=seed,
+                                     project=evaluator.problem.project)
         else:
             starts = _feasible_starts(results, ("lhs", "regular_sampling") if name == "cma_es" else
                                       ("regular_sampling", "lhs"), budgets.es_mu)
@@ -141,21 +143,21 @@ def run_methods(spec, evaluator, reduction, directions: np.ndarray, seed: int, s
                 continue
             x0 = starts[0]
             if name == "cma_es":
-                result = m.cma_es(evaluator, x0, steps, max_evaluations=budgets.cma_max_evaluations, seed=seed)
+                result = cma_es(evaluator, x0, steps, max_evaluations=budgets.cma_max_evaluations, seed=seed)
             elif name == "mu_plus_lambda":
-                result = m.mu_plus_lambda_es(evaluator, starts, steps, mu=budgets.es_mu, lam=budgets.es_lambda,
-                                             generations=budgets.es_generations, seed=seed)
+                result = mu_plus_lambda_es(evaluator, starts, steps, mu=budgets.es_mu, lam=budgets.es_lambda,
+                                           generations=budgets.es_generations, seed=seed)
             elif name == "nelder_mead":
-                result = m.nelder_mead(evaluator, x0, steps, max_evaluations=budgets.nelder_mead_max_evaluations)
+                result = nelder_mead(evaluator, x0, steps, max_evaluations=budgets.nelder_mead_max_evaluations)
             elif name == "gradient_fd":
-                result = m.gradient_descent_fd(evaluator, x0, steps, max_iterations=budgets.gradient_max_iterations)
+                result = gradient_descent_fd(evaluator, x0, steps, max_iterations=budgets.gradient_max_iterations)
             elif name == "gradient_rs":
                 width = np.r_[np.full(3, 0.020), np.full(2, math.radians(spec.start_step_deg) * 0.4)]
-                result = m.gradient_descent_response_surface(evaluator, x0, width,
-                                                             max_iterations=budgets.gradient_max_iterations)
+                result = gradient_descent_response_surface(evaluator, x0, width,
+                                                           max_iterations=budgets.gradient_max_iterations)
             else:  # mo_cma_es_rs / mo_cma_es_lhs
-                result = m.mo_cma_es(evaluator, starts, steps, iterations=budgets.mo_iterations, seed=seed,
-                                     label="MO-CMA-ES " + ("rs" if name.endswith("rs") else "lhs"))
+                result = mo_cma_es(evaluator, starts, steps, iterations=budgets.mo_iterations, seed=seed,
+                                   label="MO-CMA-ES " + ("rs" if name.endswith("rs") else "lhs"))
         results[name] = result
         say(f"  method {name}: fitness {result.best_fitness:.6g}, {result.n_evaluations} evaluations, "
             f"{result.n_feasible} feasible, {result.time_s:.1f} s")
@@ -198,7 +200,7 @@ def closest_infeasible(results: dict, evaluator) -> dict:
     if best is None:
         return {"x": None, "reason": "no placement was evaluated"}
     evaluation = evaluator.evaluate_with_path(best[2], all_poses=True)
-    from .robot.placement import workpiece_pose
+    from .robot.placement_chart import workpiece_pose
 
     violated = evaluator.problem.violated(best[2])
     return {"method": best[1], "x": evaluation.x_used.tolist(), "workpiece_pose": workpiece_pose(evaluation.x_used).tolist(),
@@ -219,13 +221,15 @@ def _quaternion(R: np.ndarray) -> np.ndarray:
 
 def write_trajectory_csv(path, times: np.ndarray, q: np.ndarray, tcp: np.ndarray) -> None:
     """CSV: time_s, q1..q6 (rad), TCP x, y, z (m) and quaternion w, x, y, z in the robot base frame."""
+    from .robot.rotations import quaternion_wxyz
+
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["time_s"] + [f"q{i}_rad" for i in range(1, 7)] +
                         ["tcp_x_m", "tcp_y_m", "tcp_z_m", "tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz"])
         for t, qi, T in zip(times, q, tcp):
             writer.writerow([f"{t:.6f}"] + [f"{v:.9f}" for v in qi] + [f"{v:.9f}" for v in T[:3, 3]] +
-                            [f"{v:.9f}" for v in _quaternion(T[:3, :3])])
+                            [f"{v:.9f}" for v in quaternion_wxyz(T[:3, :3])])
 
 
 def write_methods_csv(path, rows: list[dict]) -> None:
@@ -254,10 +258,13 @@ def methods_rows(results: dict, shape_name: str | None) -> list[dict]:
 def run_placement(spec, index: int, scene, surface, folder, timer, seed: int, base=None) -> dict:
     """Run a placement task (spec: scene.PlacementTask) on the scene's workpiece; returns the task report.
     base: the scene file's folder (a relative tool file is looked up there)."""
-    from .robot import irb4600, write_rapid_module
-    from .robot.methods import healpix_directions
+    from .io.rapid import write_rapid_module
+    from .robot import irb4600, rapid_module_text
+    from .robot.designs import healpix_directions
+    from .robot.evaluation_pool import PlacementEvaluator
     from .robot.objectives import ObjectiveWeights
-    from .robot.placement import PlacementEvaluator, PlacementProblem, workpiece_pose
+    from .robot.placement_chart import workpiece_pose
+    from .robot.placement_evaluation import PlacementProblem
     from .robot.reduction import max_reach, reduce_search_space
 
     prefix = f"{index + 1:02d}_placement"
@@ -332,7 +339,7 @@ def run_placement(spec, index: int, scene, surface, folder, timer, seed: int, ba
         write_trajectory_csv(folder.file(name), tp.times, best.q, tcp)
         files.append(name)
         name = f"{prefix}/SprayPath.mod"
-        write_rapid_module(folder.file(name), best.q, tp.times, robot=robot)
+        write_rapid_module(folder.file(name), rapid_module_text(best.q, tp.times, robot=robot))
         files.append(name)
     if spec.plots:
         files += _plots(results, reduction, best, prefix, folder, scene.name, say)
@@ -370,7 +377,7 @@ def _plots(results, reduction, best, prefix, folder, scene_name, say) -> list[st
 def _images(robot, best, vertices, faces, prefix, folder, scene_name, say) -> list[str]:
     from .errors import RenderError
     from .render.robot_images import render_robot_cell
-    from .robot.placement import workpiece_pose
+    from .robot.placement_chart import workpiece_pose
 
     files = []
     picks = np.unique(np.round(np.linspace(0, len(best.q) - 1, 3)).astype(int))

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from spraytaichi.robot import methods as m
+from spraytaichi.robot import designs, evolution_strategies, local_descent
 from spraytaichi.robot.objectives import (
     ObjectiveWeights,
     joint_accelerations,
@@ -15,7 +15,14 @@ from spraytaichi.robot.objectives import (
     rotate_axis_into_cone,
     time_weights,
 )
-from spraytaichi.robot.placement import axis_from_tilt, base_pose_in_workpiece, tilt_from_axis, workpiece_pose
+from spraytaichi.robot.pareto import pareto_mask
+from spraytaichi.robot.placement_chart import (
+    axis_from_tilt,
+    base_pose_in_workpiece,
+    tilt_from_axis,
+    tilts_from_directions,
+    workpiece_pose,
+)
 
 LOWER = np.radians([-180.0, -90.0, -180.0, -400.0, -125.0, -400.0])
 UPPER = np.radians([180.0, 150.0, 75.0, 400.0, 120.0, 400.0])
@@ -104,7 +111,7 @@ def test_workpiece_pose_is_the_inverse_of_the_base_pose():
 
 
 def test_healpix_nside2_ring_centres():
-    d = m.healpix_directions(2)
+    d = designs.healpix_directions(2)
     assert d.shape == (48, 3)
     np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, atol=1e-15)
     z, counts = np.unique(np.round(d[:, 2], 12), return_counts=True)
@@ -114,7 +121,7 @@ def test_healpix_nside2_ring_centres():
     assert math.atan2(d[0, 1], d[0, 0]) == pytest.approx(math.pi / 4)
     assert math.atan2(d[4, 1], d[4, 0]) == pytest.approx(math.pi / 8)
     np.testing.assert_allclose(d.sum(axis=0), 0.0, atol=1e-12)
-    assert len(m.healpix_directions(4)) == 192
+    assert len(designs.healpix_directions(4)) == 192
 
 
 # ---------------------------------------------------------------- methods on analytic functions
@@ -136,12 +143,12 @@ X0 = np.array([0.0, 0.0, 0.3, 0.0, 0.0])
 
 
 @pytest.mark.parametrize("run, tol", [
-    (lambda: m.cma_es(quadratic, X0, STEPS, max_evaluations=3000), 1e-6),
-    (lambda: m.nelder_mead(quadratic, X0, STEPS, max_evaluations=3000), 1e-6),
-    (lambda: m.gradient_descent_fd(quadratic, X0, STEPS), 1e-6),
-    (lambda: m.gradient_descent_response_surface(quadratic, X0, STEPS), 1e-4),
-    (lambda: m.mu_plus_lambda_es(quadratic, X0 + 0.1 * np.random.default_rng(0).standard_normal((25, 5)), STEPS,
-                                 generations=80), 1e-4),
+    (lambda: evolution_strategies.cma_es(quadratic, X0, STEPS, max_evaluations=3000), 1e-6),
+    (lambda: local_descent.nelder_mead(quadratic, X0, STEPS, max_evaluations=3000), 1e-6),
+    (lambda: local_descent.gradient_descent_fd(quadratic, X0, STEPS), 1e-6),
+    (lambda: local_descent.gradient_descent_response_surface(quadratic, X0, STEPS), 1e-4),
+    (lambda: evolution_strategies.mu_plus_lambda_es(quadratic, X0 + 0.1 * np.random.default_rng(0).standard_normal((25, 5)),
+                                                    STEPS, generations=80), 1e-4),
 ])
 def test_local_and_evolutionary_methods_find_the_minimum(run, tol):
     result = run()
@@ -153,14 +160,14 @@ def test_local_and_evolutionary_methods_find_the_minimum(run, tol):
 
 def test_regular_sampling_evaluates_every_pair():
     positions = np.array([[0.3, -0.2, 0.5], [0.0, 0.0, -1.0]])
-    directions = m.healpix_directions(2)[:20]
-    result = m.regular_sampling(quadratic, positions, directions)
+    directions = designs.healpix_directions(2)[:20]
+    result = designs.regular_sampling(quadratic, positions, directions)
     assert result.n_evaluations == 40 and result.n_feasible == 20
     np.testing.assert_allclose(result.best_x[:3], positions[0])
 
 
 def test_latin_hypercube_has_one_sample_per_stratum():
-    result = m.latin_hypercube(quadratic, np.zeros(3), np.ones(3), 50, max_tilt=0.5, seed=1)
+    result = designs.latin_hypercube(quadratic, np.zeros(3), np.ones(3), 50, max_tilt=0.5, seed=1)
     for axis in range(3):
         np.testing.assert_array_equal(np.sort(np.floor(result.X[:, axis] * 50)), np.arange(50))
     assert np.all(np.hypot(result.X[:, 3], result.X[:, 4]) <= 0.5 + 1e-12)
@@ -169,28 +176,28 @@ def test_latin_hypercube_has_one_sample_per_stratum():
 def test_pareto_mask_closed_form():
     F = np.array([[1, 5], [2, 2], [3, 1], [3, 3], [2, 2.5], [1, 5]])
     # equal rows do not dominate each other, so the repeated [1, 5] stays
-    np.testing.assert_array_equal(m.pareto_mask(F), [True, True, True, False, False, True])
+    np.testing.assert_array_equal(pareto_mask(F), [True, True, True, False, False, True])
 
 
 def test_mo_cma_es_returns_a_non_dominated_set():
     starts = X0 + 0.05 * np.random.default_rng(2).standard_normal((4, 5))
-    result = m.mo_cma_es(quadratic, starts, STEPS, iterations=30)
+    result = evolution_strategies.mo_cma_es(quadratic, starts, STEPS, iterations=30)
     P = result.pareto_objectives
     assert len(P) >= 2
-    assert np.all(m.pareto_mask(P))
+    assert np.all(pareto_mask(P))
     assert result.best_fitness < 0.1
 
 
 def test_box_behnken_quadratic_fit_is_exact():
-    design = m.box_behnken_design(5)
+    design = designs.box_behnken_design(5)
     assert design.shape == (41, 5)
     rng = np.random.default_rng(4)
     A = rng.standard_normal((5, 5))
     H = A @ A.T
     g = rng.standard_normal(5)
     values = 3.0 + design @ g + 0.5 * np.einsum("ki,ij,kj->k", design, H, design)
-    coefficients = np.linalg.lstsq(m.quadratic_features(design), values, rcond=None)[0]
-    g_fit, H_fit = m.quadratic_gradient_hessian(coefficients, 5)
+    coefficients = np.linalg.lstsq(local_descent.quadratic_features(design), values, rcond=None)[0]
+    g_fit, H_fit = local_descent.quadratic_gradient_hessian(coefficients, 5)
     np.testing.assert_allclose(g_fit, g, atol=1e-10)
     np.testing.assert_allclose(H_fit, H, atol=1e-10)
 
@@ -200,7 +207,7 @@ def test_box_behnken_quadratic_fit_is_exact():
 @pytest.fixture(scope="module")
 def hood_problem():
     from spraytaichi.placement_task import raster_tool_path
-    from spraytaichi.robot.placement import PlacementProblem
+    from spraytaichi.robot.placement_evaluation import PlacementProblem
     from spraytaichi.surface.shapes import make_shape
 
     shape = make_shape("hood_small", edge_mm=40)
@@ -226,7 +233,7 @@ def test_tool_path_has_the_requested_poses_and_timing():
 
 def test_a_reachable_placement_is_feasible_and_its_joint_path_follows_the_tool(hood_problem):
     from spraytaichi.robot import irb4600
-    from spraytaichi.robot.placement import PlacementEvaluator
+    from spraytaichi.robot.evaluation_pool import PlacementEvaluator
 
     problem, path = hood_problem
     robot = irb4600()
@@ -246,7 +253,7 @@ def test_worker_processes_evaluate_exactly_as_this_process(hood_problem):
     """Placements around a reachable one, evaluated in 2 worker processes (fresh interpreters with their
     own Taichi runtime) and in this process: the same feasibility, fitness and reasons; a failure inside a
     worker comes back as one RuntimeError naming it, and the evaluator keeps working."""
-    from spraytaichi.robot.placement import PlacementEvaluator
+    from spraytaichi.robot.evaluation_pool import PlacementEvaluator
 
     problem, _ = hood_problem
     rng = np.random.default_rng(3)
@@ -339,8 +346,8 @@ def test_reduced_small_hood_table_run(tmp_path):
 # ---------------------------------------------------------------- fast evaluator: exact equivalents
 
 def _reference_nearest_walk(robot, solutions, max_step):
-    """The pose-by-pose nearest-configuration walk (the loop `_nearest_tracks` replaces), as reference."""
-    from spraytaichi.robot.joint_path import _fit_wrist_turns
+    """The pose-by-pose nearest-configuration walk (the loop `nearest_tracks` replaces), as reference."""
+    from spraytaichi.robot.joint_path import fit_wrist_turns
 
     n, turn = len(solutions), 2.0 * np.pi
     start = np.flatnonzero(~np.isnan(solutions[0]).any(axis=1))
@@ -362,7 +369,7 @@ def _reference_nearest_walk(robot, solutions, max_step):
         alive &= ~jump
         current = cand[np.arange(len(start)), best]
         paths[i] = current
-    tracks = {int(start[t]): _fit_wrist_turns(robot, paths[:, t], None) for t in np.flatnonzero(alive)}
+    tracks = {int(start[t]): fit_wrist_turns(robot, paths[:, t], None) for t in np.flatnonzero(alive)}
     return {b: q for b, q in tracks.items() if q is not None}, jumped
 
 
@@ -370,13 +377,13 @@ def test_vectorised_nearest_tracks_equal_the_pose_by_pose_walk():
     """A path through the wrist singularity q5 = 0 (the IK labels swap there, so tracking is needed)
     winding joint 6 by more than a turn; also one with a jump. Same tracks to the bit, same failures."""
     from spraytaichi.robot import irb4600
-    from spraytaichi.robot.joint_path import _nearest_tracks
+    from spraytaichi.robot.joint_path import nearest_tracks
 
     robot = irb4600()
     s = np.linspace(0.0, 1.0, 300)
     q = np.column_stack([0.3 * s, 0.2 + 0.1 * s, -0.4 + 0.2 * s, 0.5 + 0.3 * s, -0.3 + 0.6 * s, -2.5 + 7.0 * s])
     solutions = robot.ik(robot.fk(q))
-    tracks, failure = _nearest_tracks(robot, solutions, np.pi / 2, None)
+    tracks, failure = nearest_tracks(robot, solutions, np.pi / 2, None)
     reference, jumped = _reference_nearest_walk(robot, solutions, np.pi / 2)
     assert tracks.keys() == reference.keys() and len(tracks) >= 1
     for branch in tracks:
@@ -387,7 +394,7 @@ def test_vectorised_nearest_tracks_equal_the_pose_by_pose_walk():
     q_jump = q.copy()
     q_jump[150:, 1] += 2.0  # a jump no branch can follow
     solutions = robot.ik(robot.fk(q_jump))
-    tracks, failure = _nearest_tracks(robot, solutions, np.pi / 2, None)
+    tracks, failure = nearest_tracks(robot, solutions, np.pi / 2, None)
     reference, jumped = _reference_nearest_walk(robot, solutions, np.pi / 2)
     assert tracks == reference == {}
     assert {b: i for b, (i, reason) in failure.items() if reason == "joint jump"} == jumped
@@ -483,17 +490,17 @@ def test_culled_sphere_collisions_equal_testing_every_sphere(hood_problem):
 def test_prefilter_rejects_only_what_the_full_evaluation_rejects(hood_problem):
     """Regular sampling on a small grid: every candidate evaluated in full (pre-filter bypassed) and with
     the pre-filter. A rejected candidate must be infeasible in the full evaluation, the others identical."""
-    from spraytaichi.robot.placement import _Worker
+    from spraytaichi.robot.placement_evaluation import PlacementWorker
 
     problem, _ = hood_problem
-    worker = _Worker(problem)
+    worker = PlacementWorker(problem)
     axes = [np.linspace(-1.9, -0.5, 5), np.linspace(-0.8, 0.8, 4), np.linspace(-1.2, 0.2, 4)]
     positions = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    directions = m.healpix_directions(2)
-    tilts = m.tilts_from_directions(directions[directions[:, 2] >= 0][::3])
+    directions = designs.healpix_directions(2)
+    tilts = tilts_from_directions(directions[directions[:, 2] >= 0][::3])
     X = np.concatenate([np.column_stack([positions, np.repeat(t[None], len(positions), axis=0)]) for t in tilts])
     with_filter = worker.evaluate(X)
-    full = [worker._evaluate_reachable(x, problem.project(x), False, False) for x in X]
+    full = [worker.evaluate_reachable(x, problem.project(x), False, False) for x in X]
     rejected = np.array([r.reason.startswith("unreachable: a tool pose") or "pre-check" in r.reason for r in with_filter])
     assert rejected.sum() > 20 and (~rejected).sum() > 20
     for fast, slow, was_rejected in zip(with_filter, full, rejected):
@@ -508,7 +515,7 @@ def test_distinct_starts_keep_their_distance():
     X = np.array([[0.0, 0, 0, 0, 0], [0.1, 0, 0, 0, 0], [1.0, 0, 0, 0, 0], [3.0, 0, 0, 0, 0], [1.05, 0, 0, 0, 0]])
     fitness = np.array([1.0, 0.5, 2.0, 0.1, 0.2])
     feasible = np.array([True, True, True, False, True])
-    starts = m.distinct_starts(X, fitness, feasible, 3, np.ones(5), 0.5)
+    starts = evolution_strategies.distinct_starts(X, fitness, feasible, 3, np.ones(5), 0.5)
     # by fitness: 0.2 (x=1.05), 0.5 (x=0.1), 1.0 (x=0 is 0.1 from x=0.1: skipped), 2.0 (x=1, too close)
     np.testing.assert_array_equal(starts[:, 0], [1.05, 0.1])
 
@@ -528,12 +535,13 @@ def test_cma_es_restarts_find_the_global_basin_and_count_the_design():
     distinct good design points it finds the global minimum. The design's evaluations are counted."""
     lower, upper = CENTRE[:3] - np.r_[1.0, 1.0, 0.4], CENTRE[:3] + np.r_[2.2, 1.0, 1.0]
     steps = 0.25 * STEPS
-    result = m.cma_es_restarts(two_basins, lower, upper, steps, design_samples=1000, starts=6, separation=10.0,
-                               first_round=60, max_evaluations=3000, max_tilt=0.6, seed=2)
+    result = evolution_strategies.cma_es_restarts(two_basins, lower, upper, steps, design_samples=1000, starts=6,
+                                                  separation=10.0, first_round=60, max_evaluations=3000,
+                                                  max_tilt=0.6, seed=2)
     assert result.best_fitness < 1e-6
     np.testing.assert_allclose(result.best_x, CENTRE, atol=1e-3)
     assert result.n_evaluations == len(result.fitness) <= 3000
     assert np.all(np.diff(result.history[:, 1]) <= 0)
     design_best = result.X[np.argmin(result.fitness[:1000])]
-    plain = m.cma_es(two_basins, design_best, steps, max_evaluations=3000, seed=2)
+    plain = evolution_strategies.cma_es(two_basins, design_best, steps, max_evaluations=3000, seed=2)
     assert plain.best_fitness == pytest.approx(0.3, abs=1e-6)

@@ -8,7 +8,7 @@ import pytest
 from spraytaichi.errors import RobotError
 from spraytaichi.robot.joint_path import solve_joint_path, van_der_corput_order
 from spraytaichi.robot.kinematics import RobotModel, irb4600, spray_tcp_poses
-from spraytaichi.robot.rapid import rapid_module_text, write_rapid_module
+from spraytaichi.robot.rapid import rapid_module_text
 
 DEG = np.pi / 180.0
 
@@ -337,7 +337,7 @@ def test_joint_path_bad_input(robot):
 
 
 # ------------------------------------------------------------------ RAPID
-def test_rapid_module_text_round_trips_angles_and_times(tmp_path):
+def test_rapid_module_text_round_trips_angles_and_times():
     rng = np.random.default_rng(5)
     q = rng.uniform(-1.0, 1.0, (7, 6))
     times = np.cumsum(rng.uniform(0.01, 0.2, 7))
@@ -350,8 +350,6 @@ def test_rapid_module_text_round_trips_angles_and_times(tmp_path):
     assert "FOR i FROM 2 TO 6 DO" in text
     assert "MoveAbsJ path{i}, vmax \\T:=segment_time{i}, z5, tool0;" in text
     assert "MoveAbsJ path{7}, vmax \\T:=segment_time{7}, fine, tool0;" in text
-    path = write_rapid_module(tmp_path / "hood.mod", q, times, module_name="HoodPath", zone="z5")
-    assert path.read_text() == text
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -367,5 +365,3 @@ def test_rapid_bad_input(kwargs, message):
     q, times = args.pop("q"), args.pop("times")
     with pytest.raises(RobotError, match=message):
         rapid_module_text(q, times, **args)
-    with pytest.raises(RobotError, match="folder"):
-        write_rapid_module("/nonexistent_folder_xyz/a.mod", np.zeros((2, 6)), [0.0, 1.0])

@@ -136,7 +136,7 @@ def test_convex_parts_cover_the_mesh():
 
 
 def test_sphere_cover_contains_every_solid(robot):
-    from spraytaichi.robot.urdf import arm_spheres, collision_solids, sphere_cover
+    from spraytaichi.robot.urdf import collision_solids, sphere_cover, sphere_cover_at_configuration
 
     frame, centres, radii = sphere_cover(robot, spacing=0.1)
     names = {"base_link": 0, "gun": 6, **{f"link_{i}": i for i in range(1, 7)}}
@@ -156,7 +156,7 @@ def test_sphere_cover_contains_every_solid(robot):
     assert radii.max() <= np.sqrt(3) * 0.1 / 2 + 0.03
     # placed at q: the nozzle slice (0.22 .. 0.25 m) is centred 0.235 m along the flange x axis
     q = np.array([0.3, 0.2, -0.1, 0.5, 0.7, 1.1])
-    placed, _ = arm_spheres(robot, q)
+    placed, _ = sphere_cover_at_configuration(robot, q)
     flange = robot.fk(q)
     nozzle = np.flatnonzero((frame == 6) & np.isclose(np.linalg.norm(centres, axis=1), 0.235))
     assert len(nozzle) == 1
@@ -187,7 +187,8 @@ def test_urdf_files(robot, plate, tmp_path):
 def test_small_hood_raster_joint_path_end_to_end(robot, tmp_path):
     """The small hood (780 x 850 x 100 mm) 1.4 m in front of the robot, a 62 x 60 raster 0.2 m above it:
     a collision-free joint path whose every pose pybullet confirms, and its RAPID module."""
-    from spraytaichi.robot.rapid import write_rapid_module
+    from spraytaichi.io.rapid import write_rapid_module
+    from spraytaichi.robot.rapid import rapid_module_text
     from spraytaichi.surface.shapes import make_shape
 
     hood = make_shape("hood_small", edge_mm=10)
@@ -204,5 +205,5 @@ def test_small_hood_raster_joint_path_end_to_end(robot, tmp_path):
         assert clearance.min() > 0
     assert np.abs(robot.tcp_fk(path.q) - tcp).max() < 1e-9
     times = np.arange(len(tcp)) * 0.013  # 13 mm steps at 1 m/s
-    text = write_rapid_module(tmp_path / "hood.mod", path.q, times).read_text()
+    text = write_rapid_module(tmp_path / "hood.mod", rapid_module_text(path.q, times)).read_text()
     assert text.count("[9E9,9E9,9E9,9E9,9E9,9E9]") == len(tcp)

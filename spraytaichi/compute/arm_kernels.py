@@ -13,7 +13,7 @@ per thread, so no (n, 6, 3, 3) frame array is ever stored.
   extreme roots and stop when a step no longer moves them. The accuracy is LAPACK's (an absolute error
   of a few ulps of ||J^T J|| in each eigenvalue).
 - `arm_sphere_collisions`: the arm as spheres against a distance grid of the workpiece, with the
-  link-bound culling and floor test of `spraytaichi.robot.placement.SphereClearance.sphere_collisions`
+  link-bound culling and floor test of `spraytaichi.robot.sphere_proxy.SphereClearance.sphere_collisions`
   (the numpy reference these kernels are tested and benchmarked against).
 """
 

@@ -1,7 +1,7 @@
 """Plots of placement optimisation (matplotlib, Agg): sub-objective projections with Pareto fronts
 (thesis Fig. 5.4-5.9), best fitness against evaluations (Fig. 5.6/5.9), feasible base positions.
 
-The methods' results are `robot.methods.MethodResult`; their `objectives` columns are the weighted
+The methods' results are `robot.method_result.MethodResult`; their `objectives` columns are the weighted
 terms lambda_l F_l, lambda_alpha F_alpha, lambda_c F_c of Eq. 5.34. Every function writes a PNG and
 returns its path.
 """
@@ -41,7 +41,7 @@ def plot_objective_projections(sampling, out_png: str | Path, *, title: str, mo=
     """Three 2-D projections of the sub-objectives: the feasible samples of `sampling` (red) with their
     Pareto front (blue), the Pareto set of a multi-objective run `mo` (green), and the feasible
     evaluations of `others` (one colour each)."""
-    from ..robot.methods import pareto_mask
+    from ..robot.pareto import pareto_mask
 
     plt = _pyplot()
     figure, axes = plt.subplots(1, 3, figsize=(15, 4.6), dpi=110)

@@ -1,4 +1,4 @@
-"""A worker process of `placement.PlacementEvaluator`: `python -m spraytaichi.robot.evaluation_worker`.
+"""A worker process of `evaluation_pool.PlacementEvaluator`: `python -m spraytaichi.robot.evaluation_worker`.
 
 The evaluator starts its workers as fresh interpreters rather than forking itself: the evaluation
 calls Taichi kernels, and a Taichi runtime inherited through fork hangs, while a fresh process starts
@@ -28,10 +28,10 @@ def main() -> None:
     messages_in = sys.stdin.buffer
     quiet = os.open(os.devnull, os.O_WRONLY)
     os.dup2(quiet, 1)
-    from .placement import _Worker
+    from .placement_evaluation import PlacementWorker
 
     problem = pickle.load(messages_in)
-    worker = _Worker(problem)
+    worker = PlacementWorker(problem)
     while True:
         try:
             X = pickle.load(messages_in)

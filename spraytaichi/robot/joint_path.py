@@ -78,8 +78,9 @@ def _steps(q: np.ndarray) -> np.ndarray:
     return step
 
 
-def _fit_wrist_turns(robot: RobotModel, q: np.ndarray, q_start) -> np.ndarray | None:
-    """Shift joints 4 and 6 of a track by whole turns to fit the limits (nearest q_start if given)."""
+def fit_wrist_turns(robot: RobotModel, q: np.ndarray, q_start) -> np.ndarray | None:
+    """A track q (n, 6) rad with joints 4 and 6 shifted by whole turns to fit the limits, the shift
+    nearest to q_start (6,) if given (else nearest zero); a new (n, 6) array, or None when no shift fits."""
     q = q.copy()
     turn = 2.0 * np.pi
     for j in (3, 5):
@@ -106,7 +107,7 @@ def _label_tracks(robot, solutions, max_step, q_start):
     for k, b in enumerate(complete):
         if steps[k] > max_step:
             continue
-        fitted = _fit_wrist_turns(robot, q[:, k, :], q_start)
+        fitted = fit_wrist_turns(robot, q[:, k, :], q_start)
         if fitted is not None:
             tracks[int(b)] = fitted
     return tracks
@@ -123,11 +124,12 @@ def _limit_failure(robot, q: np.ndarray) -> int:
     return worst
 
 
-def _nearest_tracks(robot, solutions, max_step, q_start):
-    """Tracks walked pose by pose, each taking the IK solution nearest to its previous configuration
+def nearest_tracks(robot: RobotModel, solutions: np.ndarray, max_step: float, q_start) -> tuple[dict, dict]:
+    """Tracks through IK solutions (n, 8, 6) (NaN rows: no solution), started at every row of the first
+    pose and walked pose by pose, each taking the IK solution nearest to its previous configuration
     (max joint difference; joints 4 and 6 take the 2 pi equivalent nearest to the previous angle and are
-    fitted into their limits by whole turns at the end). Returns ({branch: (n, 6)}, {branch:
-    (failed_index, reason)}).
+    fitted into their limits by whole turns at the end, nearest q_start (6,) if given). A step larger
+    than max_step rad is a jump. Returns ({branch: (n, 6)}, {branch: (failed_index, reason)}).
 
     Vectorised: a wrist angle of a track differs from an IK row's principal value by whole turns, so
     the nearest row at pose i depends only on which row the track took at pose i - 1. The successor
@@ -161,7 +163,7 @@ def _nearest_tracks(robot, solutions, max_step, q_start):
         q = solutions[np.arange(n), rows[:, t]]
         for j in (3, 5):  # the 2 pi equivalent nearest the previous angle, pose after pose
             q[1:, j] += turn * np.cumsum(np.round((q[:-1, j] - q[1:, j]) / turn))
-        fitted = _fit_wrist_turns(robot, q, q_start)
+        fitted = fit_wrist_turns(robot, q, q_start)
         if fitted is None:
             failure[int(branch)] = (_limit_failure(robot, q), "joint limit")
         else:
@@ -176,14 +178,14 @@ def continuous_tracks(robot: RobotModel, solutions: np.ndarray, max_step: float 
         valid = np.flatnonzero(~np.isnan(solutions[0]).any(axis=1))
         start = solutions[0, valid].copy()
         for j in (3, 5):
-            start[:, j] = robot._nearest_equivalent(start[:, j], q_start[j], j)
+            start[:, j] = robot.nearest_equivalent(start[:, j], q_start[j], j)
         keep = valid[np.argmin(np.abs(start - q_start).max(axis=1))]
         solutions = solutions.copy()
         solutions[0, np.arange(8) != keep] = np.nan
     tracks = _label_tracks(robot, solutions, max_step, q_start)
     failure = {}
     if not tracks:
-        tracks, failure = _nearest_tracks(robot, solutions, max_step, q_start)
+        tracks, failure = nearest_tracks(robot, solutions, max_step, q_start)
     return tracks, failure
 
 

@@ -388,7 +388,7 @@ class RobotModel:
         if q_ref is not None:  # without one the principal values (nearest to zero) stand
             reference = np.ascontiguousarray(np.broadcast_to(check_joints(q_ref, "q_ref"), lead + (6,)).reshape(n, 6).T)
             for j in (3, 5):
-                out[:, :, :, j] = self._nearest_equivalent(out[:, :, :, j], reference[j], j)
+                out[:, :, :, j] = self.nearest_equivalent(out[:, :, :, j], reference[j], j)
         valid = np.broadcast_to(reach[:, :, None], (2, 2, 2, n)).copy()
         for j in range(6):
             np.logical_and(valid, out[:, :, :, j] >= self.lower[j] - LIMIT_TOLERANCE, out=valid)
@@ -396,8 +396,9 @@ class RobotModel:
         out += np.where(valid, 0.0, np.nan)[:, :, :, None]
         return np.moveaxis(out.reshape(8, 6, n), 2, 0).reshape(lead + (8, 6))
 
-    def _nearest_equivalent(self, angle: np.ndarray, reference: np.ndarray, joint: int) -> np.ndarray:
-        """The 2 pi equivalent of `angle` nearest to `reference` that lies inside joint `joint`'s limits."""
+    def nearest_equivalent(self, angle: np.ndarray, reference: np.ndarray, joint: int) -> np.ndarray:
+        """The 2 pi equivalents (...) rad of angles (...) nearest to reference (broadcast against angle)
+        that lie inside joint `joint`'s limits (one turn back where the nearest lies outside)."""
         turn = 2.0 * np.pi
         best = angle + turn * np.round((reference - angle) / turn)
         low, high = self.lower[joint], self.upper[joint]

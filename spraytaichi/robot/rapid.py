@@ -21,13 +21,13 @@ The zone (default z1, 1 mm fly-by) keeps the motion continuous; the last target 
 `fine`. The joint sign conventions are those of RobotModel (DESIGN.md's joint table), assumed to match
 the controller's axes.
 
-Plain text generation, written by hand: `rapid_module_text` is pure, `write_rapid_module` writes it.
+Plain text generation, written by hand: `rapid_module_text` returns the module as a string;
+`spraytaichi.io.rapid.write_rapid_module` writes it to a file.
 """
 
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 
@@ -95,14 +95,3 @@ def rapid_module_text(q, times, *, module_name: str = "SprayPath", zone: str = "
         lines.append(f"    MoveAbsJ path{{{n}}}, vmax \\T:=segment_time{{{n}}}, fine, {tool};")
     lines += ["  ENDPROC", "ENDMODULE", ""]
     return "\n".join(lines)
-
-
-def write_rapid_module(path, q, times, *, module_name: str = "SprayPath", zone: str = "z1", tool: str = "tool0",
-                       robot=None) -> Path:
-    """Write `rapid_module_text(...)` to path (.mod); its folder must exist. Returns the path."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        raise RobotError(f"cannot write the RAPID module: folder {str(path.parent)!r} does not exist")
-    text = rapid_module_text(q, times, module_name=module_name, zone=zone, tool=tool, robot=robot)
-    path.write_text(text)
-    return path

@@ -177,7 +177,7 @@ def sphere_cover(robot: RobotModel, spacing: float = 0.1):
     return np.concatenate(frames), np.concatenate(centres), np.concatenate(radii)
 
 
-def arm_spheres(robot: RobotModel, q, spacing: float = 0.1):
+def sphere_cover_at_configuration(robot: RobotModel, q, spacing: float = 0.1):
     """The sphere cover of `sphere_cover` placed at configurations q (..., 6) rad: centres (..., s, 3) m
     in the base frame and radii (s,) m."""
     frame, local, radii = sphere_cover(robot, spacing)

@@ -33,6 +33,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from spraytaichi.errors import MeshError, RobotError
 from spraytaichi.robot.kinematics import RobotModel, check_joints, check_poses
+from spraytaichi.robot.rotations import quaternion_xyzw
 from spraytaichi.robot.urdf import ADJACENT, LINKS, collision_solids, urdf_text, write_urdf
 
 FACES_PER_PART = 300
@@ -124,21 +125,6 @@ def _matrix(position, quaternion) -> np.ndarray:
     return T
 
 
-def _quaternion(R: np.ndarray) -> list:
-    """A rotation matrix as a pybullet quaternion (x, y, z, w)."""
-    w = np.sqrt(max(0.0, 1.0 + np.trace(R))) / 2.0
-    if w > 1e-6:
-        return [(R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w), w]
-    i = int(np.argmax(np.diag(R)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    q = np.zeros(4)
-    q[i] = np.sqrt(max(0.0, 1.0 + R[i, i] - R[j, j] - R[k, k])) / 2.0
-    q[j] = (R[j, i] + R[i, j]) / (4 * q[i])
-    q[k] = (R[k, i] + R[i, k]) / (4 * q[i])
-    q[3] = (R[k, j] - R[j, k]) / (4 * q[i])
-    return list(q)
-
-
 class RobotWorld:
     """Arm, gun, workpiece and floor in one pybullet DIRECT client.
 
@@ -218,7 +204,7 @@ class RobotWorld:
         rest = len(shapes) - 1
         body = pybullet.createMultiBody(
             baseMass=0.0, baseCollisionShapeIndex=shapes[0], basePosition=pose[:3, 3].tolist(),
-            baseOrientation=_quaternion(pose[:3, :3]), linkMasses=[0.0] * rest, linkCollisionShapeIndices=shapes[1:],
+            baseOrientation=quaternion_xyzw(pose[:3, :3]), linkMasses=[0.0] * rest, linkCollisionShapeIndices=shapes[1:],
             linkVisualShapeIndices=[-1] * rest, linkPositions=[[0.0, 0.0, 0.0]] * rest,
             linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * rest, linkInertialFramePositions=[[0.0, 0.0, 0.0]] * rest,
             linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * rest, linkParentIndices=[0] * rest,
@@ -263,7 +249,7 @@ class RobotWorld:
         pose = check_poses(workpiece_pose, "workpiece pose")
         if pose.shape != (4, 4):
             raise RobotError(f"workpiece pose must be one 4x4 matrix, got shape {pose.shape}")
-        pybullet.resetBasePositionAndOrientation(self.workpiece, pose[:3, 3].tolist(), _quaternion(pose[:3, :3]),
+        pybullet.resetBasePositionAndOrientation(self.workpiece, pose[:3, 3].tolist(), quaternion_xyzw(pose[:3, :3]),
                                                  physicsClientId=self.client)
         self._set_part_spheres(pose)
 
