@@ -1,4 +1,4 @@
-"""Evolutionary placement methods (thesis Sec. 5.6): CMA-ES, CMA-ES restarted from distinct design
+"""Evolutionary placement methods (thesis Sec. 5.5-5.7): CMA-ES, CMA-ES restarted from distinct design
 points by successive halving, a (mu + lambda)-ES, and multi-objective CMA-ES.
 
 - CMA-ES (cma), with per-coordinate initial deviations (50 mm and a tilt step);
