@@ -1,7 +1,7 @@
 """Plots of placement optimisation (matplotlib, Agg): sub-objective projections with Pareto fronts
 (thesis Fig. 5.4-5.9), best fitness against evaluations (Fig. 5.6/5.9), feasible base positions.
 
-The methods' results are `robot.methods.MethodResult`; their `objectives` columns are the weighted
+The methods' results are `robot.method_result.MethodResult`; their `objectives` columns are the weighted
 terms lambda_l F_l, lambda_alpha F_alpha, lambda_c F_c of Eq. 5.34. Every function writes a PNG and
 returns its path.
 """

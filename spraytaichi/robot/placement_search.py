@@ -24,7 +24,9 @@ def feasible_starts(results: dict, keys: tuple, k: int) -> np.ndarray | None:
 
 def run_methods(spec, evaluator, reduction, directions: np.ndarray, seed: int, say) -> dict:
     """Run spec.methods in the thesis's order; returns {method key: MethodResult}."""
-    from . import methods as m
+    from .designs import latin_hypercube, regular_sampling
+    from .evolution_strategies import cma_es, cma_es_restarts, mo_cma_es, mu_plus_lambda_es
+    from .local_descent import gradient_descent_fd, gradient_descent_response_surface, nelder_mead
 
     budgets = spec.budgets
     steps = np.r_[np.full(3, spec.start_step_mm * 1e-3), np.full(2, math.radians(spec.start_step_deg))]
@@ -43,17 +45,17 @@ def run_methods(spec, evaluator, reduction, directions: np.ndarray, seed: int, s
             continue
         say(f"  method {name} ...")
         if name == "regular_sampling":
-            result = m.regular_sampling(evaluator, positions, directions, progress=say)
+            result = regular_sampling(evaluator, positions, directions, progress=say)
         elif name == "lhs":
-            result = m.latin_hypercube(evaluator, grid_lo, grid_hi, budgets.lhs_samples, max_tilt=max_tilt, seed=seed)
+            result = latin_hypercube(evaluator, grid_lo, grid_hi, budgets.lhs_samples, max_tilt=max_tilt, seed=seed)
         elif name == "cma_es" and own_design:
-            result = m.cma_es_restarts(evaluator, grid_lo, grid_hi, steps, design_samples=budgets.cma_design_samples,
-                                       starts=budgets.cma_starts, first_round=budgets.cma_first_round,
-                                       max_evaluations=budgets.cma_max_evaluations, max_tilt=max_tilt, seed=seed,
-                                       project=evaluator.problem.project)
+            result = cma_es_restarts(evaluator, grid_lo, grid_hi, steps, design_samples=budgets.cma_design_samples,
+                                     starts=budgets.cma_starts, first_round=budgets.cma_first_round,
+                                     max_evaluations=budgets.cma_max_evaluations, max_tilt=max_tilt, seed=seed,
+                                     project=evaluator.problem.project)
         else:
             starts = feasible_starts(results, ("lhs", "regular_sampling") if name == "cma_es" else
-                                      ("regular_sampling", "lhs"), budgets.es_mu)
+                                    ("regular_sampling", "lhs"), budgets.es_mu)
             if name == "mo_cma_es_lhs":
                 starts = feasible_starts(results, ("lhs",), budgets.mo_kernels)
             elif name == "mo_cma_es_rs":
@@ -63,21 +65,21 @@ def run_methods(spec, evaluator, reduction, directions: np.ndarray, seed: int, s
                 continue
             x0 = starts[0]
             if name == "cma_es":
-                result = m.cma_es(evaluator, x0, steps, max_evaluations=budgets.cma_max_evaluations, seed=seed)
+                result = cma_es(evaluator, x0, steps, max_evaluations=budgets.cma_max_evaluations, seed=seed)
             elif name == "mu_plus_lambda":
-                result = m.mu_plus_lambda_es(evaluator, starts, steps, mu=budgets.es_mu, lam=budgets.es_lambda,
-                                             generations=budgets.es_generations, seed=seed)
+                result = mu_plus_lambda_es(evaluator, starts, steps, mu=budgets.es_mu, lam=budgets.es_lambda,
+                                           generations=budgets.es_generations, seed=seed)
             elif name == "nelder_mead":
-                result = m.nelder_mead(evaluator, x0, steps, max_evaluations=budgets.nelder_mead_max_evaluations)
+                result = nelder_mead(evaluator, x0, steps, max_evaluations=budgets.nelder_mead_max_evaluations)
             elif name == "gradient_fd":
-                result = m.gradient_descent_fd(evaluator, x0, steps, max_iterations=budgets.gradient_max_iterations)
+                result = gradient_descent_fd(evaluator, x0, steps, max_iterations=budgets.gradient_max_iterations)
             elif name == "gradient_rs":
                 width = np.r_[np.full(3, 0.020), np.full(2, math.radians(spec.start_step_deg) * 0.4)]
-                result = m.gradient_descent_response_surface(evaluator, x0, width,
-                                                             max_iterations=budgets.gradient_max_iterations)
+                result = gradient_descent_response_surface(evaluator, x0, width,
+                                                           max_iterations=budgets.gradient_max_iterations)
             else:  # mo_cma_es_rs / mo_cma_es_lhs
-                result = m.mo_cma_es(evaluator, starts, steps, iterations=budgets.mo_iterations, seed=seed,
-                                     label="MO-CMA-ES " + ("rs" if name.endswith("rs") else "lhs"))
+                result = mo_cma_es(evaluator, starts, steps, iterations=budgets.mo_iterations, seed=seed,
+                                   label="MO-CMA-ES " + ("rs" if name.endswith("rs") else "lhs"))
         results[name] = result
         say(f"  method {name}: fitness {result.best_fitness:.6g}, {result.n_evaluations} evaluations, "
             f"{result.n_feasible} feasible, {result.time_s:.1f} s")
@@ -120,7 +122,7 @@ def closest_infeasible(results: dict, evaluator) -> dict:
     if best is None:
         return {"x": None, "reason": "no placement was evaluated"}
     evaluation = evaluator.evaluate_with_path(best[2], all_poses=True)
-    from .placement import workpiece_pose
+    from .placement_chart import workpiece_pose
 
     violated = evaluator.problem.violated(best[2])
     return {"method": best[1], "x": evaluation.x_used.tolist(), "workpiece_pose": workpiece_pose(evaluation.x_used).tolist(),

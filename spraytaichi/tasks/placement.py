@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..paths.tool_path import raster_tool_path
+from ..robot.rotations import quaternion_wxyz
 from .context import Image, Records, TaskContext, TaskResult, Text
 
 if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
@@ -38,14 +39,6 @@ THESIS_TABLES = {  # Tables 5.1 / 5.2: method -> (time s, fitness), Intel i7-260
 }
 TRAJECTORY_FIELDS = (["time_s"] + [f"q{i}_rad" for i in range(1, 7)]
                      + ["tcp_x_m", "tcp_y_m", "tcp_z_m", "tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz"])
-
-
-def quaternion_wxyz(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (3, 3)."""
-    from scipy.spatial.transform import Rotation
-
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
-    return np.array([w, x, y, z])
 
 
 def trajectory_records(name: str, times: np.ndarray, q: np.ndarray, tcp: np.ndarray) -> Records:
@@ -75,9 +68,11 @@ def methods_records(name: str, rows: list[dict]) -> Records:
 def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
     """Run a placement task on the scene's workpiece; a relative tool file is looked up beside the scene."""
     from ..robot import irb4600, rapid_module_text
-    from ..robot.methods import healpix_directions
+    from ..robot.designs import healpix_directions
+    from ..robot.evaluation_pool import PlacementEvaluator
     from ..robot.objectives import ObjectiveWeights
-    from ..robot.placement import PlacementEvaluator, PlacementProblem, workpiece_pose
+    from ..robot.placement_chart import workpiece_pose
+    from ..robot.placement_evaluation import PlacementProblem
     from ..robot.placement_search import closest_infeasible, confirm_best, run_methods
     from ..robot.reduction import max_reach, reduce_search_space
 
@@ -151,7 +146,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
 def plot_images(results: dict, reduction, prefix: str, scene_name: str) -> list[Image]:
     """Fitness against evaluations, sub-objective projections with Pareto fronts, feasible grid nodes."""
     from ..render.robot_plots import plot_fitness_history, plot_objective_projections, plot_reduction
-    from ..robot.methods import pareto_mask
+    from ..robot.pareto import pareto_mask
 
     images = [Image(f"{prefix}/fitness_vs_evaluations.png",
                     lambda path: plot_fitness_history(results, path,
@@ -181,7 +176,7 @@ def robot_cell_images(robot, best, vertices, faces, prefix: str, scene_name: str
     """The robot at three poses of the best placement with the workpiece (skipped if no renderer)."""
     from ..render.robot_images import render_robot_cell
     from ..robot.arm_meshes import arm_meshes
-    from ..robot.placement import workpiece_pose
+    from ..robot.placement_chart import workpiece_pose
 
     picks = np.unique(np.round(np.linspace(0, len(best.q) - 1, 3)).astype(int))
     meshes = arm_meshes(robot, best.q[picks])
