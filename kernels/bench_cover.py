@@ -14,7 +14,7 @@ from common import bench_main, time_call
 def run(problem, repeats: int = 7) -> list[dict]:
     from spraytaichi.compute.bvh import TriangleBVH
     from spraytaichi.cover import CoverProblem, CoverWeights
-    from spraytaichi.cover.placement import gun_interpolation_matrix
+    from spraytaichi.cover.layout import gun_interpolation_matrix
     from spraytaichi.deposition.coating import influence_pairs
 
     surface, samples, guns, gun = problem.surface, problem.samples, problem.guns, problem.gun_model

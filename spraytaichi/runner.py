@@ -329,7 +329,7 @@ def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: s
         target = build_target(scene, base, surface.vertices)
         check_target(target)
         with timer.stage("bvh", f"{surface.n_faces:,} triangles"):
-            bvh = TriangleBVH(surface.vertices, surface.faces)
+            bvh = surface.bvh
         task_reports = []
         last_cover = None  # the CoverResult of the latest cover task, for spray paths by velocity adaptation
         for index, task in enumerate(scene.tasks):

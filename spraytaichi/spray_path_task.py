@@ -93,9 +93,7 @@ def interior_metrics(surface, heights: np.ndarray, target: np.ndarray, band_mm: 
     loops = surface.boundary_loops
     if not loops or band_mm <= 0:
         return {}
-    from .geodesic import distance
-
-    to_boundary, _ = distance(surface.vertices, surface.faces, [surface.vertices[np.append(loop, loop[0])] for loop in loops])
+    to_boundary, _ = surface.geodesic_solver.solve([surface.vertices[np.append(loop, loop[0])] for loop in loops])
     inside = to_boundary >= band_mm
     if not inside.any():
         return {}

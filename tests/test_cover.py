@@ -9,7 +9,7 @@ import pytest
 
 from spraytaichi.compute import deposition_kernels
 from spraytaichi.cover import CoverError, CoverOptions, CoverProblem, CoverWarning, CoverWeights, plan_cover
-from spraytaichi.cover.placement import gun_interpolation_matrix
+from spraytaichi.cover.layout import gun_interpolation_matrix
 from spraytaichi.deposition.gun import GunModel
 from spraytaichi.deposition.targets import gaussian_target
 from spraytaichi.surface.mesh import Surface

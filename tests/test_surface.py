@@ -139,3 +139,50 @@ def test_load_stl_merges_vertices_and_converts_units(tmp_path):
     assert surface.area == pytest.approx(100.0 * 100.0, rel=1e-6)  # STL stores float32
     with pytest.raises(MeshError, match="not found.*missing.stl"):
         load_surface(tmp_path / "missing.stl")
+
+
+# ----- derived objects cached on the Surface -----
+
+def test_surface_caches_solver_kdtree_and_bvh(taichi_cpu):
+    """geodesic_solver, vertex_kdtree and bvh are built once per Surface and are what a fresh build gives."""
+    from scipy.spatial import cKDTree
+
+    from spraytaichi.compute.bvh import TriangleBVH
+    from spraytaichi.geodesic import GeodesicSolver
+
+    vertices, faces = grid_plane(size_mm=40.0, edge_mm=4.0, jitter=0.2)
+    surface = Surface(vertices, faces)
+    assert surface.geodesic_solver is surface.geodesic_solver
+    assert isinstance(surface.geodesic_solver, GeodesicSolver)
+    assert surface.vertex_kdtree is surface.vertex_kdtree
+    assert isinstance(surface.vertex_kdtree, cKDTree) and surface.vertex_kdtree.n == surface.n_vertices
+    assert surface.bvh is surface.bvh
+    assert isinstance(surface.bvh, TriangleBVH) and surface.bvh.n_triangles == surface.n_faces
+    queries = vertices[::5] + [0.3, -0.2, 0.5]
+    np.testing.assert_array_equal(surface.vertex_kdtree.query(queries)[1], cKDTree(vertices).query(queries)[1])
+
+
+def test_reused_geodesic_solver_is_bit_identical_to_fresh_ones(taichi_cpu):
+    """One solver solving several source sets in a row gives exactly the distances and nearest sources of
+    a new solver per set (no state of one solve leaks into the next), for every source form."""
+    from spraytaichi.geodesic import GeodesicSolver
+    from spraytaichi.surface.shapes import make_shape
+
+    shape = make_shape("saddle", edge_mm=3.0, size_mm=(60.0, 60.0), jitter=0.3, seed=2)
+    surface = Surface(shape.vertices, shape.faces, given_normals=shape.normals)
+    loops = [surface.vertices[np.append(loop, loop[0])] for loop in surface.boundary_loops]
+    source_sets = [
+        ([0], None),
+        ([5, surface.n_vertices // 2, surface.n_vertices - 1], [0.0, 2.0, -1.5]),
+        ((np.array([3, 40]), np.array([[0.2, 0.3, 0.5], [1.0, 0.0, 0.0]])), None),
+        (loops, None),
+        ([surface.vertices[shape.boundary_sides["lower"]]], None),
+        ([0], None),  # the first set again, after the others
+    ]
+    reused = surface.geodesic_solver
+    for sources, weights in source_sets:
+        dist, sid = reused.solve(sources, weights=weights)
+        fresh_dist, fresh_sid = GeodesicSolver(surface.vertices, surface.faces).solve(sources, weights=weights)
+        np.testing.assert_array_equal(dist, fresh_dist)
+        np.testing.assert_array_equal(sid, fresh_sid)
+        assert np.isfinite(dist).all()

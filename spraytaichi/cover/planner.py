@@ -5,7 +5,7 @@ Steps (`plan_cover`):
 2. Guns: one per re-sampled point of the surface (`resample_uniform`, spacing `spacing_mm`, one gun per
    spacing^2), base point m_j, axis a_j = the interpolated (smoothed) normal, A_j its Voronoi area,
    rho_j = 1 / A_j. With boundary="extend" the re-sampling runs on the surface plus the virtual
-   extension of Sec. 2.5.1 (placement.extend_boundary, default width the footprint radius at d_s), so
+   extension of Sec. 2.5.1 (layout.extend_boundary, default width the footprint radius at d_s), so
    guns also stand beyond the boundary. With boundary="exclude_band" there is no extension and the
    samples within `boundary_width_mm` of the boundary carry no weight in the error (Sec. 3.6.3);
    boundary="none" does neither.
@@ -37,8 +37,8 @@ from ..deposition.gun import GunModel
 from ..errors import MeshError, SprayTaichiError
 from ..surface.mesh import Surface
 from ..surface.resample import resample_uniform
+from .layout import extend_boundary, gun_interpolation_matrix
 from .objective import CoverProblem, CoverWeights
-from .placement import extend_boundary, gun_interpolation_matrix
 from .solver import levenberg_marquardt
 
 BOUNDARY_MODES = ("extend", "exclude_band", "none")

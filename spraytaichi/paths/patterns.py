@@ -136,16 +136,22 @@ def seed_sources(surface, seed):
 
 def locate_points(surface, points: np.ndarray):
     """Nearest surface point of each point: face (k,) int64, barycentric (k, 3), distance (k,) mm."""
-    from ..surface.locate import SurfaceLocator
+    from ..surface.locate import surface_locator
 
-    return SurfaceLocator(surface.vertices, surface.faces).locate(points)
+    return surface_locator(surface).locate(points)
 
 
 def distance_field(surface, sources, *, metric=None, smoothing_radius_mm: float | None = None) -> np.ndarray:
-    """Geodesic distance (n,) from the sources, optionally smoothed by Gaussian convolution."""
-    from ..geodesic import distance
+    """Geodesic distance (n,) from the sources, optionally smoothed by Gaussian convolution.
 
-    dist, _ = distance(surface.vertices, surface.faces, sources, metric=metric)
+    Without a metric the surface's cached isotropic solver is used; a metric needs a solver of its own.
+    """
+    if metric is None:
+        dist, _ = surface.geodesic_solver.solve(sources)
+    else:
+        from ..geodesic import distance
+
+        dist, _ = distance(surface.vertices, surface.faces, sources, metric=metric)
     if not np.isfinite(dist).all():
         raise PathError(f"{int((~np.isfinite(dist)).sum())} vertices are not reachable from the seed "
                         "(a mesh with several components?)")

@@ -11,16 +11,19 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .resample import _closest_on_faces
+from .resample import closest_on_faces
 
 
 class SurfaceLocator:
-    """Nearest-point queries on one mesh. vertices (n, 3), faces (m, 3)."""
+    """Nearest-point queries on one mesh. vertices (n, 3), faces (m, 3).
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, candidates: int = 8):
+    tree: a cKDTree over these vertices to reuse (a Surface's `vertex_kdtree`); None builds one.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, candidates: int = 8, *, tree: cKDTree | None = None):
         self.vertices = np.asarray(vertices, dtype=np.float64)
         self.faces = np.asarray(faces, dtype=np.int64)
-        self.tree = cKDTree(self.vertices)
+        self.tree = cKDTree(self.vertices) if tree is None else tree
         self.candidates = min(candidates, len(self.vertices))
         flat = self.faces.ravel()
         order = np.argsort(flat, kind="stable")
@@ -37,7 +40,12 @@ class SurfaceLocator:
         owner = np.repeat(np.repeat(np.arange(len(points)), near.shape[1]), lengths)
         offsets = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
         candidate_faces = self.vertex_faces[np.repeat(starts.ravel(), lengths) + offsets]
-        bary, d2 = _closest_on_faces(points[owner], candidate_faces, self.vertices, self.faces)
+        bary, d2 = closest_on_faces(points[owner], candidate_faces, self.vertices, self.faces)
         order = np.lexsort((d2, owner))
         first = order[np.concatenate([[True], owner[order][1:] != owner[order][:-1]])]
         return candidate_faces[first], bary[first], np.sqrt(d2[first])
+
+
+def surface_locator(surface, candidates: int = 8) -> SurfaceLocator:
+    """A SurfaceLocator on a Surface that reuses the surface's cached vertex KD-tree."""
+    return SurfaceLocator(surface.vertices, surface.faces, candidates, tree=surface.vertex_kdtree)

@@ -210,6 +210,32 @@ class Surface:
         return incident
 
     @cached_property
+    def vertex_kdtree(self):
+        """scipy.spatial.cKDTree over the vertices (n, 3), built once (nearest-vertex queries, locating)."""
+        from scipy.spatial import cKDTree
+
+        return cKDTree(self.vertices)
+
+    @cached_property
+    def geodesic_solver(self):
+        """The isotropic GeodesicSolver of this mesh, set up once and shared by every planner that
+        measures distances on it (`surface.geodesic_solver.solve(sources)` -> (dist (n,), source (n,))).
+
+        It holds Taichi arrays: re-initialising Taichi on another arch invalidates it.
+        """
+        from ..geodesic.distance import GeodesicSolver  # imported here: geodesic imports this module
+
+        return GeodesicSolver(self.vertices, self.faces)
+
+    @cached_property
+    def bvh(self):
+        """The TriangleBVH over the faces (ray casting, visibility), built once; needs Taichi initialised
+        (spraytaichi.compute.device). Re-initialising Taichi on another arch invalidates it."""
+        from ..compute.bvh import TriangleBVH
+
+        return TriangleBVH(self.vertices, self.faces)
+
+    @cached_property
     def boundary_loops(self) -> list[np.ndarray]:
         """Ordered vertex loops of the boundary, each (k,) int64, following the faces' winding."""
         return boundary_loops(self.faces)

@@ -418,10 +418,12 @@ def _closest_point_barycentric(p, a, b, c):
     return bary / bary.sum(axis=1, keepdims=True)
 
 
-def _closest_on_faces(targets, face_ids, vertices, faces):
+def closest_on_faces(targets, face_ids, vertices, faces):
     """Closest point of each given face to each target.
 
-    targets: (q, 3); face_ids: (q,) -> barycentric (q, 3), squared distance (q,)
+    targets (q, 3) mm, face_ids (q,) int: one face per target, vertices (n, 3) mm, faces (m, 3) int.
+    Returns the barycentric coordinates (q, 3) of the closest point of face face_ids[i] to targets[i],
+    and the squared distance (q,) mm^2 to it.
     """
     tri = vertices[faces[face_ids]]  # (q, 3, 3)
     bary = _closest_point_barycentric(targets, tri[:, 0], tri[:, 1], tri[:, 2])
@@ -440,7 +442,7 @@ def _project_locally(targets, face_index, vertices, faces, ring_ptr, ring_faces)
     Returns face_index (k,), bary (k, 3).
     """
     face_index = face_index.copy()
-    bary, best_d2 = _closest_on_faces(targets, face_index, vertices, faces)
+    bary, best_d2 = closest_on_faces(targets, face_index, vertices, faces)
     active = np.arange(len(targets))
     for _ in range(MAX_PROJECTION_PASSES):
         active = active[np.any(bary[active] <= 0.0, axis=1)]
@@ -450,7 +452,7 @@ def _project_locally(targets, face_index, vertices, faces, ring_ptr, ring_faces)
         lengths = ring_ptr[current + 1] - ring_ptr[current]
         candidates = ring_faces[_concatenated_ranges(ring_ptr[current], lengths)]
         owner = np.repeat(np.arange(len(active)), lengths)
-        cand_bary, cand_d2 = _closest_on_faces(targets[active][owner], candidates, vertices, faces)
+        cand_bary, cand_d2 = closest_on_faces(targets[active][owner], candidates, vertices, faces)
         # Per point, the candidate with the smallest distance (segmented min, then its first position).
         starts = np.cumsum(lengths) - lengths
         seg_min = np.minimum.reduceat(cand_d2, starts)
