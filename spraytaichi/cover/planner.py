@@ -31,8 +31,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..compute import deposition_kernels
 from ..compute.bvh import TriangleBVH
+from ..deposition.coating import (
+    GunSet,
+    PairList,
+    SamplePoints,
+    coating_heights,
+    cone_pairs,
+    influence_pairs,
+    sample_points_at_vertices,
+    visible_pairs,
+)
 from ..deposition.gun import GunModel
 from ..errors import MeshError, SprayTaichiError
 from ..surface.mesh import Surface
@@ -163,6 +172,14 @@ def check_vertex_target(vertex_target: np.ndarray, n_vertices: int) -> np.ndarra
     return target
 
 
+def guns_at(base: np.ndarray, axis: np.ndarray, distance, times: np.ndarray | None = None) -> GunSet:
+    """The guns at `distance` (a number or (n,) mm) along their axes (n, 3) from the base points (n, 3),
+    spraying along -axis for times (n,) s (zero: guns for pair and visibility tests only)."""
+    distance = np.asarray(distance, dtype=np.float64)
+    positions = base + axis * (distance[:, None] if distance.ndim else distance)
+    return GunSet(positions, -axis, np.zeros(len(base)) if times is None else times, normalise_directions=False)
+
+
 def _boundary_band(surface: Surface, points: np.ndarray, width: float) -> np.ndarray:
     """(k,) bool: points closer than width to a boundary edge (distance to edge points sampled at width/8)."""
     from scipy.spatial import cKDTree
@@ -200,7 +217,6 @@ def plan_cover(surface: Surface, gun: GunModel, vertex_target: np.ndarray, optio
     normals = surface.smoothed_normals(opts.normal_smoothing_mm2, opts.normal_smoothing_steps) \
         if opts.normal_smoothing_mm2 > 0 else surface.vertex_normals
     # guns
-    n_vertices = surface.n_vertices
     width = opts.extension_width(gun)
     if opts.boundary == "extend" and surface.boundary_loops:
         edge = min(opts.spacing_mm, surface.mean_edge_length)
@@ -218,7 +234,7 @@ def plan_cover(surface: Surface, gun: GunModel, vertex_target: np.ndarray, optio
 
     # samples
     if opts.samples == "vertices":
-        s_pos, s_normal, s_face = surface.vertices, surface.vertex_normals, surface.vertex_face
+        s_pos, s_normal, s_face, s_area = surface.vertices, surface.vertex_normals, surface.vertex_face, surface.vertex_areas
         s_target = target_v
     else:
         try:
@@ -227,7 +243,7 @@ def plan_cover(surface: Surface, gun: GunModel, vertex_target: np.ndarray, optio
                                       iterations=opts.resample_iterations)
         except MeshError as error:
             raise CoverError(f"cover: cannot place samples: {error}") from None
-        s_pos, s_normal, s_face = sp_pts.points, sp_pts.normals, sp_pts.face_index
+        s_pos, s_normal, s_face, s_area = sp_pts.points, sp_pts.normals, sp_pts.face_index, sp_pts.areas
         s_target = np.einsum("kc,kc->k", sp_pts.barycentric, target_v[surface.faces[sp_pts.face_index]])
     s_weight = np.ones(len(s_pos))
     if opts.boundary == "exclude_band":
@@ -242,22 +258,22 @@ def plan_cover(surface: Surface, gun: GunModel, vertex_target: np.ndarray, optio
 
     # pairs: cone at d_max, visibility at d_s
     clock = time.perf_counter()
-    sample_ptr, pair_gun = deposition_kernels.cone_pairs(base + axis * opts.max_mm, -axis, s_pos, s_normal,
-                                                         math.cos(gun.opening_angle))
+    samples = SamplePoints(s_pos, s_normal, s_face, s_area)
+    cone = cone_pairs(gun, guns_at(base, axis, opts.max_mm), samples)
     timings["cone_pairs"] = time.perf_counter() - clock
     clock = time.perf_counter()
     if bvh is None and opts.visibility:
-        bvh = TriangleBVH(surface.vertices, surface.faces)
-    cone_ptr, cone_gun = sample_ptr, pair_gun
+        bvh = surface.bvh
+    cone_ptr, cone_gun = cone.sample_ptr, cone.gun
 
-    def visible_pairs(distance):
-        if not opts.visibility or len(cone_gun) == 0:
-            return cone_ptr, cone_gun
-        blocked = deposition_kernels.pairs_blocked(bvh, cone_ptr, cone_gun, base + axis * distance[:, None], s_pos, s_face)
-        counts = np.bincount(np.repeat(np.arange(len(s_pos)), np.diff(cone_ptr))[~blocked], minlength=len(s_pos))
-        return np.concatenate([[0], np.cumsum(counts)]).astype(np.int32), cone_gun[~blocked]
+    def pairs_at(distance):
+        """(sample_ptr, pair_gun) of the cone pairs visible with the guns at `distance` (n,) mm."""
+        pairs = PairList(cone_ptr, cone_gun, len(cone_gun))
+        if opts.visibility:
+            pairs = visible_pairs(bvh, pairs, guns_at(base, axis, distance), samples)
+        return pairs.sample_ptr, pairs.gun
 
-    sample_ptr, pair_gun = visible_pairs(np.full(len(base), opts.desired_mm))
+    sample_ptr, pair_gun = pairs_at(np.full(len(base), opts.desired_mm))
     timings["visibility"] = time.perf_counter() - clock
     n_blocked = len(cone_gun) - len(pair_gun)
     # guns that reach no sample
@@ -317,7 +333,7 @@ def plan_cover(surface: Surface, gun: GunModel, vertex_target: np.ndarray, optio
         if not (opts.visibility and opts.visibility_every > 0 and iteration % opts.visibility_every == 0):
             return False
         start = time.perf_counter()
-        ptr, gun_ids = visible_pairs(x[:n])
+        ptr, gun_ids = pairs_at(x[:n])
         problem.set_pairs(ptr, gun_ids)
         visibility_state["seconds"] += time.perf_counter() - start
         visibility_state["count"] += 1
@@ -337,16 +353,10 @@ def plan_cover(surface: Surface, gun: GunModel, vertex_target: np.ndarray, optio
         vertex_heights = heights
     else:
         clock = time.perf_counter()
-        positions = base + axis * d[:, None]
-        ptr, ids = deposition_kernels.cone_pairs(positions, -axis, surface.vertices, surface.vertex_normals,
-                                                 math.cos(gun.opening_angle))
-        if opts.visibility and len(ids):
-            blocked = deposition_kernels.pairs_blocked(bvh, ptr, ids, positions, surface.vertices, surface.vertex_face)
-            counts = np.bincount(np.repeat(np.arange(n_vertices), np.diff(ptr))[~blocked], minlength=n_vertices)
-            ptr, ids = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32), ids[~blocked]
-        params, sticking_id, table = gun.kernel_params()
-        vertex_heights = deposition_kernels.deposit_pairs(ptr, ids, positions, -axis, t * area, surface.vertices,
-                                                          surface.vertex_normals, params, sticking_id, table, gun.flow)
+        guns = guns_at(base, axis, d, t * area)
+        vertex_samples = sample_points_at_vertices(surface)
+        vertex_pairs = influence_pairs(bvh, gun, guns, vertex_samples, visibility=opts.visibility)
+        vertex_heights = coating_heights(gun, guns, vertex_samples, vertex_pairs)
         timings["vertex_check"] = time.perf_counter() - clock
 
     initial = result.history[0]

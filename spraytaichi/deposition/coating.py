@@ -10,7 +10,7 @@ by tests and the kernel speed test.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import InitVar, dataclass
 
 import numpy as np
 
@@ -23,13 +23,18 @@ from .gun import GunModel
 @dataclass(frozen=True)
 class GunSet:
     """Gun configurations: positions (G, 3) mm, unit spray directions (G, 3) pointing from the gun
-    towards the surface, spray times (G,) s."""
+    towards the surface, spray times (G,) s.
+
+    The directions are scaled to unit length unless normalise_directions is False, for directions that
+    are unit already (mesh normals): dividing them by their length once more would move them by an ulp.
+    """
 
     positions: np.ndarray
     directions: np.ndarray
     times: np.ndarray
+    normalise_directions: InitVar[bool] = True
 
-    def __post_init__(self):
+    def __post_init__(self, normalise_directions: bool):
         positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
         directions = np.asarray(self.directions, dtype=np.float64).reshape(-1, 3)
         times = np.asarray(self.times, dtype=np.float64).reshape(-1)
@@ -47,7 +52,7 @@ class GunSet:
         if len(negative):
             raise GunTableError(f"guns: {len(negative)} negative spray times, first at gun {negative[0]} ({times[negative[0]]} s)")
         object.__setattr__(self, "positions", positions)
-        object.__setattr__(self, "directions", directions / length[:, None])
+        object.__setattr__(self, "directions", directions / length[:, None] if normalise_directions else directions)
         object.__setattr__(self, "times", times)
 
     def __len__(self) -> int:
@@ -100,20 +105,34 @@ def sample_points_at_vertices(surface, normals: np.ndarray | None = None) -> Sam
                         surface.vertex_face, surface.vertex_areas)
 
 
+def cone_pairs(gun: GunModel, guns: GunSet, samples: SamplePoints) -> PairList:
+    """The (sample, gun) pairs whose sample lies in the gun's spray cone and faces it, before visibility."""
+    sample_ptr, pair_gun = kernels.cone_pairs(guns.positions, guns.directions, samples.positions, samples.normals,
+                                              math.cos(gun.opening_angle))
+    return PairList(sample_ptr.astype(np.int32), pair_gun.astype(np.int32), len(pair_gun))
+
+
+def visible_pairs(bvh: TriangleBVH, pairs: PairList, guns: GunSet, samples: SamplePoints) -> PairList:
+    """The pairs of `pairs` whose segment gun -> sample no triangle blocks (ray cast through the BVH).
+
+    guns may stand elsewhere than where `pairs` were culled (a cone at the largest distance contains the
+    cones of nearer guns on the same axis, so one cone list serves every distance up to it). The result's
+    n_cone_pairs is the number of pairs tested, len(pairs).
+    """
+    if len(pairs) == 0:
+        return PairList(pairs.sample_ptr, pairs.gun, 0)
+    blocked = kernels.pairs_blocked(bvh, pairs.sample_ptr, pairs.gun, guns.positions, samples.positions, samples.faces)
+    keep = ~blocked
+    counts = np.bincount(pairs.sample[keep], minlength=len(pairs.sample_ptr) - 1)
+    sample_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    return PairList(sample_ptr, pairs.gun[keep], len(pairs))
+
+
 def influence_pairs(bvh: TriangleBVH, gun: GunModel, guns: GunSet, samples: SamplePoints,
                     visibility: bool = True) -> PairList:
     """Cone-culled, visibility-tested pairs (the delta_ij of Eq. 2.11 as a sparsity pattern)."""
-    sample_ptr, pair_gun = kernels.cone_pairs(guns.positions, guns.directions, samples.positions, samples.normals,
-                                              math.cos(gun.opening_angle))
-    n_cone = len(pair_gun)
-    if visibility and n_cone:
-        blocked = kernels.pairs_blocked(bvh, sample_ptr, pair_gun, guns.positions, samples.positions, samples.faces)
-        keep = ~blocked
-        pair_sample = np.repeat(np.arange(len(samples)), np.diff(sample_ptr))
-        counts = np.bincount(pair_sample[keep], minlength=len(samples))
-        sample_ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
-        pair_gun = pair_gun[keep]
-    return PairList(sample_ptr.astype(np.int32), pair_gun.astype(np.int32), n_cone)
+    pairs = cone_pairs(gun, guns, samples)
+    return visible_pairs(bvh, pairs, guns, samples) if visibility else pairs
 
 
 def coating_heights(gun: GunModel, guns: GunSet, samples: SamplePoints, pairs: PairList) -> np.ndarray:
