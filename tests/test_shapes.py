@@ -3,23 +3,24 @@
 Every shape is checked against closed-form (or independently integrated) answers: points on the
 analytic surface, exact normals, area, bounding box, plus the mesh rules: one disk-like manifold,
 consistent winding towards the coated side, near-equilateral triangles of the requested edge length,
-seeded jitter, determinism, errors that name the bad parameter, and build speed.
+seeded jitter, determinism, errors that name the bad parameter, and mesh size (no Delaunay where a
+lattice is triangulated row by row; build times are in kernels/bench_shapes.py).
 """
 
 from __future__ import annotations
 
 import functools
 import math
-import time
 
 import numpy as np
 import pytest
 import trimesh
 from scipy import integrate, optimize
-from scipy.spatial import cKDTree
+from scipy.spatial import Delaunay, cKDTree
 
 from spraytaichi.errors import MeshError
-from spraytaichi.surface.shapes import SHAPE_NAMES, ShapeMesh, make_shape, shape_defaults
+from spraytaichi.surface.meshing import ShapeMesh
+from spraytaichi.surface.shapes import SHAPE_NAMES, make_shape, shape_defaults
 
 PATCHES = tuple(n for n in SHAPE_NAMES if n != "die_part")
 DEFAULT_EDGE = {name: (2.9 if name == "die_part" else 4.0) for name in SHAPE_NAMES}
@@ -29,12 +30,10 @@ JITTER_EDGE = {**DEFAULT_EDGE, "hood_small": 12.0, "hood_large": 16.0}
 
 @functools.cache
 def built(name: str, edge: float | None = None, jitter: float = 0.0, seed: int = 0):
-    """(ShapeMesh, trimesh.Trimesh, build seconds) for a shape at default parameters, cached."""
+    """(ShapeMesh, trimesh.Trimesh) for a shape at default parameters, cached."""
     edge = DEFAULT_EDGE[name] if edge is None else edge
-    start = time.perf_counter()
     mesh = make_shape(name, edge_mm=edge, jitter=jitter, seed=seed)
-    seconds = time.perf_counter() - start
-    return mesh, trimesh.Trimesh(mesh.vertices, mesh.faces, process=False), seconds
+    return mesh, trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -214,7 +213,7 @@ def test_arguments_are_used():
 
 @pytest.mark.parametrize("name", SHAPE_NAMES)
 def test_array_types(name):
-    m, _, _ = built(name)
+    m, _ = built(name)
     assert m.vertices.dtype == np.float64 and m.vertices.shape[1] == 3
     assert m.normals.dtype == np.float64 and m.normals.shape == m.vertices.shape
     assert m.faces.dtype == np.int64 and m.faces.shape[1] == 3
@@ -229,7 +228,7 @@ def test_array_types(name):
 
 @pytest.mark.parametrize("name", SHAPE_NAMES)
 def test_single_consistently_oriented_disk(name):
-    m, tm, _ = built(name)
+    m, tm = built(name)
     # every edge in one or two faces
     _, per_edge = np.unique(tm.edges_sorted, axis=0, return_counts=True)
     assert set(np.unique(per_edge)) == {1, 2}
@@ -247,7 +246,7 @@ def test_single_consistently_oriented_disk(name):
 
 @pytest.mark.parametrize("name", SHAPE_NAMES)
 def test_triangle_quality(name):
-    m, tm, _ = built(name)
+    m, tm = built(name)
     edge = DEFAULT_EDGE[name]
     assert triangle_angles(m.vertices, m.faces).min() >= 20.0
     lengths = tm.edges_unique_length
@@ -257,7 +256,7 @@ def test_triangle_quality(name):
 
 @pytest.mark.parametrize("name", SHAPE_NAMES)
 def test_normals_face_the_coated_side(name):
-    m, tm, _ = built(name)
+    m, tm = built(name)
     assert np.allclose(np.linalg.norm(m.normals, axis=1), 1.0, atol=1e-12)
     mean = m.normals[m.faces].mean(axis=1)
     mean /= np.linalg.norm(mean, axis=1, keepdims=True)
@@ -270,27 +269,27 @@ def test_normals_face_the_coated_side(name):
 
 @pytest.mark.parametrize("name", PATCHES)
 def test_points_and_normals_are_exact(name):
-    m, _, _ = built(name)
+    m, _ = built(name)
     assert np.abs(surface_residual(name, m.vertices)).max() < 1e-11 * np.abs(m.vertices).max()
     assert np.abs(m.normals - exact_normals(name, m.vertices)).max() < 1e-6
 
 
 @pytest.mark.parametrize("name", SHAPE_NAMES)
 def test_area_matches_analytic(name):
-    _, tm, _ = built(name)
+    _, tm = built(name)
     assert tm.area == pytest.approx(expected_area(name), rel=0.01)
 
 
 @pytest.mark.parametrize("name", SHAPE_NAMES)
 def test_bounding_box(name):
-    m, _, _ = built(name)
+    m, _ = built(name)
     extent = np.ptp(m.vertices, axis=0)
     assert extent == pytest.approx(expected_extent(name), rel=0.01, abs=1e-9)
 
 
 @pytest.mark.parametrize("name", ["plane", "saddle", "cylinder", "sphere", "hood_small"])
 def test_top_or_bottom_at_origin(name):
-    m, _, _ = built(name)
+    m, _ = built(name)
     # x, y symmetric about the origin, which is the patch centre
     assert np.allclose(m.vertices[:, :2].min(axis=0), -m.vertices[:, :2].max(axis=0))
     if name in ("cylinder", "sphere"):
@@ -305,8 +304,8 @@ def test_top_or_bottom_at_origin(name):
 
 @pytest.mark.parametrize("name", ["interior_cylinder", "interior_sphere"])
 def test_interior_shapes_are_concave_and_open_upwards(name):
-    m, _, _ = built(name)
-    convex, _, _ = built(name.replace("interior_", ""))
+    m, _ = built(name)
+    convex, _ = built(name.replace("interior_", ""))
     assert np.allclose(m.vertices, convex.vertices * [1, 1, -1])
     assert m.vertices[:, 2].min() >= 0.0
     lowest = np.argmin(m.vertices[:, 2])
@@ -324,7 +323,7 @@ def test_interior_shapes_are_concave_and_open_upwards(name):
 
 @pytest.mark.parametrize("name", PATCHES)
 def test_patch_sides(name):
-    m, tm, _ = built(name)
+    m, tm = built(name)
     sides = m.boundary_sides
     assert set(sides) == {"lower", "upper", "left", "right"}
     boundary = boundary_edges(tm)
@@ -343,11 +342,11 @@ def test_patch_sides(name):
 
 
 def test_patch_sides_lie_on_the_domain_edges():
-    plane, _, _ = built("plane")
+    plane, _ = built("plane")
     s, v = plane.boundary_sides, plane.vertices
     assert np.all(v[s["lower"], 1] == -100) and np.all(v[s["upper"], 1] == 100)
     assert np.all(v[s["left"], 0] == -100) and np.all(v[s["right"], 0] == 100)
-    sphere, _, _ = built("sphere")
+    sphere, _ = built("sphere")
     v, r = sphere.vertices, 150.0
     # the sides are great-circle arcs: planes through the centre at +-(size / 2R) from the z axis
     half = 100.0 / r
@@ -357,7 +356,7 @@ def test_patch_sides_lie_on_the_domain_edges():
 
 
 def test_plane_lattice_counts():
-    m, tm, _ = built("plane")
+    m, tm = built("plane")
     # 50 columns of 4 mm, round(200 / (4 sqrt(3)/2)) = 58 rows: 30 rows of 51 points, 29 rows of 52
     assert len(m.vertices) == 30 * 51 + 29 * 52
     b = len(np.unique(boundary_edges(tm)))
@@ -370,7 +369,7 @@ def test_plane_lattice_counts():
 
 
 def test_die_part_profile_and_normals():
-    m, tm, _ = built("die_part")
+    m, tm = built("die_part")
     v, n = m.vertices, m.normals
     d = shape_defaults("die_part")
     s, o, z = die_profile_reference()
@@ -401,7 +400,7 @@ def test_die_part_profile_and_normals():
 
 
 def test_die_part_outer_loop():
-    m, tm, _ = built("die_part")
+    m, tm = built("die_part")
     outer = m.boundary_sides["outer"]
     assert list(m.boundary_sides) == ["outer"]
     boundary = boundary_edges(tm)
@@ -430,8 +429,8 @@ def test_die_part_other_parameters():
 @pytest.mark.parametrize("name", SHAPE_NAMES)
 def test_jitter_gives_an_irregular_valid_mesh(name):
     edge = JITTER_EDGE[name]
-    m, tm, _ = built(name, edge, 0.3, 7)
-    regular, regular_tm, _ = built(name, edge)
+    m, tm = built(name, edge, 0.3, 7)
+    regular, regular_tm = built(name, edge)
     assert tm.is_winding_consistent and tm.euler_number == 1
     _, per_edge = np.unique(tm.edges_sorted, axis=0, return_counts=True)
     assert per_edge.max() == 2
@@ -456,7 +455,7 @@ def test_jitter_gives_an_irregular_valid_mesh(name):
 
 
 def test_plane_jitter_is_bounded_in_the_plane():
-    regular, _, _ = built("plane")
+    regular, _ = built("plane")
     for jitter in (0.1, 0.4):
         m = make_shape("plane", edge_mm=4.0, jitter=jitter, seed=3)
         shift = np.linalg.norm(m.vertices - regular.vertices, axis=1)
@@ -543,19 +542,39 @@ def test_shape_defaults_rejects_unknown_name():
 
 
 # ----------------------------------------------------------------------------------------------------
-# speed
+# size of the meshes (what keeps them quick to build; the build times are in kernels/bench_shapes.py)
+
+
+@pytest.fixture
+def delaunay_calls(monkeypatch):
+    """Counts the scipy Delaunay triangulations the shape builders run."""
+    from spraytaichi.surface import meshing
+
+    calls = []
+
+    def counting(points, *args, **kwargs):
+        calls.append(len(points))
+        return Delaunay(points, *args, **kwargs)
+
+    monkeypatch.setattr(meshing, "Delaunay", counting)
+    return calls
 
 
 @pytest.mark.parametrize("name", SHAPE_NAMES)
-def test_default_build_is_fast(name):
-    start = time.perf_counter()
-    make_shape(name, edge_mm=DEFAULT_EDGE[name])
-    assert time.perf_counter() - start < 2.0
+def test_default_build_has_the_requested_size(name, delaunay_calls):
+    """At the requested edge e the mesh has about one face per equilateral triangle of area sqrt(3)/4 e^2
+    (a few percent more on the small patches: the boundary rows), so no shape is refined beyond the
+    request. The plain lattices are triangulated row by row, without a Delaunay; the die part runs one,
+    for its plateau."""
+    edge = DEFAULT_EDGE[name]
+    m = make_shape(name, edge_mm=edge)
+    area = trimesh.Trimesh(m.vertices, m.faces, process=False).area
+    equilateral = area / (math.sqrt(3.0) / 4.0 * edge * edge)
+    assert 0.99 < len(m.faces) / equilateral < 1.02
+    assert len(delaunay_calls) == (1 if name == "die_part" else 0)
 
 
-def test_fine_plane_is_fast():
-    start = time.perf_counter()
+def test_fine_plane_is_triangulated_row_by_row(delaunay_calls):
     m = make_shape("plane", edge_mm=1.0)
-    seconds = time.perf_counter() - start
     assert 85_000 < len(m.faces) < 95_000
-    assert seconds < 5.0
+    assert delaunay_calls == []

@@ -16,11 +16,8 @@ Conventions shared by all shapes:
   that includes points on the domain boundary. The lattice spacing is scaled by
   sqrt(domain area / surface area) so the mean 3-D edge matches the request where the map stretches.
   The plain lattice is triangulated row by row; a jittered one by Delaunay (scipy.spatial.Delaunay).
-- The die part is a height field made of a flat rounded-rectangle plateau and a swept profile (convex
-  fillet, drafted wall, concave fillet, flange). The plateau is a lattice + Delaunay; the swept part is
-  a stack of offset contours at profile stations spaced by arc length, stitched strip by strip. (A
-  Delaunay of the whole xy projection, the obvious alternative, squeezes the rows of an 80 deg wall
-  about 6:1, and a 2-D Delaunay of such rows no longer picks good 3-D triangles.)
+- The die part (`die_part`) is a height field of a plateau and a swept profile, meshed as a plateau
+  lattice plus stitched offset contours.
 
 Written by hand: no library builds these particular shapes; Delaunay comes from scipy.
 """
@@ -28,13 +25,23 @@ Written by hand: no library builds these particular shapes; Delaunay comes from 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
-from scipy.spatial import Delaunay
 
 from spraytaichi.errors import MeshError
+
+from .die_part import die_part_mesh
+from .meshing import (
+    SQRT3_2,
+    ShapeMesh,
+    check_vertex_budget,
+    delaunay_faces,
+    jitter_points,
+    positive_number,
+    real_number,
+    stitch_strip,
+)
 
 SHAPE_NAMES: tuple[str, ...] = (
     "plane",
@@ -67,33 +74,8 @@ _DEFAULTS: dict[str, dict] = {
     },
 }
 
-_SQRT3_2 = math.sqrt(3.0) / 2.0
-# A guard against a typo such as edge_mm=0.001 on a hood, which would ask for billions of vertices.
-_MAX_VERTICES = 5_000_000
 # Jittered points are kept at least this fraction of the spacing inside the domain boundary.
 _JITTER_MARGIN = 0.1
-# Plateau lattice points closer than this fraction of the spacing to the plateau edge are dropped
-# (the edge contour has its own points).
-_PLATEAU_CLEARANCE = 0.6
-
-
-@dataclass(frozen=True)
-class ShapeMesh:
-    """A meshed workpiece shape.
-
-    vertices: (n, 3) float64, mm.
-    faces: (m, 3) int64, counter-clockwise seen from the coated side.
-    normals: (n, 3) float64, exact unit normals of the smooth surface, pointing to the coated side.
-    boundary_sides: str -> (k,) int64 vertex indices ordered along the side. Rectangular patches have
-        "lower" (min v), "upper" (max v), "left" (min u), "right" (max u) of the parameter domain, each
-        ordered by increasing u (lower, upper) or v (left, right); the corners belong to two sides. The
-        die part has "outer", the flange edge as a closed counter-clockwise loop (last joins first).
-    """
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    normals: np.ndarray
-    boundary_sides: dict
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -136,17 +118,17 @@ def make_shape(
         raise MeshError(
             f"shape {name!r}: unknown parameter {unknown[0]}={params[unknown[0]]!r}; allowed: {allowed}"
         )
-    edge = _positive("edge_mm", edge_mm)
-    jitter = _real("jitter", jitter)
+    edge = positive_number("edge_mm", edge_mm)
+    jitter = real_number("jitter", jitter)
     if not 0.0 <= jitter <= 0.4:
         raise MeshError(f"jitter={jitter!r} is not allowed: it must be in [0, 0.4]")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise MeshError(f"seed={seed!r} is not allowed: it must be an integer >= 0")
     size = _check_size(defaults["size_mm"] if size_mm is None else size_mm)
-    values = {k: _real(k, params.get(k, v)) for k, v in defaults.items() if k != "size_mm"}
+    values = {k: real_number(k, params.get(k, v)) for k, v in defaults.items() if k != "size_mm"}
     rng = np.random.default_rng(int(seed))
     if name == "die_part":
-        return _die_part(size, edge, jitter, rng, **values)
+        return die_part_mesh(size, edge, jitter, rng, **values)
     return _patch_shape(name, size, edge, jitter, rng, values)
 
 
@@ -160,24 +142,6 @@ def _check_name(name: str) -> None:
         raise MeshError(f"unknown shape {name!r}; allowed: {', '.join(SHAPE_NAMES)}")
 
 
-def _real(name: str, value) -> float:
-    """`value` as a finite float, or MeshError naming `name`."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise MeshError(f"{name}={value!r} is not allowed: it must be a number")
-    value = float(value)
-    if not math.isfinite(value):
-        raise MeshError(f"{name}={value!r} is not allowed: it must be finite")
-    return value
-
-
-def _positive(name: str, value) -> float:
-    """`value` as a finite float > 0, or MeshError naming `name`."""
-    value = _real(name, value)
-    if value <= 0.0:
-        raise MeshError(f"{name}={value!r} is not allowed: it must be > 0")
-    return value
-
-
 def _check_size(size) -> tuple[float, float]:
     """size_mm as a pair of positive floats, or MeshError."""
     try:
@@ -187,21 +151,11 @@ def _check_size(size) -> tuple[float, float]:
     if len(pair) != 2:
         raise MeshError(f"size_mm={size!r} is not allowed: it must be two numbers (width, length) in mm")
     try:
-        return (_positive("size_mm[0]", pair[0]), _positive("size_mm[1]", pair[1]))
+        return (positive_number("size_mm[0]", pair[0]), positive_number("size_mm[1]", pair[1]))
     except MeshError as err:
         raise MeshError(
             f"size_mm={size!r} is not allowed: both sizes must be finite numbers > 0 ({err})"
         ) from None
-
-
-def _check_vertex_budget(area: float, edge: float) -> None:
-    """Raise MeshError if a mesh of `area` mm^2 at `edge` mm would exceed _MAX_VERTICES."""
-    estimate = area / (_SQRT3_2 * edge * edge)
-    if estimate > _MAX_VERTICES:
-        raise MeshError(
-            f"edge_mm={edge!r} is too small for this part: about {estimate:.3g} vertices, "
-            f"at most {_MAX_VERTICES:,} allowed"
-        )
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -217,15 +171,15 @@ def _patch_shape(name: str, size, edge: float, jitter: float, rng, values: dict)
     surface = _patch_surface(name, size, values)
     half_u, half_v = 0.5 * size[0], 0.5 * size[1]
     area = _patch_area(surface, half_u, half_v)
-    _check_vertex_budget(area, edge)
+    check_vertex_budget(area, edge)
     # Equal mean triangle area in 3-D means a parameter spacing of edge * sqrt(domain / surface area).
     spacing = edge * math.sqrt(4.0 * half_u * half_v / area)
     uv, on_boundary, sides, row_starts = _rect_lattice(half_u, half_v, spacing)
     if jitter > 0.0:
         lo = np.array([-half_u, -half_v])
         shift = jitter * min(spacing, edge)  # at most jitter * edge_mm in the parameter domain
-        uv = _jitter_points(uv, ~on_boundary, shift, rng, lo, -lo, _JITTER_MARGIN * spacing)
-        faces = _delaunay_faces(uv)
+        uv = jitter_points(uv, ~on_boundary, shift, rng, lo, -lo, _JITTER_MARGIN * spacing)
+        faces = delaunay_faces(uv)
     else:
         # The plain lattice is triangulated row by row: the same triangles as Delaunay, about ten
         # times faster on the large hood.
@@ -239,7 +193,7 @@ def _patch_surface(name: str, size, values: dict):
     if name == "plane":
         return _plane_map
     if name == "saddle":
-        radius = _positive("radius_mm", values["radius_mm"])
+        radius = positive_number("radius_mm", values["radius_mm"])
         if radius < 0.5 * max(size):
             raise MeshError(
                 f"radius_mm={radius!r} is too small for the patch: it must be >= half the larger size, "
@@ -247,12 +201,12 @@ def _patch_surface(name: str, size, values: dict):
             )
         return partial(_saddle_map, radius=radius)
     if name in ("hood_small", "hood_large"):
-        height = _positive("height_mm", values["height_mm"])
+        height = positive_number("height_mm", values["height_mm"])
         asym = values["crown_asymmetry"]
         if not -0.5 <= asym <= 0.5:
             raise MeshError(f"crown_asymmetry={asym!r} is not allowed: it must be in [-0.5, 0.5]")
         return partial(_hood_map, size=size, height=height, asym=asym)
-    radius = _positive("radius_mm", values["radius_mm"])
+    radius = positive_number("radius_mm", values["radius_mm"])
     if name.endswith("cylinder"):
         if size[0] >= math.pi * radius:
             raise MeshError(
@@ -283,7 +237,7 @@ def _rect_lattice(half_u: float, half_v: float, spacing: float):
     index of every row (n_rows + 1,) int64 (rows are stored one after the other, by increasing u).
     """
     n_cols = max(1, int(round(2.0 * half_u / spacing)))
-    n_rows = max(1, int(round(2.0 * half_v / (spacing * _SQRT3_2))))
+    n_rows = max(1, int(round(2.0 * half_v / (spacing * SQRT3_2))))
     even = np.linspace(-half_u, half_u, n_cols + 1)
     mids = 0.5 * (even[:-1] + even[1:])
     odd = np.concatenate(([-half_u], mids, [half_u]))
@@ -315,33 +269,9 @@ def _lattice_faces(uv, row_starts) -> np.ndarray:
         lower, upper = slice(bounds[j], bounds[j + 1]), slice(bounds[j + 1], bounds[j + 2])
         # The upper row lies to the left of the lower one seen along +u, so the strip comes out
         # clockwise; swapping two corners makes it counter-clockwise.
-        strip = _stitch_strip(uv[lower, 0], uv[upper, 0], bounds[j], bounds[j + 1])
+        strip = stitch_strip(uv[lower, 0], uv[upper, 0], bounds[j], bounds[j + 1])
         strips.append(strip[:, [0, 2, 1]])
     return np.concatenate(strips)
-
-
-def _jitter_points(points, movable, max_shift: float, rng, lo, hi, margin: float):
-    """Move the `movable` rows of points (n, 2) by a random vector of length <= max_shift.
-
-    The moved points are clipped into the box [lo + margin, hi - margin] (lo, hi: (2,)). Random numbers
-    are drawn for every point so the result depends on the seed and the point set only.
-    """
-    radius = max_shift * np.sqrt(rng.random(len(points)))
-    angle = 2.0 * math.pi * rng.random(len(points))
-    shift = radius[:, None] * np.column_stack((np.cos(angle), np.sin(angle)))
-    moved = np.clip(points + shift, lo + margin, hi - margin)
-    return np.where(movable[:, None], moved, points)
-
-
-def _delaunay_faces(points) -> np.ndarray:
-    """Delaunay triangles (m, 3) int64 of points (n, 2), counter-clockwise, degenerate ones dropped."""
-    faces = Delaunay(points).simplices.astype(np.int64)
-    a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
-    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    faces[cross < 0] = faces[cross < 0][:, [0, 2, 1]]
-    # qhull can return flat triangles of three collinear hull points; they cover no area.
-    scale = np.ptp(points, axis=0).max() ** 2
-    return faces[np.abs(cross) > 1e-12 * scale]
 
 
 def _patch_area(surface, half_u: float, half_v: float, order: int = 40) -> float:
@@ -439,310 +369,6 @@ def _crown_max(asym: float) -> float:
         return 1.0
     t = (-2.0 + math.sqrt(4.0 + 12.0 * asym * asym)) / (6.0 * asym)
     return (1.0 - t * t) * (1.0 + asym * t)
-
-
-# ----------------------------------------------------------------------------------------------------
-# die part: plateau lattice + stitched offset contours of a swept profile
-
-
-@dataclass(frozen=True)
-class _DieProfile:
-    """The die part's cross-section from the plateau edge (s = 0) to the flange edge (s = total).
-
-    Arc-length breakpoints: convex fillet [0, s1], wall [s1, s2], concave fillet [s2, s3], flange
-    [s3, total]. turn = pi/2 - draft is the angle each fillet turns through.
-    """
-
-    height: float
-    fillet: float
-    turn: float
-    s1: float
-    s2: float
-    s3: float
-    total: float
-
-    def evaluate(self, s):
-        """Horizontal outward offset o, height z, and the unit normal (n_o, n_z) at arc lengths s (n,).
-
-        The tangent angle theta(s) runs 0 -> -turn -> 0; the normal (-sin theta, cos theta) points
-        outwards and up, i.e. to the coated side.
-        """
-        r, turn = self.fillet, self.turn
-        s = np.asarray(s, dtype=float)
-        sin_t, cos_t = math.sin(turn), math.cos(turn)
-        o1, z1 = r * sin_t, self.height - r * (1.0 - cos_t)  # end of the convex fillet
-        wall = self.s2 - self.s1
-        o2, z2 = o1 + wall * cos_t, z1 - wall * sin_t  # end of the wall
-        o3 = o2 + r * sin_t  # end of the concave fillet (z = 0)
-        a = np.clip(s, 0.0, self.s1) / r  # angle turned on the convex fillet
-        b = np.clip(s - self.s2, 0.0, self.s3 - self.s2) / r  # angle turned back on the concave one
-        theta = np.select(
-            [s <= self.s1, s <= self.s2, s <= self.s3], [-a, np.full_like(s, -turn), b - turn], 0.0
-        )
-        o = np.select(
-            [s <= self.s1, s <= self.s2, s <= self.s3],
-            [r * np.sin(a), o1 + (s - self.s1) * cos_t, o2 + r * (np.sin(b - turn) + sin_t)],
-            o3 + (s - self.s3),
-        )
-        z = np.select(
-            [s <= self.s1, s <= self.s2, s <= self.s3],
-            [
-                self.height - r * (1.0 - np.cos(a)),
-                z1 - (s - self.s1) * sin_t,
-                z2 - r * (np.cos(b - turn) - cos_t),
-            ],
-            0.0,
-        )
-        return o, z, -np.sin(theta), np.cos(theta)
-
-
-def _die_profile(height: float, draft_deg: float, fillet: float, flange: float) -> _DieProfile:
-    """Check the profile parameters and lay out the profile's arc-length breakpoints."""
-    height = _positive("height_mm", height)
-    if not 0.0 <= draft_deg < 90.0:
-        raise MeshError(f"draft_deg={draft_deg!r} is not allowed: it must be in [0, 90)")
-    fillet = _positive("fillet_mm", fillet)
-    if flange < 0.0:
-        raise MeshError(f"flange_mm={flange!r} is not allowed: it must be >= 0")
-    turn = 0.5 * math.pi - math.radians(draft_deg)
-    drop = 2.0 * fillet * (1.0 - math.cos(turn))  # height used up by the two fillets
-    if drop > height:
-        raise MeshError(
-            f"fillet_mm={fillet!r} is too large for height_mm={height!r}: the two fillets drop "
-            f"{drop:.6g} mm; fillet_mm must be <= {height / (2.0 * (1.0 - math.cos(turn))):.6g}"
-        )
-    wall = (height - drop) / math.sin(turn)
-    s1 = fillet * turn
-    s2 = s1 + wall
-    s3 = s2 + fillet * turn
-    return _DieProfile(height, fillet, turn, s1, s2, s3, s3 + flange)
-
-
-def _profile_stations(profile: _DieProfile, spacing: float) -> np.ndarray:
-    """Arc lengths (k,) of the contour rings: about `spacing` apart, on every segment end.
-
-    Stations on the fillet/wall/flange junctions keep the flat wall and flange exactly flat, and each
-    fillet gets at least two strips so no triangle spans more than half a fillet's turn (the face
-    normals then stay within about 20 deg of the vertex normals even on coarse meshes).
-    """
-    ends = [0.0, profile.s1, profile.s2, profile.s3, profile.total]
-    pieces = []
-    for k, (a, b) in enumerate(zip(ends[:-1], ends[1:])):
-        if b - a <= 1e-9 * spacing:  # a wall of zero height or no flange
-            continue
-        least = 2 if k in (0, 2) else 1  # the two fillets
-        n = max(least, int(round((b - a) / spacing)))
-        pieces.append(np.linspace(a, b, n + 1)[:-1])
-    return np.append(np.concatenate(pieces), profile.total)
-
-
-def _die_part(size, edge: float, jitter: float, rng, *, height_mm, draft_deg, fillet_mm, flange_mm,
-              corner_radius_mm) -> ShapeMesh:
-    """Mesh the die part: a plateau lattice plus offset contours at profile stations, stitched."""
-    profile = _die_profile(height_mm, draft_deg, fillet_mm, flange_mm)
-    run = float(profile.evaluate(profile.total)[0])  # horizontal distance plateau edge -> outer edge
-    half_x, half_y = 0.5 * size[0] - run, 0.5 * size[1] - run
-    if min(half_x, half_y) <= 0.0:
-        raise MeshError(
-            f"size_mm={size!r} is too small for the walls: profile and flange take {run:.6g} mm on each "
-            f"side, so both sizes must be > {2.0 * run:.6g} mm"
-        )
-    corner = _positive("corner_radius_mm", corner_radius_mm)
-    if corner > min(half_x, half_y):
-        raise MeshError(
-            f"corner_radius_mm={corner!r} is too large: it must be <= half the plateau's smaller side, "
-            f"{min(half_x, half_y):.6g} mm"
-        )
-    largest = min(2.0 * half_x, 2.0 * half_y, profile.total)
-    if edge > largest:
-        raise MeshError(
-            f"edge_mm={edge!r} is larger than the part: it must be <= {largest:.6g} mm (the plateau's "
-            f"width and the profile's length)"
-        )
-    # Coarser edges than this cannot follow the fillets and the wall's corners: faces would span a
-    # whole 80 deg turn and stop matching the normals, or fold where the corners' chords cut deep.
-    fillet_arc = profile.fillet * profile.turn
-    if edge > min(fillet_arc, corner + profile.fillet):
-        raise MeshError(
-            f"edge_mm={edge!r} is too coarse for the fillets and corners: it must be <= "
-            f"{min(fillet_arc, corner + profile.fillet):.6g} mm, the smaller of the fillet arc "
-            f"fillet_mm * (90 - draft_deg) in rad ({fillet_arc:.6g} mm) and corner_radius_mm + "
-            f"fillet_mm ({corner + profile.fillet:.6g} mm)"
-        )
-    perimeter = 4.0 * (half_x + half_y - 2.0 * corner) + 2.0 * math.pi * corner
-    rough_area = 4.0 * half_x * half_y + profile.total * (perimeter + 2.0 * math.pi * run)
-    _check_vertex_budget(rough_area, edge)
-
-    stations = _profile_stations(profile, edge * _SQRT3_2)
-    n_strips = len(stations) - 1
-    offsets, heights, normal_o, normal_z = profile.evaluate(stations)
-
-    plateau = _plateau_lattice(half_x, half_y, corner, edge)
-    if jitter > 0.0:
-        # The margin exceeds the gap between the plateau edge and its inscribed contour polygon (a
-        # chord of one step cuts at most about a quarter step into a corner), so jittered points
-        # stay inside that polygon, which is the convex hull the plateau Delaunay must fill.
-        plateau = _jitter_plateau(plateau, half_x, half_y, corner, jitter * edge, 0.35 * edge, rng)
-
-    rings_tau = []
-    for k, offset in enumerate(offsets):
-        # The plateau edge (k = 0) stays regular so the plateau lattice stays inside its polygon; the
-        # outer ring is the mesh boundary and stays put too.
-        ring_jitter = jitter if 0 < k < n_strips else 0.0
-        tau = _ring_tau(half_x, half_y, corner, offset, edge, 0.5 * (k % 2), ring_jitter, rng)
-        rings_tau.append(tau)
-
-    xy_parts, z_parts, normal_parts = [plateau], [np.full(len(plateau), profile.height)], []
-    normal_parts.append(np.tile([0.0, 0.0, 1.0], (len(plateau), 1)))
-    for k, tau in enumerate(rings_tau):
-        foot, direction = _outline_points(half_x, half_y, corner, tau)
-        xy_parts.append(foot + offsets[k] * direction)
-        z_parts.append(np.full(len(tau), heights[k]))
-        normal_parts.append(np.column_stack((normal_o[k] * direction, np.full(len(tau), normal_z[k]))))
-    vertices = np.column_stack((np.concatenate(xy_parts), np.concatenate(z_parts)))
-    vertices[:, 2][np.abs(vertices[:, 2]) < 1e-12 * profile.height] = 0.0  # flange exactly at z = 0
-    normals = np.concatenate(normal_parts)
-
-    ring_start = np.cumsum([len(plateau)] + [len(t) for t in rings_tau])
-    # Plateau: Delaunay of the interior lattice and the plateau edge (ring 0), which directly follows it.
-    plateau_faces = _delaunay_faces(vertices[: ring_start[1], :2])
-    strips = [
-        _stitch_strip(rings_tau[k], rings_tau[k + 1], ring_start[k], ring_start[k + 1], period=8.0)
-        for k in range(n_strips)
-    ]
-    faces = np.concatenate([plateau_faces] + strips)
-    outer = np.arange(ring_start[-2], ring_start[-1], dtype=np.int64)
-    return ShapeMesh(vertices=vertices, faces=faces, normals=normals, boundary_sides={"outer": outer})
-
-
-def _outline_pieces(half_x: float, half_y: float, corner: float, offset: float):
-    """Lengths (8,) of the pieces of the plateau outline offset outwards by `offset`.
-
-    The outline of the rounded rectangle runs counter-clockwise from the lower end of the right side:
-    right side, upper-right corner arc, upper side, upper-left arc, left side, lower-left arc, lower
-    side, lower-right arc. Offsetting keeps the straight sides and grows the arcs' radius.
-    """
-    side_x, side_y = 2.0 * (half_x - corner), 2.0 * (half_y - corner)
-    arc = 0.5 * math.pi * (corner + offset)
-    return np.array([side_y, arc, side_x, arc, side_y, arc, side_x, arc])
-
-
-def _ring_tau(half_x, half_y, corner, offset, spacing, phase, jitter=0.0, rng=None):
-    """Outline parameters tau (n,) of one contour, points about `spacing` apart.
-
-    tau = piece index + fraction along the piece (see _outline_pieces), increasing along the loop; it
-    names the same radial line on every ring, which is what the strip stitching matches. Each piece
-    gets round(length / spacing) steps with points at fractions (i + phase) / steps; the straight
-    sides have the same length and steps on every ring, so phase 0.5 on every other ring gives the
-    half-step offset of an equilateral lattice there. A piece shorter than half a spacing gets no
-    point of its own. With jitter, each point slides along the contour by up to jitter times the
-    smaller gap to its neighbours (and at most jitter * spacing), which keeps the order; a point slid
-    back past the start gets tau < 0.
-    """
-    lengths = _outline_pieces(half_x, half_y, corner, offset)
-    bounds = np.concatenate(([0.0], np.cumsum(lengths)))
-    total = float(bounds[-1])
-    steps = np.rint(lengths / spacing).astype(np.int64)
-    arc = np.concatenate(
-        [bounds[k] + (np.arange(n) + phase) * lengths[k] / n for k, n in enumerate(steps) if n > 0]
-        or [np.zeros(0)]
-    )
-    if len(arc) < 4:  # a tiny plateau: fall back to four points spread evenly
-        arc = (np.arange(4) + phase) * total / 4
-    if jitter > 0.0:
-        gaps = np.diff(arc, append=arc[0] + total)
-        room = np.minimum(np.minimum(gaps, np.roll(gaps, 1)), spacing)
-        arc = arc + jitter * room * (2.0 * rng.random(len(arc)) - 1.0)
-    wrapped = arc < 0.0
-    arc = np.where(wrapped, arc + total, arc)
-    # side="right" skips pieces of zero length (a corner radius equal to half the plateau width)
-    piece = np.clip(np.searchsorted(bounds, arc, side="right") - 1, 0, len(lengths) - 1)
-    tau = piece + (arc - bounds[piece]) / lengths[piece]
-    return np.where(wrapped, tau - len(lengths), tau)
-
-
-def _outline_points(half_x, half_y, corner, tau):
-    """Foot points (n, 2) on the plateau outline and outward unit directions (n, 2) at tau (n,).
-
-    Straight pieces (even index) have the constant direction at angle index * pi/4; arc pieces (odd
-    index) turn from (index - 1) * pi/4 through pi/2 around their corner centre.
-    """
-    piece = np.floor(tau).astype(np.int64) % 8
-    frac = tau - np.floor(tau)
-    cx, cy = half_x - corner, half_y - corner
-    # start and end foot points of the straight pieces 0, 2, 4, 6 and centres of the arcs 1, 3, 5, 7
-    start = np.array([[half_x, -cy], [cx, cy], [cx, half_y], [-cx, cy],
-                      [-half_x, cy], [-cx, -cy], [-cx, -half_y], [cx, -cy]])
-    end = np.array([[half_x, cy], [cx, cy], [-cx, half_y], [-cx, cy],
-                    [-half_x, -cy], [-cx, -cy], [cx, -half_y], [cx, -cy]])
-    is_arc = piece % 2 == 1
-    angle = 0.25 * math.pi * (piece - is_arc) + np.where(is_arc, 0.5 * math.pi * frac, 0.0)
-    direction = np.column_stack((np.cos(angle), np.sin(angle)))
-    line_foot = start[piece] + frac[:, None] * (end[piece] - start[piece])
-    arc_foot = start[piece] + corner * direction
-    return np.where(is_arc[:, None], arc_foot, line_foot), direction
-
-
-def _rounded_rect_sdf(xy, half_x, half_y, corner):
-    """Signed distance (n,) of points xy (n, 2) to the rounded rectangle (negative inside)."""
-    q = np.abs(xy) - [half_x - corner, half_y - corner]
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-    inside = np.minimum(np.max(q, axis=1), 0.0)
-    return outside + inside - corner
-
-
-def _plateau_lattice(half_x, half_y, corner, spacing):
-    """Equilateral lattice points (k, 2) strictly inside the plateau, rows along x.
-
-    Rows are spaced so the plateau's long sides would be rows themselves; points within
-    _PLATEAU_CLEARANCE * spacing of the edge are left out because the edge contour has its own.
-    """
-    n_rows = max(2, int(round(2.0 * half_y / (spacing * _SQRT3_2))))
-    rows_y = np.linspace(-half_y, half_y, n_rows + 1)[1:-1]
-    n_half = int(math.ceil(half_x / spacing)) + 1
-    base = spacing * np.arange(-n_half, n_half + 1, dtype=float)
-    points = [
-        np.column_stack((base + (0.5 * spacing if j % 2 else 0.0), np.full(len(base), y)))
-        for j, y in enumerate(rows_y)
-    ]
-    points = np.concatenate(points) if points else np.zeros((0, 2))
-    keep = _rounded_rect_sdf(points, half_x, half_y, corner) <= -_PLATEAU_CLEARANCE * spacing
-    return points[keep]
-
-
-def _jitter_plateau(points, half_x, half_y, corner, max_shift, margin, rng):
-    """Jitter plateau lattice points (k, 2) by up to max_shift.
-
-    A point that would come within `margin` of the plateau edge keeps its lattice position.
-    """
-    lo = np.array([-half_x, -half_y])
-    moved = _jitter_points(points, np.ones(len(points), dtype=bool), max_shift, rng, lo, -lo, 0.0)
-    inside = _rounded_rect_sdf(moved, half_x, half_y, corner) <= -margin
-    return np.where(inside[:, None], moved, points)
-
-
-def _stitch_strip(t_a, t_b, base_a: int, base_b: int, period: float | None = None) -> np.ndarray:
-    """Triangles (k, 3) int64 joining two point rows that run side by side.
-
-    t_a (n,), t_b (m,): increasing parameters along the rows, vertex indices base_a + i and base_b + j.
-    Walking both rows together, the next triangle advances the row whose next edge has the smaller
-    mid-parameter: (a_i, b_j, a_i+1) or (a_i, b_j, b_j+1). With `period` the rows are closed loops
-    (k = n + m; the last edges wrap to the first points), without it open rows with common ends
-    (k = n + m - 2). The triangles are counter-clockwise when row b lies to the right of row a seen
-    along increasing t (an outer contour of a counter-clockwise inner one), clockwise otherwise.
-    """
-    if period is None:
-        mid_a, mid_b = 0.5 * (t_a[:-1] + t_a[1:]), 0.5 * (t_b[:-1] + t_b[1:])
-    else:
-        mid_a = 0.5 * (t_a + np.append(t_a[1:], t_a[0] + period))
-        mid_b = 0.5 * (t_b + np.append(t_b[1:], t_b[0] + period))
-    n, m = len(t_a), len(t_b)
-    from_a = np.concatenate((np.ones(len(mid_a), dtype=bool), np.zeros(len(mid_b), dtype=bool)))
-    from_a = from_a[np.argsort(np.concatenate((mid_a, mid_b)), kind="stable")]
-    i = np.cumsum(from_a) - from_a  # edges of row a walked before each triangle
-    j = np.cumsum(~from_a) - ~from_a  # edges of row b walked before each triangle
-    third = np.where(from_a, base_a + (i + 1) % n, base_b + (j + 1) % m)
-    return np.column_stack((base_a + i % n, base_b + j % m, third)).astype(np.int64)
 
 
 def whole_sphere_mesh(n: int = 20000, radius: float = 100.0, jitter: float = 0.3, seed: int = 0):
