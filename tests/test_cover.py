@@ -2,6 +2,7 @@
 
 import json
 import math
+import time
 import warnings
 
 import numpy as np
@@ -218,15 +219,41 @@ def test_scene_cover_task(tmp_path, taichi_cpu):
     scene_file = tmp_path / "scene.yaml"
     scene_file.write_text(yaml.safe_dump({**base, "tasks": [{"cover": {"max_iterations": 3}}],
                                           "output": {"images": ["convergence"]}}))
+    start = time.perf_counter()
     report = run_scene(scene_file, tmp_path / "out", quiet=True)
+    wall = time.perf_counter() - start
     task = report["tasks"][0]
-    for key in ("rmse_percent", "max_percent", "mean_percent", "initial_rmse_percent", "initial_max_percent",
-                "initial_mean_percent", "iterations", "n_guns", "n_samples"):
-        assert key in task["metrics"]
-    assert {"visibility", "optimisation"} <= set(task["timings_s"])
+    m = task["metrics"]
     out = tmp_path / "out" / "01_cover"
     header = (out / "cover.csv").read_text().splitlines()[0]
     assert header.startswith("base_x_mm,base_y_mm,base_z_mm,dir_x,dir_y,dir_z,distance_mm,time_density_s_mm2,spray_time_s")
+    guns = np.loadtxt(out / "cover.csv", delimiter=",", skiprows=1, ndmin=2)
+    coating = np.loadtxt(out / "coating.csv", delimiter=",", skiprows=1, ndmin=2)  # x, y, z, target, coating, error, area
+    # one CSV row per gun and per sample (the samples are the plate's vertices)
+    assert m["n_guns"] == len(guns)
+    assert m["n_samples"] == len(coating) == len(make_shape("plane", edge_mm=4, size_mm=(50, 50)).vertices)
+    # the error statistics are those of the vertex errors written out (9 significant digits): every
+    # sample counts, the error is relative to the mean target, and mean |e| <= rms e <= max |e|
+    e = (coating[:, 4] - coating[:, 3]) / coating[:, 3].mean() * 100.0
+    assert m["rmse_percent"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-6)
+    assert m["max_percent"] == pytest.approx(np.abs(e).max(), rel=1e-6)
+    assert m["mean_percent"] == pytest.approx(np.abs(e).mean(), rel=1e-6)
+    for prefix in ("", "initial_"):
+        assert 0.0 < m[f"{prefix}mean_percent"] <= m[f"{prefix}rmse_percent"] <= m[f"{prefix}max_percent"]
+    assert m["objective"] <= m["initial_objective"]  # LM accepts only steps that lower the objective
+    assert 1 <= m["iterations"] <= 3 and len(task["history"]) == m["iterations"] + 1
+    # volumes: deposited = sum of height x vertex area, sprayed = flow x total spray time, and no more
+    # paint lands than leaves the guns
+    assert m["deposited_volume_mm3"] == pytest.approx(np.dot(coating[:, 4], coating[:, 6]), rel=1e-6)
+    assert m["target_volume_mm3"] == pytest.approx(np.dot(coating[:, 3], coating[:, 6]), rel=1e-6)
+    assert m["sprayed_volume_mm3"] == pytest.approx(GunModel().flow * guns[:, 8].sum(), rel=1e-6)
+    assert m["transfer_efficiency"] == pytest.approx(m["deposited_volume_mm3"] / m["sprayed_volume_mm3"], rel=1e-12)
+    assert 0.0 < m["transfer_efficiency"] <= 1.0
+    # the stage timings are disjoint parts of the run
+    stages = task["timings_s"]
+    assert {"placement", "cone_pairs", "visibility", "gun_graph", "optimisation"} <= set(stages)
+    assert all(0.0 <= seconds for seconds in stages.values())
+    assert sum(stages.values()) <= wall
     assert (out / "convergence.png").stat().st_size > 1000
     assert json.loads((tmp_path / "out" / "report.json").read_text())["tasks"][0]["kind"] == "cover"
 

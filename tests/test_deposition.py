@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import cylinder_patch, grid_plane
+from helpers import cylinder_patch, grid_plane
 from scipy import integrate
 
 from spraytaichi.compute.bvh import TriangleBVH

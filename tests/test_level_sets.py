@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import cylinder_patch, grid_plane
+from helpers import cylinder_patch, grid_plane
 
 from spraytaichi.errors import GeodesicError
 from spraytaichi.geodesic import face_gradients, gaussian_convolution, isolines, vertex_gradients

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import grid_plane
+from helpers import grid_plane
 
 from spraytaichi.errors import RobotError
 from spraytaichi.robot.joint_path import solve_joint_path

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import grid_plane
+from helpers import grid_plane
 
 from spraytaichi.cli import main
 from spraytaichi.errors import GunTableError, SceneError

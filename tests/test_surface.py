@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import pytest
 import trimesh
-from conftest import cylinder_patch, grid_plane
+from helpers import cylinder_patch, grid_plane
 
 from spraytaichi.errors import MeshError
 from spraytaichi.surface import operators
