@@ -232,7 +232,7 @@ def _polyline_seeds(mesh: SeedMesh, polylines, w, surface_tolerance_mm):
     # to each face keeps only what lies in it)
     piece, candidate = _faces_near_pieces(mesh, face[pair], face[pair + 1])
     vertex, window = _segment_seeds(mesh, candidate, on_surface[pair][piece], on_surface[pair + 1][piece],
-                                         w[owner[pair]][piece], owner[pair][piece])
+                                    w[owner[pair]][piece], owner[pair][piece])
     vertex_rows.append(vertex)
     window_rows.append(window)
     return (tuple(np.concatenate([r[q] for r in vertex_rows]) for q in range(3)),
