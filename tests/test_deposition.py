@@ -12,10 +12,12 @@ from spraytaichi.deposition.coating import (
     GunSet,
     coating_heights,
     coating_heights_numpy,
+    cone_pairs,
     deposited_volume,
     influence_pairs,
     pair_fluxes,
     sample_points_at_vertices,
+    visible_pairs,
 )
 from spraytaichi.deposition.gun import GunModel
 from spraytaichi.errors import GunTableError
@@ -138,6 +140,43 @@ def test_gun_set_rejects_bad_input():
         GunSet([[0, np.nan, 1]], [[0, 0, -1]], [1.0])
     with pytest.raises(GunTableError, match="negative spray times"):
         GunSet([[0, 0, 1]], [[0, 0, -1]], [-1.0])
+
+
+def test_gun_set_keeps_unit_directions_when_asked():
+    """normalise_directions=False keeps directions bit for bit (dividing a unit vector by its computed
+    length can move it by an ulp); the default scales them to unit length."""
+    rng = np.random.default_rng(4)
+    directions = rng.normal(size=(200, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    kept = GunSet(np.zeros((200, 3)), directions, np.ones(200), normalise_directions=False)
+    np.testing.assert_array_equal(kept.directions, directions)
+    scaled = GunSet(np.zeros((2, 3)), [[0.0, 0.0, -2.0], [3.0, 4.0, 0.0]], [1.0, 1.0])
+    np.testing.assert_array_equal(scaled.directions, [[0.0, 0.0, -1.0], [0.6, 0.8, 0.0]])
+
+
+def test_visible_pairs_of_the_cone_pairs_are_the_influence_pairs(taichi_cpu):
+    """influence_pairs = cone culling, then the visibility test of those pairs (what plan_cover runs in two
+    steps, culling once at the largest distance)."""
+    import warnings
+
+    plate_v, plate_f = grid_plane(size_mm=80.0, edge_mm=4.0)
+    blocker_v, blocker_f = grid_plane(size_mm=20.0, edge_mm=5.0)
+    vertices = np.vstack([plate_v, blocker_v + [0.0, 0.0, 40.0]])
+    faces = np.vstack([plate_f, blocker_f + len(plate_v)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # two components
+        surface = Surface(vertices, faces)
+    samples = sample_points_at_vertices(surface)
+    guns = GunSet([[0.0, 0.0, 100.0], [30.0, 0.0, 90.0]], [[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]], [1.0, 1.0])
+    gun = GunModel()
+    bvh = TriangleBVH(surface.vertices, surface.faces)
+    cone = cone_pairs(gun, guns, samples)
+    visible = visible_pairs(bvh, cone, guns, samples)
+    direct = influence_pairs(bvh, gun, guns, samples)
+    np.testing.assert_array_equal(visible.sample_ptr, direct.sample_ptr)
+    np.testing.assert_array_equal(visible.gun, direct.gun)
+    assert visible.n_cone_pairs == direct.n_cone_pairs == len(cone)
+    assert 0 < len(visible) < len(cone)  # the blocker hides part of the plate
 
 
 def test_gun_model_rejects_bad_parameters():
