@@ -232,9 +232,11 @@ def test_scene_cover_task(tmp_path, taichi_cpu):
     # one CSV row per gun and per sample (the samples are the plate's vertices)
     assert m["n_guns"] == len(guns)
     assert m["n_samples"] == len(coating) == len(make_shape("plane", edge_mm=4, size_mm=(50, 50)).vertices)
-    # the error statistics are those of the vertex errors written out (9 significant digits): every
+    # the error statistics are those of the vertex errors written out (9 significant digits; the error
+    # column, as the difference of the 9-digit heights loses about 5 digits at a 0.05 % error): every
     # sample counts, the error is relative to the mean target, and mean |e| <= rms e <= max |e|
-    e = (coating[:, 4] - coating[:, 3]) / coating[:, 3].mean() * 100.0
+    e = coating[:, 5]
+    np.testing.assert_allclose(e, (coating[:, 4] - coating[:, 3]) / coating[:, 3].mean() * 100.0, rtol=0, atol=1e-5)
     assert m["rmse_percent"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-6)
     assert m["max_percent"] == pytest.approx(np.abs(e).max(), rel=1e-6)
     assert m["mean_percent"] == pytest.approx(np.abs(e).mean(), rel=1e-6)
