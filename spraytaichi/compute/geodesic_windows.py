@@ -39,6 +39,19 @@ F64_1D = ti.types.ndarray(dtype=ti.f64, ndim=1)
 F64_2D = ti.types.ndarray(dtype=ti.f64, ndim=2)
 I32_1D = ti.types.ndarray(dtype=ti.i32, ndim=1)
 A = ti.template()
+# The kernel's arrays in three groups, each one kernel argument (Taichi argument packs):
+# the seeds of one solve (counts, vertex seeds, window seeds, and which vertices start windows),
+SeedPack = ti.types.argpack(n_vertex=ti.i32, vertex=I32_1D, vertex_value=F64_1D, vertex_id=I32_1D, n_window=ti.i32,
+                            halfedge=I32_1D, window=F64_2D, window_id=I32_1D, emits=I32_1D)
+# the intrinsic mesh, fixed between solves (layout (3m, 2), edge lengths (3m,), twins (3m,), unfoldings
+# (3m, 4), corner vertices (3m,), and the corners around every vertex as CSR: vc_start (n + 1,), vc_corner (3m,)),
+MeshPack = ti.types.argpack(lay=F64_2D, elen=F64_1D, twin=I32_1D, unfold=F64_2D, corner_vertex=I32_1D,
+                            vc_start=I32_1D, vc_corner=I32_1D)
+# and the solve's state: window slots, their ids, versions and edge samples, vertex distances and ids,
+# the pending windows of one step, the heap, the counters.
+StatePack = ti.types.argpack(win=F64_2D, win_id=I32_1D, win_ver=I32_1D, samples=F64_2D, dist=F64_1D, dist_id=I32_1D,
+                             pending=F64_2D, pending_edge=I32_1D, pending_id=I32_1D, heap_key=F64_1D,
+                             heap_item=I32_1D, heap_ver=I32_1D, counters=I32_1D)
 
 SLOTS = 3          # windows kept per half-edge
 SAMPLES = 9        # points of an edge at which competing windows are compared
@@ -430,101 +443,101 @@ def _cone_on_edge(h: ti.i32, win: A, s: ti.i32, e: ti.i32, shared: ti.i32, lay: 
 
 
 @ti.kernel
-def _propagate(n_vertex_seeds: ti.i32, seed_vertex: I32_1D, seed_value: F64_1D, seed_vertex_id: I32_1D,
-               n_window_seeds: ti.i32, seed_halfedge: I32_1D, seed_window: F64_2D, seed_window_id: I32_1D,
-               emits: I32_1D, lay: F64_2D, elen: F64_1D, twin: I32_1D, unfold: F64_2D, corner_vertex: I32_1D,
-               vc_start: I32_1D, vc_corner: I32_1D, win: F64_2D, win_id: I32_1D, win_ver: I32_1D, samples: F64_2D,
-               dist: F64_1D, dist_id: I32_1D, pending: F64_2D, pending_edge: I32_1D, pending_id: I32_1D,
-               heap_key: F64_1D, heap_item: I32_1D, heap_ver: I32_1D, counters: I32_1D, max_distance: ti.f64,
-               tol: ti.f64, eps: ti.f64):
+def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: ti.f64, tol: ti.f64, eps: ti.f64):
     """The whole solve on one thread: seed, then process the heap until it is empty. Windows produced by
     one step wait in `pending` and are offered in one loop (one copy of the offer code in the kernel)."""
     for _one in range(1):
-        for i in range(n_vertex_seeds):
-            _set_vertex(seed_vertex[i], seed_value[i], seed_vertex_id[i], dist, dist_id, heap_key, heap_item,
-                        heap_ver, counters, max_distance, tol)
-        n_pending = n_window_seeds
-        for i in range(n_window_seeds):
-            pending_edge[i] = seed_halfedge[i]
-            pending_id[i] = seed_window_id[i]
+        for i in range(seeds.n_vertex):
+            _set_vertex(seeds.vertex[i], seeds.vertex_value[i], seeds.vertex_id[i], state.dist, state.dist_id,
+                        state.heap_key, state.heap_item, state.heap_ver, state.counters, max_distance, tol)
+        n_pending = seeds.n_window
+        for i in range(seeds.n_window):
+            state.pending_edge[i] = seeds.halfedge[i]
+            state.pending_id[i] = seeds.window_id[i]
             for k in ti.static(range(WINDOW_WIDTH)):
-                pending[i, k] = seed_window[i, k]
-        while n_pending > 0 or counters[0] > 0:
+                state.pending[i, k] = seeds.window[i, k]
+        while n_pending > 0 or state.counters[0] > 0:
             if n_pending > 0:
                 for i in range(n_pending):
-                    _offer(pending_edge[i], i, pending, pending_id[i], win, win_id, win_ver, samples, lay, elen,
-                           heap_key, heap_item, heap_ver, counters, max_distance, tol, eps)
+                    _offer(state.pending_edge[i], i, state.pending, state.pending_id[i], state.win, state.win_id,
+                           state.win_ver, state.samples, mesh.lay, mesh.elen, state.heap_key, state.heap_item,
+                           state.heap_ver, state.counters, max_distance, tol, eps)
                 n_pending = 0
             else:
-                key, item, version = _heap_pop(heap_key, heap_item, heap_ver, counters)
+                key, item, version = _heap_pop(state.heap_key, state.heap_item, state.heap_ver, state.counters)
                 if item < 0:  # a vertex: its edges, and a pseudo-source for the edges opposite it
                     v = -item - 1
-                    if key <= dist[v]:
-                        counters[3] += 1
-                        for c in range(vc_start[v], vc_start[v + 1]):
-                            k = vc_corner[c]
+                    if key <= state.dist[v]:
+                        state.counters[3] += 1
+                        for c in range(mesh.vc_start[v], mesh.vc_start[v + 1]):
+                            k = mesh.vc_corner[c]
                             g = k // 3
                             i = k - 3 * g
                             k_next = 3 * g + (i + 1) % 3
                             k_prev = 3 * g + (i + 2) % 3
                             for q in range(2):
-                                u = corner_vertex[k_next] if q == 0 else corner_vertex[k_prev]
-                                _set_vertex(u, key + (elen[k] if q == 0 else elen[k_prev]), dist_id[v], dist, dist_id,
-                                            heap_key, heap_item, heap_ver, counters, max_distance, tol)
-                            across = twin[k_next]  # the opposite edge, seen from the face beyond
-                            if emits[v] != 0 and across >= 0:
-                                px = lay[k, 0]
-                                py = lay[k, 1]
-                                pending_edge[n_pending] = across
-                                pending_id[n_pending] = dist_id[v]
-                                pending[n_pending, 0] = key
+                                u = mesh.corner_vertex[k_next] if q == 0 else mesh.corner_vertex[k_prev]
+                                _set_vertex(u, key + (mesh.elen[k] if q == 0 else mesh.elen[k_prev]), state.dist_id[v],
+                                            state.dist, state.dist_id, state.heap_key, state.heap_item, state.heap_ver,
+                                            state.counters, max_distance, tol)
+                            across = mesh.twin[k_next]  # the opposite edge, seen from the face beyond
+                            if seeds.emits[v] != 0 and across >= 0:
+                                px = mesh.lay[k, 0]
+                                py = mesh.lay[k, 1]
+                                state.pending_edge[n_pending] = across
+                                state.pending_id[n_pending] = state.dist_id[v]
+                                state.pending[n_pending, 0] = key
                                 for r in range(2):  # a point source: both ends of the segment
-                                    pending[n_pending, 1 + 2 * r] = unfold[k_next, 0] * px - unfold[k_next, 1] * py \
-                                        + unfold[k_next, 2]
-                                    pending[n_pending, 2 + 2 * r] = unfold[k_next, 1] * px + unfold[k_next, 0] * py \
-                                        + unfold[k_next, 3]
-                                pending[n_pending, 5] = 0.0
-                                pending[n_pending, 6] = elen[across]
-                                pending[n_pending, 7] = 0.0
+                                    state.pending[n_pending, 1 + 2 * r] = mesh.unfold[k_next, 0] * px \
+                                        - mesh.unfold[k_next, 1] * py + mesh.unfold[k_next, 2]
+                                    state.pending[n_pending, 2 + 2 * r] = mesh.unfold[k_next, 1] * px \
+                                        + mesh.unfold[k_next, 0] * py + mesh.unfold[k_next, 3]
+                                state.pending[n_pending, 5] = 0.0
+                                state.pending[n_pending, 6] = mesh.elen[across]
+                                state.pending[n_pending, 7] = 0.0
                                 n_pending += 1
-                elif version == win_ver[item]:
-                    counters[2] += 1
+                elif version == state.win_ver[item]:
+                    state.counters[2] += 1
                     s = item
                     h = s // SLOTS
                     g = h // 3
                     j = h - 3 * g
-                    sid = win_id[s]
+                    sid = state.win_id[s]
                     for q in range(3):  # the face's vertices: the edge's two ends are its first and last samples
                         k = 3 * g + (j + q) % 3
-                        value = samples[s, 0]
+                        value = state.samples[s, 0]
                         if q == 1:
-                            value = samples[s, SAMPLES - 1]
+                            value = state.samples[s, SAMPLES - 1]
                         elif q == 2:
-                            value = _window_distance(h, win, s, lay[k, 0], lay[k, 1], lay, elen, eps)
-                        _set_vertex(corner_vertex[k], value, sid, dist, dist_id, heap_key, heap_item, heap_ver,
-                                    counters, max_distance, tol)
-                    ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
+                            value = _window_distance(h, state.win, s, mesh.lay[k, 0], mesh.lay[k, 1], mesh.lay,
+                                                     mesh.elen, eps)
+                        _set_vertex(mesh.corner_vertex[k], value, sid, state.dist, state.dist_id, state.heap_key,
+                                    state.heap_item, state.heap_ver, state.counters, max_distance, tol)
+                    ax, ay, ux, uy, length = _edge_frame(h, mesh.lay, mesh.elen)
                     # the cone goes on only where some of the source lies beyond the edge (not on this face's side)
-                    side = ti.min(ux * (win[s, 2] - ay) - uy * (win[s, 1] - ax), ux * (win[s, 4] - ay) - uy * (win[s, 3] - ax))
+                    side = ti.min(ux * (state.win[s, 2] - ay) - uy * (state.win[s, 1] - ax),
+                                  ux * (state.win[s, 4] - ay) - uy * (state.win[s, 3] - ax))
                     if side <= eps * length:
                         for q in range(1, 3):  # the cone on to the two other edges
                             e = 3 * g + (j + q) % 3
-                            across = twin[e]
+                            across = mesh.twin[e]
                             if across >= 0:
-                                lo, hi = _cone_on_edge(h, win, s, e, q - 1, lay, elen, eps)
-                                if hi - lo > eps * elen[e]:
-                                    le = elen[e]
-                                    pending_edge[n_pending] = across
-                                    pending_id[n_pending] = sid
-                                    pending[n_pending, 0] = win[s, 0]
+                                lo, hi = _cone_on_edge(h, state.win, s, e, q - 1, mesh.lay, mesh.elen, eps)
+                                if hi - lo > eps * mesh.elen[e]:
+                                    le = mesh.elen[e]
+                                    state.pending_edge[n_pending] = across
+                                    state.pending_id[n_pending] = sid
+                                    state.pending[n_pending, 0] = state.win[s, 0]
                                     for r in range(2):
-                                        x = win[s, 1 + 2 * r]
-                                        y = win[s, 2 + 2 * r]
-                                        pending[n_pending, 1 + 2 * r] = unfold[e, 0] * x - unfold[e, 1] * y + unfold[e, 2]
-                                        pending[n_pending, 2 + 2 * r] = unfold[e, 1] * x + unfold[e, 0] * y + unfold[e, 3]
-                                    pending[n_pending, 5] = le - hi
-                                    pending[n_pending, 6] = le - lo
-                                    pending[n_pending, 7] = 0.0
+                                        x = state.win[s, 1 + 2 * r]
+                                        y = state.win[s, 2 + 2 * r]
+                                        state.pending[n_pending, 1 + 2 * r] = mesh.unfold[e, 0] * x \
+                                            - mesh.unfold[e, 1] * y + mesh.unfold[e, 2]
+                                        state.pending[n_pending, 2 + 2 * r] = mesh.unfold[e, 1] * x \
+                                            + mesh.unfold[e, 0] * y + mesh.unfold[e, 3]
+                                    state.pending[n_pending, 5] = le - hi
+                                    state.pending[n_pending, 6] = le - lo
+                                    state.pending[n_pending, 7] = 0.0
                                     n_pending += 1
 
 
@@ -575,10 +588,11 @@ class WindowMesh:
         self.pseudo_sources = (np.ones(self.n, dtype=np.int32) if pseudo_sources is None
                                else np.asarray(pseudo_sources, dtype=np.int32))
         self.mean_edge = float(np.mean(len_next)) if m else 1.0
-        self.arrays = (_device(layout.reshape(-1, 2), ti.f64), _device(len_next.ravel(), ti.f64),
-                       _device(twin.astype(np.int32), ti.i32), _device(unfold, ti.f64),
-                       _device(corners.astype(np.int32), ti.i32), _device(vc_start.astype(np.int32), ti.i32),
-                       _device(order.astype(np.int32), ti.i32))
+        self.mesh_pack = MeshPack(lay=_device(layout.reshape(-1, 2), ti.f64), elen=_device(len_next.ravel(), ti.f64),
+                                  twin=_device(twin.astype(np.int32), ti.i32), unfold=_device(unfold, ti.f64),
+                                  corner_vertex=_device(corners.astype(np.int32), ti.i32),
+                                  vc_start=_device(vc_start.astype(np.int32), ti.i32),
+                                  vc_corner=_device(order.astype(np.int32), ti.i32))
         n_slots = 3 * m * SLOTS + 1  # + one scratch row for the candidate being compared
         self.win = ti.ndarray(ti.f64, shape=(n_slots, WINDOW_WIDTH))
         self.win_id = ti.ndarray(ti.i32, shape=n_slots)
@@ -612,25 +626,29 @@ class WindowMesh:
         w_edge, w_value, w_id = (np.ascontiguousarray(a) for a in window_seeds)
         w_value = np.column_stack([np.asarray(w_value, dtype=np.float64).reshape(-1, WINDOW_WIDTH - 1),
                                    np.ones(len(w_edge))])  # seeded
-        args_seeds = (len(v_index), _pad(v_index, np.int32), _pad(v_value, np.float64), _pad(v_id, np.int32),
-                      len(w_edge), _pad(w_edge, np.int32), _pad(w_value.reshape(-1, WINDOW_WIDTH), np.float64, 2),
-                      _pad(w_id, np.int32))
         tol = 1e-9 * self.mean_edge
         emits = self.pseudo_sources.copy()
         if not len(w_edge):  # vertex sources: the seeds start the windows
             emits[v_index.astype(np.int64)] = 1
         if on_source is not None:
             emits[np.asarray(on_source, dtype=np.int64)] = 0
+        seeds = SeedPack(n_vertex=len(v_index), vertex=_pad(v_index, np.int32), vertex_value=_pad(v_value, np.float64),
+                         vertex_id=_pad(v_id, np.int32), n_window=len(w_edge), halfedge=_pad(w_edge, np.int32),
+                         window=_pad(w_value.reshape(-1, WINDOW_WIDTH), np.float64, 2), window_id=_pad(w_id, np.int32),
+                         emits=emits)
         n_pending = max(self.max_degree, 2, len(w_edge))
         if self._pending is None or self._pending[1].shape[0] < n_pending:
             self._pending = (ti.ndarray(ti.f64, shape=(n_pending, WINDOW_WIDTH)), ti.ndarray(ti.i32, shape=n_pending),
                              ti.ndarray(ti.i32, shape=n_pending))
-        pending = self._pending
+        pending, pending_edge, pending_id = self._pending
         while True:
             _reset(self.win, self.dist, self.dist_id, self.counters)
-            heap = self._heap_arrays()
-            _propagate(*args_seeds, emits, *self.arrays, self.win, self.win_id, self.win_ver, self.samples, self.dist,
-                       self.dist_id, *pending, *heap, self.counters, float(max_distance), tol, 1e-9)
+            heap_key, heap_item, heap_ver = self._heap_arrays()
+            state = StatePack(win=self.win, win_id=self.win_id, win_ver=self.win_ver, samples=self.samples,
+                              dist=self.dist, dist_id=self.dist_id, pending=pending, pending_edge=pending_edge,
+                              pending_id=pending_id, heap_key=heap_key, heap_item=heap_item, heap_ver=heap_ver,
+                              counters=self.counters)
+            _propagate(seeds, self.mesh_pack, state, float(max_distance), tol, 1e-9)
             counters = self.counters.to_numpy()
             if counters[1] == 0:
                 break
