@@ -16,7 +16,6 @@ import numpy as np
 
 from . import __version__
 from .compute import device
-from .compute.bvh import TriangleBVH
 from .deposition import targets
 from .deposition.gun import GunModel
 from .errors import MeshError, RenderError, SceneError
@@ -146,7 +145,7 @@ def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: s
         target = build_target(scene, base, surface.vertices)
         check_target(target)
         with timer.stage("bvh", f"{surface.n_faces:,} triangles"):
-            bvh = TriangleBVH(surface.vertices, surface.faces)
+            bvh = surface.bvh
         context = TaskContext(scene=scene, base=base, surface=surface, bvh=bvh, gun=gun, target=target, seed=seed,
                               arch=arch_name, timer=timer)
         task_reports = []

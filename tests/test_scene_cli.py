@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import grid_plane
+from helpers import grid_plane
 from scene_helpers import REPO, assert_failed_cleanly, base_scene, run_cli, write_scene
 
 from spraytaichi.errors import GunTableError, SceneError
