@@ -9,10 +9,9 @@ import pytest
 from scipy.spatial import cKDTree
 
 from spraytaichi.errors import MeshError
+from spraytaichi.surface.projection import face_rings, project_locally
 from spraytaichi.surface.resample import (
     SurfaceSamples,
-    _face_rings,
-    _project_locally,
     resample_uniform,
     samples_at_vertices,
 )
@@ -304,14 +303,14 @@ def test_hairpin_fin_sides_do_not_mix():
 def test_local_projection_does_not_jump_through_thin_wall():
     """A point pushed off its wall towards the wall 1 mm away stays on its own wall."""
     v, f, n, face_labels = hairpin_fin(gap=1.0)
-    ring_ptr, ring_faces = _face_rings(f, len(v))
+    ring_ptr, ring_faces = face_rings(f, len(v))
     # A face in the middle of the rising wall (label 2, at x = 43); the falling wall is at x = 44.
     wall_faces = np.flatnonzero(face_labels == 2)
     centre = v[f[wall_faces]].mean(axis=1)
     start_face = wall_faces[np.argmin(np.abs(centre[:, 1] - 40.0) + np.abs(centre[:, 2] - 20.0))]
     start = v[f[start_face]].mean(axis=0)
     target = start + np.array([0.8, 1.0, 0.5])  # 0.8 mm into the gap, closer to the other wall
-    face, bary = _project_locally(target[None], np.array([start_face]), v, f, ring_ptr, ring_faces)
+    face, bary = project_locally(target[None], np.array([start_face]), v, f, ring_ptr, ring_faces)
     assert face_labels[face[0]] == 2
     point = bary[0] @ v[f[face[0]]]
     np.testing.assert_allclose(point[[1, 2]], target[[1, 2]], atol=1e-9)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .resample import closest_on_faces
+from .projection import closest_on_faces
 
 
 class SurfaceLocator:
