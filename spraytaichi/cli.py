@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--arch", choices=["cpu", "cuda"], help="Taichi compute arch (default: scene 'arch', SPRAYTAICHI_ARCH, else cpu)")
     run.add_argument("--seed", type=int, help="random seed (default: the scene's seed)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
-    check = commands.add_parser("validate", help="check a scene file without running it")
+    check = commands.add_parser("validate", help="check a scene file (schema, files, gun tables, mesh, target) without running it")
     check.add_argument("scene", help="scene YAML file")
     study = commands.add_parser("study", help="run a thesis parameter study and write its plots and numbers")
     study.add_argument("name", choices=["cover-figures"], help="cover-figures: thesis Fig. 2.4-2.6 on flat plates")
@@ -57,13 +57,14 @@ def main(argv: list[str] | None = None) -> int:
         warnings.filterwarnings("ignore", category=DeprecationWarning, module=rf"{package}(\.|$)")
     try:
         if args.command == "validate":
-            from .scene import load_scene
+            from .runner import validate_scene
 
-            scene, _ = load_scene(args.scene)
+            scene, surface = validate_scene(args.scene)
             for note in scene.deprecations:
                 print(f"warning: {note}", file=sys.stderr)
             print(f"{args.scene}: valid scene '{scene.name}' with {len(scene.tasks)} task(s): "
-                  + ", ".join(task.kind for task in scene.tasks))
+                  + ", ".join(task.kind for task in scene.tasks)
+                  + f"; workpiece {surface.n_vertices:,} vertices, {surface.n_faces:,} faces")
             return 0
         if args.command == "study":
             from .compute import device
@@ -82,6 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     except SprayTaichiError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # the result folder has already removed its partial files
+        print("interrupted: no result was written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from .compute import device
 from .deposition import targets
 from .deposition.gun import GunModel
 from .errors import MeshError, RenderError, SceneError
+from .io.guns_csv import read_guns_csv
 from .io.output import ResultFolder, write_json
 from .io.tables import write_records, write_table, write_text
 from .progress import StageTimer
@@ -125,6 +126,34 @@ def run_task(entry, context: TaskContext, folder: ResultFolder) -> dict:
     return report
 
 
+def check_task_inputs(scene: Scene, base: Path) -> None:
+    """Open every file a task reads (gun tables) and raise its error now, before the heavy work."""
+    for entry in scene.tasks:
+        if entry.kind == "simulate" and entry.spec.guns_csv is not None:
+            read_guns_csv(resolve(base, entry.spec.guns_csv))
+
+
+def prepare_workpiece(scene: Scene, base: Path, seed: int, timer: StageTimer) -> tuple[Surface, GunModel, np.ndarray]:
+    """The checked surface, gun model and target (n_vertices,) mm of a scene: everything a run builds
+    before its tasks, except the compute device and the BVH."""
+    with timer.stage("workpiece", scene.workpiece.shape or scene.workpiece.mesh):
+        surface = build_surface(scene, base, seed)
+    timer.say(f"  {surface.n_vertices:,} vertices, {surface.n_faces:,} faces, area {surface.area:,.0f} mm^2")
+    gun = GunModel(**gun_model_kwargs(scene.gun))
+    target = build_target(scene, base, surface.vertices)
+    check_target(target)
+    return surface, gun, target
+
+
+def validate_scene(scene_path: str | Path) -> tuple[Scene, Surface]:
+    """Check a scene as a run would before its tasks (schema, files, gun tables, the mesh, the target)
+    without computing anything; returns the scene and its surface, or raises the run's error."""
+    scene, base = load_scene(scene_path)
+    check_task_inputs(scene, base)
+    surface, _, _ = prepare_workpiece(scene, base, scene.random_seed, StageTimer(quiet=True))
+    return scene, surface
+
+
 def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: str | None = None,
               seed: int | None = None, quiet: bool = False) -> dict:
     """Run every task of a scene file and write the result folder; returns the report dict."""
@@ -135,15 +164,11 @@ def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: s
     destination = Path(out_dir) if out_dir is not None else Path("results") / scene.name
     for note in scene.deprecations:
         timer.say(f"warning: {note}")
+    check_task_inputs(scene, base)
     with ResultFolder(destination) as folder:
         with timer.stage("compute device"):
             arch_name = device.init(arch or scene.arch)
-        with timer.stage("workpiece", scene.workpiece.shape or scene.workpiece.mesh):
-            surface = build_surface(scene, base, seed)
-        timer.say(f"  {surface.n_vertices:,} vertices, {surface.n_faces:,} faces, area {surface.area:,.0f} mm^2")
-        gun = GunModel(**gun_model_kwargs(scene.gun))
-        target = build_target(scene, base, surface.vertices)
-        check_target(target)
+        surface, gun, target = prepare_workpiece(scene, base, seed, timer)
         with timer.stage("bvh", f"{surface.n_faces:,} triangles"):
             bvh = surface.bvh
         context = TaskContext(scene=scene, base=base, surface=surface, bvh=bvh, gun=gun, target=target, seed=seed,

@@ -105,7 +105,7 @@ def write_mesh(tmp_path: Path, vertices, faces, name: str) -> Path:
 
 @pytest.mark.parametrize("kind, pattern", [
     ("missing", r"workpiece.mesh: file not found: .*nothing.obj"),
-    ("empty", r"the mesh is empty"),
+    ("empty", r"empty.obj: the file could not be parsed as OBJ, or it holds no triangles"),
     ("nan", r"non-finite \(NaN or infinite\) coordinates"),
     ("non_manifold", r"non-manifold edges"),
 ])

@@ -43,9 +43,11 @@ def read_guns_csv(path: str | Path) -> GunSet:
     if not rows:
         raise GunTableError(f"{path}: the gun table has a header but no rows")
     table = np.asarray(rows)
-    bad = np.flatnonzero(~np.isfinite(table).all(axis=1))
+    bad = np.argwhere(~np.isfinite(table))
     if len(bad):
-        raise GunTableError(f"{path}: line {bad[0] + 2}: non-finite value")
+        row, column = bad[0]
+        raise GunTableError(f"{path}: line {row + 2}, column {GUN_COLUMNS[column]}: not a finite number "
+                            f"({table[row, column]}); every value must be finite")
     zero = np.flatnonzero(np.linalg.norm(table[:, 3:6], axis=1) < 1e-12)
     if len(zero):
         raise GunTableError(f"{path}: line {zero[0] + 2}: the direction (dir_x, dir_y, dir_z) has zero length")

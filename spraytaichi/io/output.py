@@ -2,8 +2,12 @@
 
 `ResultFolder` writes into a hidden temporary folder beside the destination and moves it into place
 only when the run succeeded, so a failed run never leaves a folder that looks like a finished result.
-An existing destination is replaced only if it is an earlier spraytaichi result (it has a report.json)
-or empty; anything else is refused, as is a destination that is a file.
+
+The tool never deletes a file it did not write. Every result folder holds a manifest (MANIFEST_NAME,
+the list of the files the run wrote). An existing destination is replaced only if it is empty or if
+every file in it is in its manifest; a folder holding anything else (notes, a file of another tool) is
+refused with a message that names the file. A result of a version before the manifest is recognised by
+its report.json and the file lists in it. A destination that is a file is refused too.
 """
 
 from __future__ import annotations
@@ -18,14 +22,44 @@ import numpy as np
 
 from ..errors import OutputError
 
+MANIFEST_NAME = "manifest.json"
+
+
+def files_in(folder: Path) -> list[str]:
+    """Every file and link under folder, as sorted POSIX paths relative to it (empty folders left out)."""
+    return sorted(path.relative_to(folder).as_posix() for path in folder.rglob("*")
+                  if path.is_file() or path.is_symlink())
+
+
+def written_by_spraytaichi(folder: Path) -> set[str] | None:
+    """The files an earlier run says it wrote into folder: its manifest, or for a result of a version
+    before the manifest, report.json and the files its tasks list; None if neither can be read."""
+    manifest = folder / MANIFEST_NAME
+    try:
+        if manifest.is_file():
+            return set(json.loads(manifest.read_text())["files"]) | {MANIFEST_NAME}
+        report = json.loads((folder / "report.json").read_text())
+        return {"report.json"} | {name for task in report.get("tasks", []) for name in task.get("files", [])}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+
 
 def check_destination(destination: Path) -> None:
-    """Raise OutputError if the destination cannot become a result folder."""
+    """Raise OutputError if the destination cannot become a result folder: it is a file, or a folder
+    that holds a file no spraytaichi run wrote there."""
     if destination.exists() and not destination.is_dir():
         raise OutputError(f"output path is an existing file, not a folder: {destination.resolve()}")
-    if destination.is_dir() and any(destination.iterdir()) and not (destination / "report.json").is_file():
-        raise OutputError(f"output folder {destination.resolve()} is not empty and holds no spraytaichi report.json; "
-                          "refusing to replace it (choose another --out)")
+    present = files_in(destination) if destination.is_dir() else []
+    if present:
+        known = written_by_spraytaichi(destination)
+        if known is None:
+            raise OutputError(f"output folder {destination.resolve()} is not empty and is not a spraytaichi result "
+                              f"(no {MANIFEST_NAME}); refusing to replace it (choose another --out)")
+        foreign = [name for name in present if name not in known]
+        if foreign:
+            more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+            raise OutputError(f"output folder {destination.resolve()} holds {foreign[0]}{more}, which spraytaichi did "
+                              "not write; refusing to replace the folder (move the file away or choose another --out)")
     parent = destination.resolve().parent
     if parent.exists() and not parent.is_dir():
         raise OutputError(f"cannot create output folder: {parent} is a file")
@@ -53,6 +87,13 @@ class ResultFolder:
         if exc_type is not None:
             shutil.rmtree(self.path, ignore_errors=True)
             return False
+        try:
+            manifest = {"tool": "spraytaichi", "files": sorted(files_in(self.path) + [MANIFEST_NAME])}
+            (self.path / MANIFEST_NAME).write_text(json.dumps(manifest, indent=1) + "\n")
+            check_destination(self.destination)  # a file may have appeared there while the run went on
+        except BaseException:
+            shutil.rmtree(self.path, ignore_errors=True)
+            raise
         old = None
         if self.destination.exists():
             old = self.destination.with_name(f".{self.destination.name}.old-{os.getpid()}")

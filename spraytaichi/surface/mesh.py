@@ -303,12 +303,16 @@ def load_surface(path: str | Path, units: str = "mm", name: str | None = None) -
         raise MeshError(f"units must be one of {sorted(UNIT_TO_MM)}, got {units!r}")
     if not path.is_file():
         raise MeshError(f"mesh file not found: {path.resolve()}")
+    kind = path.suffix.lstrip(".").upper() or "a mesh"
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for unreadable files
-        raise MeshError(f"cannot read mesh file {path}: {exc}") from exc
+        raise MeshError(f"{path}: the file could not be parsed as {kind}: {exc}") from exc
     vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
     faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+    if len(faces) == 0:
+        raise MeshError(f"{path}: the file could not be parsed as {kind}, or it holds no triangles "
+                        f"(0 triangles read from {path.stat().st_size:,} bytes)")
     if len(vertices) and np.isfinite(vertices).all():
         # STL stores every triangle with its own corners: merge coincident vertices so faces share them.
         vertices, faces = merge_duplicate_vertices(vertices, faces)
