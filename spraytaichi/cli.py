@@ -45,8 +45,13 @@ def task_summary(task: dict) -> str:
         if task.get("result") != "feasible":
             return f"{task.get('result', 'no result')}"
         return f"best fitness {metrics['fitness']:.6g} ({metrics['method']})"
-    return (f"rmse {metrics['rmse_percent']:.4f} %  max {metrics['max_percent']:.4f} %  "
-            f"mean {metrics['mean_percent']:.4f} %  deposited {metrics['deposited_volume_mm3']:.1f} mm^3")
+    line = (f"rmse {metrics['rmse_percent']:.4f} %  max {metrics['max_percent']:.4f} %  "
+            f"mean |error| {metrics['mean_percent']:.4f} %  deposited {metrics['deposited_volume_mm3']:.1f} mm^3")
+    inside = metrics.get("interior")
+    if inside:  # spray paths: the thesis judges them away from the boundary band
+        line += (f"; at least {inside['band_mm']:.3g} mm inside the boundary: rmse {inside['rmse_percent']:.4f} %  "
+                 f"max {inside['max_percent']:.4f} %")
+    return line
 
 
 def main(argv: list[str] | None = None) -> int:

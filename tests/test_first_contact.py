@@ -145,3 +145,13 @@ def test_ctrl_c_prints_one_line_leaves_no_folder_and_exits_130(tmp_path):
     assert rest.strip().splitlines()[-1] == "interrupted: no result was written" and "Traceback" not in rest, rest
     assert stdout == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.yaml"]
+
+
+def test_the_spray_path_line_shows_the_inside_figures_the_readme_quotes():
+    from spraytaichi.cli import task_summary
+
+    metrics = {"rmse_percent": 3.1, "max_percent": 12.0, "mean_percent": 2.0, "deposited_volume_mm3": 10.0,
+               "interior": {"band_mm": 32.4, "rmse_percent": 0.25, "max_percent": 0.61}}
+    line = task_summary({"kind": "spray_path", "metrics": metrics})
+    assert line == ("rmse 3.1000 %  max 12.0000 %  mean |error| 2.0000 %  deposited 10.0 mm^3; "
+                    "at least 32.4 mm inside the boundary: rmse 0.2500 %  max 0.6100 %")
