@@ -96,3 +96,16 @@ def _projected_tangents(positions, radii, eye, forward, right, up):
     x_tan = (x + np.sign(x) * radii) / depth
     y_tan = (y + np.sign(y) * radii) / depth
     return x_tan, y_tan
+
+
+def pixels_per_mm(camera, point, image_h):
+    """Pixels (float) that 1 mm spans, across the view, at point (3,) mm in a picture image_h pixels high.
+
+    camera: the dict of fit_camera. The camera is a perspective one, so the scale holds only at the
+    depth of point (nearer parts look larger); the scale bar uses the part's bounding-box centre.
+    """
+    forward = camera["center"] - camera["eye"]
+    forward = forward / np.linalg.norm(forward)
+    depth = float((np.asarray(point, dtype=np.float64) - camera["eye"]) @ forward)
+    focal_px = 0.5 * image_h / np.tan(np.radians(0.5 * camera["fov_deg"]))
+    return focal_px / depth

@@ -1,4 +1,4 @@
-"""Colours of the off-screen pictures: field ranges, colour maps, Lambert shading, numbers in the subtitle.
+"""Colours of the off-screen pictures: field ranges, colour maps, Lambert shading.
 
 Shading is baked into the vertex colours (the renderer draws them unlit): a lit colour is at most
 1 - AMBIENT_SHADE = 40 % darker than the colour of the bar.
@@ -74,20 +74,3 @@ def extend_kind(values, lo, hi):
     return {(False, False): "neither", (True, False): "min", (False, True): "max", (True, True): "both"}[
         (below, above)
     ]
-
-
-def value_summary(values):
-    """One line (str) with min, max and mean of values (n,) and their count, for the subtitle."""
-    scale = float(np.max(np.abs(values)))
-    return (
-        f"min {_format_number(np.min(values), scale)}   max {_format_number(np.max(values), scale)}   "
-        f"mean {_format_number(np.mean(values), scale)}   ({len(values)} vertices)"
-    )
-
-
-def _format_number(x, scale):
-    """Short text for a float: 4 significant digits; round-off below 1e-9 * scale shows as 0."""
-    x = float(x)
-    if abs(x) <= 1e-9 * scale:
-        x = 0.0
-    return f"{x:.4g}"

@@ -49,7 +49,7 @@ def coating_table(name: str, context: TaskContext, target: np.ndarray, heights: 
 
 def field_image(name: str, context: TaskContext, values: np.ndarray, **style) -> Image:
     """A vertex field drawn on the workpiece at the scene's image size (style: render_vertex_field's
-    keywords: title, colorbar_label, cmap, symmetric, points, polylines, ...)."""
+    keywords: title, colorbar_label, subtitle, cmap, symmetric, points, polylines, ...)."""
     surface, output = context.surface, context.scene.output
 
     def draw(path):
@@ -61,6 +61,16 @@ def field_image(name: str, context: TaskContext, values: np.ndarray, **style) ->
     return Image(name, draw)
 
 
+def error_image(name: str, context: TaskContext, errors: np.ndarray, **style) -> Image:
+    """A coating-error field errors (n_vertices,) % drawn on the workpiece: diverging colours centred at 0,
+    the colour bar in % of the mean target, and a subtitle whose "mean |error|" is the terminal's "mean"
+    (style: title, points, polylines, ... as in field_image)."""
+    from ..render.legend import error_summary
+
+    return field_image(name, context, errors, colorbar_label="coating error, relative to mean target [%]",
+                       subtitle=error_summary(errors), cmap="RdBu_r", symmetric=True, **style)
+
+
 def coating_map_images(context: TaskContext, prefix: str, heights: np.ndarray, target: np.ndarray, metrics: dict,
                        label: str = "") -> list[Image]:
     """The error map and the height map of a simulated coating, where the scene's output asks for them."""
@@ -68,10 +78,9 @@ def coating_map_images(context: TaskContext, prefix: str, heights: np.ndarray, t
     lead = f"{context.scene.name}: {label + ' ' if label else ''}"
     wanted = []
     if "coating_error" in images:
-        wanted.append(field_image(f"{prefix}/coating_error.png", context, relative_error_percent(heights, target),
+        wanted.append(error_image(f"{prefix}/coating_error.png", context, relative_error_percent(heights, target),
                                   title=f"{lead}coating error  rmse {metrics['rmse_percent']:.3f} %  "
-                                        f"max {metrics['max_percent']:.3f} %",
-                                  colorbar_label="error relative to mean target [%]", cmap="RdBu_r", symmetric=True))
+                                        f"max {metrics['max_percent']:.3f} %"))
     if "coating_height" in images:
         wanted.append(field_image(f"{prefix}/coating_height.png", context, heights,
                                   title=f"{lead}coating height (target mean {metrics['target_mean_mm']:.4g} mm)",

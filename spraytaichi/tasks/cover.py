@@ -14,7 +14,7 @@ import numpy as np
 from ..cover import CoverError, CoverOptions, CoverWarning, CoverWeights, plan_cover
 from ..deposition.metrics import relative_error_percent
 from ..errors import SceneError
-from .coating import coating_table, field_image
+from .coating import coating_table, error_image, field_image
 from .context import Image, Table, TaskContext, TaskResult
 
 if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
@@ -100,18 +100,17 @@ def cover_images(prefix: str, context: TaskContext, result) -> list[Image]:
 
         wanted.append(Image(f"{prefix}/convergence.png", draw_convergence))
     if "coating_error" in images:
-        wanted.append(field_image(f"{prefix}/coating_error.png", context,
+        wanted.append(error_image(f"{prefix}/coating_error.png", context,
                                   relative_error_percent(result.vertex_heights, result.vertex_target),
                                   title=f"{scene.name}: cover coating error  rmse {metrics['rmse_percent']:.4f} %  "
-                                        f"max {metrics['max_percent']:.4f} %",
-                                  colorbar_label="error relative to mean target [%]", cmap="RdBu_r", symmetric=True))
+                                        f"max {metrics['max_percent']:.4f} %"))
     if "coating_height" in images:
         wanted.append(field_image(f"{prefix}/coating_height.png", context, result.vertex_heights,
                                   title=f"{scene.name}: cover coating height", colorbar_label="coating height [mm]",
                                   cmap="viridis", symmetric=False))
     gun_maps = (  # image name, per-gun values, title, unit label, colour map
         ("cover_distance", result.distance, "gun distance", "gun distance [mm]", "viridis"),
-        ("cover_time_density", result.time_density, "spray time density", "spray time density [s/mm^2]", "magma"),
+        ("cover_time_density", result.time_density, "spray time density", "spray time density [s/mm²]", "magma"),
     )
     if any(key in images for key, *_ in gun_maps):
         from scipy.spatial import cKDTree
@@ -124,5 +123,5 @@ def cover_images(prefix: str, context: TaskContext, result) -> list[Image]:
                                           title=f"{scene.name}: {label} (surface: nearest gun; spheres: guns)",
                                           colorbar_label=unit, cmap=cmap, symmetric=False,
                                           points=result.position[on_part], point_values=values[on_part],
-                                          point_label=unit))
+                                          point_name="gun", shared_colorbar=True))
     return wanted

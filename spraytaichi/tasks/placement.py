@@ -183,6 +183,7 @@ def robot_cell_images(robot, best, vertices, faces, prefix: str, scene_name: str
 
     def draw(path):
         return render_robot_cell(meshes, workpiece_pose(best.x_used), vertices, faces, path,
-                                 title=f"{scene_name}: best placement, robot at poses {picks.tolist()}")
+                                 title=f"{scene_name}: best placement, robot at poses {picks.tolist()}",
+                                 pose_labels=[f"arm at pose {pick}" for pick in picks])
 
     return [Image(f"{prefix}/robot_cell.png", draw, optional=True)]

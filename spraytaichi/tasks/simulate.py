@@ -13,7 +13,7 @@ from ..deposition.coating import GunSet
 from ..deposition.metrics import relative_error_percent
 from ..io.guns_csv import gun_table, read_guns_csv
 from ..paths.raster import raster_guns
-from .coating import coating_map_images, coating_table, field_image, simulate_coating
+from .coating import coating_map_images, coating_table, error_image, simulate_coating
 from .context import Table, TaskContext, TaskResult
 
 if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
@@ -48,9 +48,9 @@ def run(spec: SimulateTask, context: TaskContext) -> TaskResult:
     if output.images:
         outputs += coating_map_images(context, prefix, heights, context.target, metrics)
         if "guns" in output.images:
-            outputs.append(field_image(
+            outputs.append(error_image(
                 f"{prefix}/guns.png", context, relative_error_percent(heights, context.target),
                 title=f"{context.scene.name}: {len(guns):,} gun configurations over the coating error",
-                colorbar_label="coating error [%]", cmap="RdBu_r", symmetric=True, points=guns.positions,
-                point_values=guns.times, point_label="spray time [s]", polylines=lines or None))
+                points=guns.positions, point_values=guns.times, point_label="spray time [s]", point_name="gun",
+                polylines=lines or None, polyline_label="raster lines (gun aim on the part)"))
     return TaskResult({"kind": KIND, "guns": facts, "metrics": metrics}, handed_on=guns, outputs=outputs)

@@ -24,7 +24,7 @@ from ..paths.spray_path import (
     speed_for_height,
     velocity_adapted_path,
 )
-from .coating import coating_map_images, coating_table, field_image, simulate_coating
+from .coating import coating_map_images, coating_table, error_image, simulate_coating
 from .context import Table, TaskContext, TaskResult
 
 if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
@@ -98,10 +98,9 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
         outputs += coating_map_images(context, prefix, heights, context.target, metrics, label)
         if "path" in context.scene.output.images:
             segments = f"{path.n_segments} segment{'s' if path.n_segments != 1 else ''}"
-            outputs.append(field_image(f"{prefix}/path.png", context, relative_error_percent(heights, context.target),
+            outputs.append(error_image(f"{prefix}/path.png", context, relative_error_percent(heights, context.target),
                                        title=f"{context.scene.name}: {label} ({segments}) over the coating error",
-                                       colorbar_label="coating error [%]", cmap="RdBu_r", symmetric=True,
-                                       polylines=impact_polylines(path)))
+                                       polylines=impact_polylines(path), polyline_label="path (spraying segments)"))
     return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=spray, outputs=outputs)
 
 
