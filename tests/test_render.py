@@ -48,6 +48,7 @@ TAB_BLUE = np.array([0x1F, 0x77, 0xB4]) / 255.0
 TAB_ORANGE = np.array([0xFF, 0x7F, 0x0E]) / 255.0
 VIRIDIS = matplotlib.colormaps["viridis"](np.array([0.0, 1.0]))[:, :3]
 VIRIDIS_MIDDLE = np.array(matplotlib.colormaps["viridis"](0.5)[:3])
+VIRIDIS_ENDS_AND_MIDDLE = np.array([VIRIDIS[0], VIRIDIS_MIDDLE, VIRIDIS[-1]])
 
 
 def near_color(picture, rgb, tolerance=0.08):
@@ -252,6 +253,10 @@ def test_robot_cell_draws_the_given_meshes(plane, tmp_path):
     info = render_robot_cell([left_cube, right_cube], pose, 3.0 * plate_vertices, plate_faces, tmp_path / "cell.png",
                              title="cell", width_px=640, height_px=480)  # fmt: skip
     assert info["range"] == [0.0, 2.0]
+    frame = info["frame"]  # a legend of the categories, no colour bar and no "mean" of pose indices
+    assert [swatch.text for swatch in frame.swatches] == ["workpiece", "arm at pose 1", "arm at pose 2"]
+    assert frame.bars == [] and frame.subtitle == ""
+    np.testing.assert_allclose([swatch.rgb for swatch in frame.swatches], VIRIDIS_ENDS_AND_MIDDLE, atol=1e-6)
     picture = mpimg.imread(tmp_path / "cell.png")[:, : int(0.8 * 640), :3]
     workpiece = shaded_like(picture, VIRIDIS[0])
     first, second = shaded_like(picture, VIRIDIS_MIDDLE), shaded_like(picture, VIRIDIS[-1])

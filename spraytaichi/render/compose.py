@@ -191,7 +191,7 @@ def _add_swatches(figure, layout, top_px, swatches, font_scale):
                                         transform=figure.transFigure, facecolor=swatch.rgb, edgecolor="0.3",
                                         linewidth=0.8))  # fmt: skip
         figure.text((left + 1.4 * size) / width_px, (bottom + size) / height_px, swatch.text, ha="left", va="top",
-                    fontsize=10 * font_scale, wrap=True)  # fmt: skip
+                    fontsize=9.5 * font_scale, wrap=True)  # fmt: skip
 
 
 def _add_scale_bar(image_axes, picture, scale_bar, font_scale):

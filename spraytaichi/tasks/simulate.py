@@ -52,5 +52,5 @@ def run(spec: SimulateTask, context: TaskContext) -> TaskResult:
                 f"{prefix}/guns.png", context, relative_error_percent(heights, context.target),
                 title=f"{context.scene.name}: {len(guns):,} gun configurations over the coating error",
                 points=guns.positions, point_values=guns.times, point_label="spray time [s]", point_name="gun",
-                polylines=lines or None, polyline_label="raster lines (gun aim on the part)"))
+                polylines=lines or None, polyline_label="raster lines"))
     return TaskResult({"kind": KIND, "guns": facts, "metrics": metrics}, handed_on=guns, outputs=outputs)
