@@ -8,6 +8,7 @@ import numpy as np
 from ..deposition.coating import GunSet, coating_heights, influence_pairs, sample_points_at_vertices
 from ..deposition.metrics import coating_metrics, relative_error_percent
 from ..errors import MeshError
+from ..render.legend import error_summary
 from .context import Image, Table, TaskContext
 
 COATING_CSV_HEADER = "x_mm,y_mm,z_mm,target_mm,coating_mm,error_percent,area_mm2"
@@ -65,8 +66,6 @@ def error_image(name: str, context: TaskContext, errors: np.ndarray, **style) ->
     """A coating-error field errors (n_vertices,) % drawn on the workpiece: diverging colours centred at 0,
     the colour bar in % of the mean target, and a subtitle whose "mean |error|" is the terminal's "mean"
     (style: title, points, polylines, ... as in field_image)."""
-    from ..render.legend import error_summary
-
     return field_image(name, context, errors, colorbar_label="coating error, relative to mean target [%]",
                        subtitle=error_summary(errors), cmap="RdBu_r", symmetric=True, **style)
 
