@@ -36,7 +36,7 @@ def simulate_coating(guns: GunSet, context: TaskContext, visibility: bool = True
         "n_visible_pairs": len(pairs), "spray_time_s": guns.total_time,
     })
     timer.say(f"  rmse {metrics['rmse_percent']:.3f} %, max {metrics['max_percent']:.3f} %, "
-              f"mean {metrics['mean_percent']:.3f} % of the mean target {metrics['target_mean_mm']:.4g} mm")
+              f"mean |error| {metrics['mean_percent']:.3f} % of the mean target {metrics['target_mean_mm']:.4g} mm")
     return heights, metrics
 
 
