@@ -24,6 +24,7 @@ from .io.tables import write_records, write_table, write_text
 from .progress import StageTimer
 from .scene import ConstantTarget, FileTarget, GaussianTarget, Scene, gun_model_kwargs, load_scene, resolve
 from .surface.mesh import Surface, load_surface
+from .surface.repair import describe_repair
 from .tasks import task_module
 from .tasks.context import Image, Records, Table, TaskContext
 
@@ -32,7 +33,7 @@ def build_surface(scene: Scene, base: Path, seed: int) -> Surface:
     """The workpiece surface of a scene: a parametric shape or a mesh file."""
     workpiece = scene.workpiece
     if workpiece.mesh is not None:
-        return load_surface(resolve(base, workpiece.mesh), workpiece.units)
+        return load_surface(resolve(base, workpiece.mesh), workpiece.units, repair=workpiece.repair)
     from .surface.shapes import make_shape
 
     params = workpiece.shape_params()
@@ -140,6 +141,8 @@ def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: s
             arch_name = device.init(arch or scene.arch)
         with timer.stage("workpiece", scene.workpiece.shape or scene.workpiece.mesh):
             surface = build_surface(scene, base, seed)
+        if surface.repair is not None:
+            timer.say(f"  {describe_repair(surface.repair)}")
         timer.say(f"  {surface.n_vertices:,} vertices, {surface.n_faces:,} faces, area {surface.area:,.0f} mm^2")
         gun = GunModel(**gun_model_kwargs(scene.gun))
         target = build_target(scene, base, surface.vertices)

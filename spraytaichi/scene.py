@@ -43,11 +43,13 @@ class Strict(BaseModel):
 
 
 class Workpiece(Strict):
-    """Either a parametric `shape` (with its size parameters) or a `mesh` file with `units`."""
+    """Either a parametric `shape` (with its size parameters) or a `mesh` file with `units`; `repair`
+    (mesh files only) repairs the mesh on load, false refuses a mesh that needs it."""
 
     shape: Literal[SHAPES] | None = None
     mesh: str | None = None
     units: Literal["mm", "cm", "m", "inch"] = "mm"
+    repair: bool = True
     edge_mm: PositiveFloat | None = None
     size_mm: tuple[PositiveFloat, PositiveFloat] | None = None
     radius_mm: PositiveFloat | None = None
@@ -67,6 +69,8 @@ class Workpiece(Strict):
             used = [key for key in self.shape_params() if key != "edge_mm"] + (["edge_mm"] if self.edge_mm else [])
             if used:
                 raise ValueError(f"keys {used} only apply to a parametric 'shape', not to a 'mesh' file")
+        elif "repair" in self.model_fields_set:
+            raise ValueError("key 'repair' only applies to a 'mesh' file (parametric shapes need no repair)")
         return self
 
     def shape_params(self) -> dict:

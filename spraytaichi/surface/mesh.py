@@ -19,6 +19,7 @@ import scipy.sparse.csgraph as csgraph
 
 from ..errors import MeshError
 from . import operators
+from .repair import merge_duplicate_vertices, repair_mesh, weld_identical_corners, zero_area_faces
 
 UNIT_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "inch": 25.4}
 
@@ -86,9 +87,7 @@ def validate_mesh(vertices: np.ndarray, faces: np.ndarray, *, name: str = "mesh"
     repeated = np.flatnonzero((faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2]))
     if len(repeated):
         raise MeshError(f"{name}: {len(repeated)} degenerate faces repeat a vertex, first is face {repeated[0]}: {faces[repeated[0]].tolist()}")
-    areas = operators.face_areas(vertices, faces)
-    scale = np.ptp(vertices, axis=0).max()
-    zero_area = np.flatnonzero(areas <= 1e-12 * max(scale, 1e-300) ** 2)
+    zero_area = np.flatnonzero(zero_area_faces(vertices, faces))
     if len(zero_area):
         raise MeshError(f"{name}: {len(zero_area)} faces have zero area, first is face {zero_area[0]}: {faces[zero_area[0]].tolist()}")
     half_edges, edge_id, edge_count = _edge_table(faces)
@@ -127,7 +126,7 @@ class Surface:
 
     vertices: (n, 3) float64; faces: (m, 3) int64, counter-clockwise seen from the coated side.
     given_normals: optional (n, 3) exact vertex normals (parametric shapes supply them); otherwise the
-    angle-weighted normals of the mesh are used.
+    angle-weighted normals of the mesh are used. repair: what `load_surface` repaired (counts), or None.
     """
 
     vertices: np.ndarray
@@ -135,6 +134,7 @@ class Surface:
     given_normals: np.ndarray | None = None
     name: str = "mesh"
     boundary_sides: dict = field(default_factory=dict)
+    repair: dict | None = None
 
     def __post_init__(self):
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -268,6 +268,7 @@ class Surface:
             "mean_edge_mm": self.mean_edge_length,
             "bounds_mm": self.bounds.tolist(),
             "boundary_loops": len(self.boundary_loops),
+            **({} if self.repair is None else {"repair": self.repair}),
         }
 
 
@@ -294,8 +295,13 @@ def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
     return loops
 
 
-def load_surface(path: str | Path, units: str = "mm", name: str | None = None) -> Surface:
-    """Load an STL, OBJ or PLY mesh with trimesh, convert to mm, merge duplicate vertices, validate."""
+def load_surface(path: str | Path, units: str = "mm", name: str | None = None, repair: bool = True) -> Surface:
+    """Load an STL, OBJ or PLY mesh with trimesh, convert to mm, repair it (or only merge duplicate
+    vertices when repair is False), validate.
+
+    With repair, the Surface's `repair` holds the report of `repair.repair_mesh` (what was changed and
+    how many); a mesh that needed nothing keeps its arrays exactly.
+    """
     import trimesh
 
     path = Path(path)
@@ -309,17 +315,19 @@ def load_surface(path: str | Path, units: str = "mm", name: str | None = None) -
         raise MeshError(f"cannot read mesh file {path}: {exc}") from exc
     vertices = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64)
     faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
-    if len(vertices) and np.isfinite(vertices).all():
+    name = name or path.stem
+    report = None
+    usable = len(vertices) and len(faces) and np.isfinite(vertices).all()  # else validation names the problem
+    if repair and usable:
+        if np.array_equal(faces.ravel(), np.arange(faces.size)):
+            # A triangle soup (STL stores every triangle with its own corners): identical corners are one
+            # vertex by the format, not duplicates to report.
+            vertices, faces = weld_identical_corners(vertices, faces)
+        try:
+            vertices, faces, report = repair_mesh(vertices, faces)
+        except MeshError as error:
+            raise MeshError(f"{name}: {error}") from None
+    elif usable:
         # STL stores every triangle with its own corners: merge coincident vertices so faces share them.
         vertices, faces = merge_duplicate_vertices(vertices, faces)
-    return Surface(vertices * UNIT_TO_MM[units], faces, name=name or path.stem)
-
-
-def merge_duplicate_vertices(vertices: np.ndarray, faces: np.ndarray, decimals: int = 9) -> tuple[np.ndarray, np.ndarray]:
-    """Merge vertices that coincide after rounding to `decimals` relative to the part size; drop unused ones."""
-    scale = max(float(np.ptp(vertices, axis=0).max()), 1e-300)
-    keys = np.round(vertices / scale, decimals)
-    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    faces = inverse.ravel()[faces]
-    used, remap = np.unique(faces, return_inverse=True)
-    return vertices[first][used], remap.reshape(faces.shape).astype(np.int64)
+    return Surface(vertices * UNIT_TO_MM[units], faces, name=name, repair=report)
