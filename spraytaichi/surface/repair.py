@@ -22,7 +22,7 @@ import scipy.sparse.csgraph as csgraph
 from ..errors import MeshError
 from . import operators
 
-REPAIR_COUNTS = ("merged_vertices", "zero_area_faces", "duplicate_faces", "non_manifold_edges", "edge_midpoints",
+REPAIR_COUNTS = ("merged_vertices", "zero_area_faces", "closed_sliver_holes", "duplicate_faces", "non_manifold_edges", "edge_midpoints",
                  "split_vertices", "unused_vertices")
 
 
@@ -78,10 +78,11 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
     report["unused_vertices"] = len(vertices) - n_used
     vertices, faces = merge_duplicate_vertices(vertices, faces)  # also drops the unused vertices
     report["merged_vertices"] = n_used - len(vertices)
-    dropped = repeated_vertex_faces(faces) | zero_area_faces(vertices, faces)
-    report["zero_area_faces"] = int(dropped.sum())
-    if dropped.any():
-        faces = faces[~dropped]
+    repeated = repeated_vertex_faces(faces)
+    slivers = zero_area_faces(vertices, faces) & ~repeated
+    report["zero_area_faces"] = int((repeated | slivers).sum())
+    if report["zero_area_faces"]:
+        faces, report["closed_sliver_holes"] = drop_slivers(vertices, faces[~repeated], slivers[~repeated])
     _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
     report["duplicate_faces"] = len(faces) - len(first)
     if report["duplicate_faces"]:
@@ -102,6 +103,47 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
         report["split_vertices"] += split
     report["components"] = count_face_components(len(vertices), faces)
     return vertices, faces, report
+
+
+def drop_slivers(vertices: np.ndarray, faces: np.ndarray, slivers: np.ndarray) -> tuple[np.ndarray, int]:
+    """Drop zero-area faces whose three vertices differ, closing the hole each one leaves where possible.
+
+    A sliver (q0, q1, p) has p on its longest edge q0-q1. Dropping it alone would leave a hole of zero
+    width, with boundary loops the cover would extend into the surface; instead the face across q0-q1
+    is split at p into two faces, which closes the hole and keeps the surface. That is done when the
+    face across is a single, not-sliver face, not already split here, and both halves have an area;
+    else the sliver is only dropped. faces (m, 3), slivers (m,) bool -> faces (m', 3), number closed.
+    """
+    across = {}  # directed edge -> face
+    for f, (a, b, c) in enumerate(faces.tolist()):
+        for edge in ((a, b), (b, c), (c, a)):
+            across[edge] = -1 if edge in across else f  # -1: an edge that several faces run the same way
+    faces = faces.copy()
+    keep = ~slivers
+    touched = np.zeros(len(faces), dtype=bool)
+    halves = []
+    closed = 0
+    for f in np.flatnonzero(slivers):
+        corners = vertices[faces[f]]
+        lengths = np.linalg.norm(corners[[1, 2, 0]] - corners[[2, 0, 1]], axis=1)  # edge opposite each corner
+        k = int(np.argmax(lengths))
+        p, q0, q1 = faces[f][k], faces[f][(k + 1) % 3], faces[f][(k + 2) % 3]
+        n = across.get((q1, q0), -1)
+        if n < 0 or slivers[n] or touched[n]:
+            continue
+        d = next(x for x in faces[n].tolist() if x not in (q0, q1))
+        first, second = np.array([q1, p, d]), np.array([p, q0, d])
+        if zero_area_faces(vertices, np.stack([first, second])).any():
+            continue
+        # keep the neighbour's winding: it runs q1 -> q0, so do its halves q1 -> p and p -> q0
+        faces[n] = first
+        halves.append(second)
+        touched[n] = True
+        closed += 1
+    faces = faces[keep]
+    if halves:
+        faces = np.concatenate([faces, np.asarray(halves, dtype=np.int64)])
+    return faces, closed
 
 
 def drop_unused_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
@@ -259,6 +301,7 @@ def count_face_components(n_vertices: int, faces: np.ndarray) -> int:
 def describe_repair(report: dict) -> str:
     """One line for the progress output: what repair changed and how many."""
     words = {"merged_vertices": "merged {} duplicate vertices", "zero_area_faces": "dropped {} zero-area faces",
+             "closed_sliver_holes": "closed the holes of {} of them",
              "duplicate_faces": "dropped {} duplicate faces", "non_manifold_edges": "split {} non-manifold edges",
              "edge_midpoints": "inserted {} edge midpoints",
              "split_vertices": "split {} non-manifold vertices", "unused_vertices": "dropped {} unused vertices"}
