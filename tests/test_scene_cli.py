@@ -124,7 +124,10 @@ def test_cli_bad_mesh_fails_cleanly(tmp_path, capsys, kind, pattern):
         vertices = np.vstack([vertices, [[1.0, 1.0, 5.0]]])
         faces = np.vstack([faces, [[faces[0, 0], faces[0, 2], len(vertices) - 1]]])
         mesh_name = write_mesh(tmp_path, vertices, faces, "fin.obj").name
-    scene_path = write_scene(tmp_path, base_scene(workpiece={"mesh": mesh_name, "units": "mm"}))
+    workpiece = {"mesh": mesh_name, "units": "mm"}
+    if kind == "non_manifold":
+        workpiece["repair"] = False  # repair (the default) would split the fin off; strict loading refuses it
+    scene_path = write_scene(tmp_path, base_scene(workpiece=workpiece))
     out = tmp_path / "result"
     assert run_cli(["run", scene_path, "--out", out]) == 2
     assert_failed_cleanly(tmp_path, out, capsys, pattern)
