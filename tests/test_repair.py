@@ -63,7 +63,7 @@ def test_repair_counts_on_a_hand_built_mesh():
         Surface(vertices, faces)
     repaired_vertices, repaired_faces, report = repair_mesh(vertices, faces)
     assert report == {"merged_vertices": 1, "zero_area_faces": 1, "closed_sliver_holes": 1, "duplicate_faces": 1,
-                      "non_manifold_edges": 1, "edge_midpoints": 0, "split_vertices": 3, "unused_vertices": 0,
+                      "non_manifold_edges": 1, "interior_faces": 0, "edge_midpoints": 0, "split_vertices": 3, "unused_vertices": 0,
                       "components": 4}
     # 8 faces - the duplicate - the sliver + the second half of the face the sliver was across
     assert len(repaired_faces) == 7
@@ -85,7 +85,7 @@ def test_a_clean_mesh_is_not_changed(tmp_path):
     repaired = load_surface(path)
     strict = load_surface(path, repair=False)
     assert repaired.repair == {"merged_vertices": 0, "zero_area_faces": 0, "closed_sliver_holes": 0,
-                               "duplicate_faces": 0, "non_manifold_edges": 0, "edge_midpoints": 0,
+                               "duplicate_faces": 0, "non_manifold_edges": 0, "interior_faces": 0, "edge_midpoints": 0,
                                "split_vertices": 0, "unused_vertices": 0, "components": 1}
     assert describe_repair(repaired.repair) == "mesh repair: nothing to repair"
     assert np.array_equal(repaired.vertices, strict.vertices) and np.array_equal(repaired.faces, strict.faces)
@@ -103,7 +103,7 @@ def test_cad_ring_slivers_are_dropped_and_their_holes_closed():
     surface = load_surface(cad_mesh("differential/diff_ring.stl"))
     assert surface.repair["zero_area_faces"] == 11 and surface.repair["closed_sliver_holes"] == 11
     assert sum(surface.repair[key] for key in ("merged_vertices", "duplicate_faces", "non_manifold_edges",
-                                               "split_vertices", "unused_vertices")) == 0
+                                               "interior_faces", "split_vertices", "unused_vertices")) == 0
     assert surface.n_faces == 57_640 and surface.boundary_loops == []  # still closed
 
 
@@ -111,8 +111,8 @@ def test_cad_ring_slivers_are_dropped_and_their_holes_closed():
 def test_cad_link_with_non_manifold_edges_is_split():
     surface = load_surface(cad_mesh("xarm/xarm_description/meshes/xarm6/visual/link2.stl"), units="m")
     assert surface.repair == {"merged_vertices": 0, "zero_area_faces": 0, "closed_sliver_holes": 0,
-                              "duplicate_faces": 1057, "non_manifold_edges": 1494, "edge_midpoints": 81,
-                              "split_vertices": 1469, "unused_vertices": 0, "components": 36}
+                              "duplicate_faces": 1057, "non_manifold_edges": 1494, "interior_faces": 137,
+                              "edge_midpoints": 91, "split_vertices": 1425, "unused_vertices": 0, "components": 2}
     assert edge_face_counts(surface.faces).max() == 2
     assert len(surface.boundary_loops) > 0  # ordered without error
 

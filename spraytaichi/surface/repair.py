@@ -7,8 +7,8 @@ unchanged (the same arrays, bit for bit) with zero counts. Everything is determi
 by face and vertex order.
 
 Splitting keeps every face (so the sprayed surface is kept): at an edge shared by more than two faces,
-faces are paired in their angular order around the edge so that each pair encloses a solid wedge (two
-bodies touching along an edge stay two closed bodies); a face left without a partner is cut loose
+the faces that bound the outside of the bodies meeting there are glued in pairs, so the outer shell
+stays one surface; faces inside (a wall between two bodies, a face inside another body) are cut loose
 there. Then each vertex gets one copy per fan of faces glued around it, which also splits bow-tie
 vertices, so boundary loops are simple.
 """
@@ -22,7 +22,8 @@ import scipy.sparse.csgraph as csgraph
 from ..errors import MeshError
 from . import operators
 
-REPAIR_COUNTS = ("merged_vertices", "zero_area_faces", "closed_sliver_holes", "duplicate_faces", "non_manifold_edges", "edge_midpoints",
+REPAIR_COUNTS = ("merged_vertices", "zero_area_faces", "closed_sliver_holes", "duplicate_faces", "non_manifold_edges",
+                 "interior_faces", "edge_midpoints",
                  "split_vertices", "unused_vertices")
 
 
@@ -83,23 +84,22 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
     report["zero_area_faces"] = int((repeated | slivers).sum())
     if report["zero_area_faces"]:
         faces, report["closed_sliver_holes"] = drop_slivers(vertices, faces[~repeated], slivers[~repeated])
-    _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
-    report["duplicate_faces"] = len(faces) - len(first)
-    if report["duplicate_faces"]:
-        faces = faces[np.sort(first)]  # the first of each set of faces on the same three vertices stays
+    faces, weights, report["duplicate_faces"] = drop_duplicate_faces(faces)
     if len(faces) == 0:
         raise MeshError("no faces are left after dropping zero-area and duplicate faces")
+    report["non_manifold_edges"] = count_non_manifold_edges(faces)
+    faces, weights, report["interior_faces"] = drop_interior_faces(vertices, faces, weights)
     vertices, faces, orphans = drop_unused_vertices(vertices, faces)
     report["unused_vertices"] += orphans
-    vertices, faces, report["non_manifold_edges"], report["split_vertices"] = split_non_manifold(vertices, faces)
+    vertices, faces, _, report["split_vertices"] = split_non_manifold(vertices, faces, weights)
     while True:
         # Where the fans around both ends of a non-manifold edge are connected, splitting vertices cannot
         # separate its faces: they get midpoints of the edge (at most one per face and round).
-        vertices, faces, midpoints = split_edges_at_midpoints(vertices, faces)
+        vertices, faces, weights, midpoints = split_edges_at_midpoints(vertices, faces, weights)
         if midpoints == 0:
             break
         report["edge_midpoints"] += midpoints
-        vertices, faces, _, split = split_non_manifold(vertices, faces)
+        vertices, faces, _, split = split_non_manifold(vertices, faces, weights)
         report["split_vertices"] += split
     report["components"] = count_face_components(len(vertices), faces)
     return vertices, faces, report
@@ -146,6 +146,80 @@ def drop_slivers(vertices: np.ndarray, faces: np.ndarray, slivers: np.ndarray) -
     return faces, closed
 
 
+def drop_duplicate_faces(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Keep the first of each set of faces on the same three vertices, remembering how many there were.
+
+    faces (m, 3) -> faces (m', 3) in their first order, weights (m',) int, m - m'. A weight is the number
+    of copies wound like the kept face minus those wound the other way; when it is negative the kept
+    face is turned to the majority's winding. Back-to-back copies (a wall between two bodies that touch)
+    get weight 0: the outer shell does not run through them (`outer_shell_pairs`).
+    """
+    _, first, group = np.unique(np.sort(faces, axis=1), axis=0, return_index=True, return_inverse=True)
+    if len(first) == len(faces):
+        return faces, np.ones(len(faces), dtype=np.int64), 0
+    group = group.ravel()
+    # +1 for the windings (a, b, c) that are even permutations of the sorted vertices, -1 for the others
+    lowest = np.argmin(faces, axis=1)
+    rows = np.arange(len(faces))
+    winding = np.where(faces[rows, (lowest + 1) % 3] < faces[rows, (lowest + 2) % 3], 1, -1)
+    weight = np.zeros(len(first), dtype=np.int64)
+    np.add.at(weight, group, winding * winding[first][group])
+    keep = np.sort(first)
+    kept, weights = faces[keep].copy(), weight[group[keep]]
+    flip = weights < 0
+    kept[flip] = kept[flip][:, [0, 2, 1]]
+    return kept, np.abs(weights), len(faces) - len(first)
+
+
+def count_non_manifold_edges(faces: np.ndarray) -> int:
+    """Number of edges shared by more than two of the faces (m, 3)."""
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    return int((np.unique(edges, axis=0, return_counts=True)[1] > 2).sum())
+
+
+def drop_interior_faces(vertices: np.ndarray, faces: np.ndarray,
+                        weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Drop the sheets that lie inside the bodies: faces with a body on both sides at a non-manifold edge,
+    with every face reached from them across edges of two faces, unless that reaches the outer shell.
+
+    CAD exports of several bodies often keep the parts of one body that lie inside another; they are
+    never sprayed, and cut loose they would add boundaries inside the part. vertices (n, 3), faces
+    (m, 3), weights (m,) -> faces (m', 3), weights (m',), m - m'. Unchanged arrays when none is dropped.
+    """
+    m = len(faces)
+    start, end, apex = faces.ravel(), faces[:, [1, 2, 0]].ravel(), faces[:, [2, 0, 1]].ravel()
+    low, high = np.minimum(start, end), np.maximum(start, end)
+    _, edge, count = np.unique(np.stack([low, high], axis=1), axis=0, return_inverse=True, return_counts=True)
+    edge = edge.ravel()
+    if not (count > 2).any():
+        return faces, weights, 0
+    order = np.lexsort((np.arange(3 * m), edge))
+    offsets = np.concatenate([[0], np.cumsum(count)])
+    inside = np.zeros(m, dtype=bool)
+    outer = np.zeros(m, dtype=bool)
+    for e in np.flatnonzero(count > 2):
+        group = order[offsets[e]:offsets[e + 1]]
+        forward = start[group] == low[group[0]]
+        pairs, inside_here = outer_shell_pairs(vertices, low[group[0]], high[group[0]], apex[group], forward, group,
+                                               weights[group // 3])
+        inside[group[inside_here] // 3] = True
+        outer[pairs.ravel() // 3] = True
+    if not inside.any():
+        return faces, weights, 0
+    two = offsets[:-1][count == 2]
+    a, b = order[two] // 3, order[two + 1] // 3
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(m, m))
+    _, sheet = csgraph.connected_components(graph, directed=False)
+    reaches_outer = np.zeros(sheet.max() + 1, dtype=bool)
+    reaches_outer[sheet[outer]] = True
+    has_inside = np.zeros(sheet.max() + 1, dtype=bool)
+    has_inside[sheet[inside]] = True
+    drop = (has_inside & ~reaches_outer)[sheet]
+    if not drop.any():
+        return faces, weights, 0
+    return faces[~drop], weights[~drop], int(drop.sum())
+
+
 def drop_unused_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """Remove vertices no face uses, keeping the order of the others.
 
@@ -159,12 +233,12 @@ def drop_unused_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.nd
     return vertices[used], new_index[faces].astype(np.int64), int((~used).sum())
 
 
-def glued_corner_pairs(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
+def glued_corner_pairs(vertices: np.ndarray, faces: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, int]:
     """Which face corners are the same vertex across the edges that stay glued.
 
     Corner c = 3 f + k is corner k of face f. An edge with two faces is glued. At an edge with more
-    faces, the faces are sorted by angle around it and a face is glued to its successor when the two
-    enclose a solid wedge (their normals point away from the wedge); other faces stay unglued there.
+    faces, the faces that bound the outside are glued in pairs (`outer_shell_pairs`, weights (m,) the
+    face multiplicities); the other faces stay unglued there.
     Returns (pairs (p, 2) of corner indices to identify, number of edges with more than two faces).
     """
     m = len(faces)
@@ -183,7 +257,8 @@ def glued_corner_pairs(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndar
     for e in np.flatnonzero(count > 2):
         group = order[offsets[e]:offsets[e + 1]]
         forward = start[group] == low[group[0]]
-        glued.append(solid_wedge_pairs(vertices, low[group[0]], high[group[0]], apex[group], forward, group))
+        glued.append(outer_shell_pairs(vertices, low[group[0]], high[group[0]], apex[group], forward, group,
+                                       weights[group // 3])[0])
     h1, h2 = np.concatenate(glued).T
     # identify the corners at the same vertex: start with start if both run the same way, else with end
     same = start[h1] == start[h2]
@@ -192,13 +267,21 @@ def glued_corner_pairs(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndar
     return pairs, int((count > 2).sum())
 
 
-def solid_wedge_pairs(vertices, low, high, apex, forward, group) -> np.ndarray:
-    """Pairs of half-edges at one non-manifold edge low-high that enclose a solid wedge.
+def outer_shell_pairs(vertices, low, high, apex, forward, group, weights) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of half-edges at one non-manifold edge low-high that keep the outer shell glued.
 
     apex (k,): the third vertex of each face; forward (k,) bool: the face runs low -> high; group (k,):
-    the half-edge indices; returns (p, 2) half-edge pairs. A face running low -> high has its normal towards increasing angle about the
-    axis low -> high, so face i and its angular successor j enclose a solid wedge when i runs high -> low
-    and j runs low -> high. Such pairs never share a face.
+    the half-edge indices; weights (k,): the face multiplicities. Returns (p, 2) half-edge pairs and
+    (k,) bool: the faces with bodies on both sides (inside), none where the depths do not close up.
+
+    A face running low -> high has its normal towards increasing angle about the axis low -> high. Going
+    round the edge, crossing a face into the side its normal points away from enters a body: the depth
+    (how many bodies hold a sector between two faces) rises by the face's weight there and falls on the
+    other crossings. The outer shell runs where a sector of depth 0 (outside) meets a deeper one: the
+    face entering a run of deeper sectors is glued to the face leaving it, and faces inside (between
+    two bodies, or inside one) stay unglued. Where the depths do not close up (open sheets), each face
+    running high -> low is glued to its angular successor when that one runs low -> high (the two
+    enclose a solid wedge).
     """
     axis = vertices[high] - vertices[low]
     axis = axis / np.linalg.norm(axis)
@@ -207,20 +290,31 @@ def solid_wedge_pairs(vertices, low, high, apex, forward, group) -> np.ndarray:
     reference = wings[0] / np.linalg.norm(wings[0])
     angles = np.arctan2(wings @ np.cross(axis, reference), wings @ reference)
     ring = np.lexsort((group, angles))  # ties in angle: face order
+    depth = np.cumsum(np.where(forward[ring], -weights[ring], weights[ring]))  # of the sector after each face
+    if depth[-1] == 0 and depth.max() > depth.min():
+        depth = depth - depth.min()
+        before = np.roll(depth, 1)
+        enter = np.flatnonzero((before == 0) & (depth > 0))
+        leave = np.flatnonzero((before > 0) & (depth == 0))
+        if leave[0] < enter[0]:
+            leave = np.roll(leave, -1)  # each run of deeper sectors ends after it starts, going round
+        inside = np.zeros(len(group), dtype=bool)
+        inside[ring] = (before > 0) & (depth > 0)
+        return np.stack([group[ring[enter]], group[ring[leave]]], axis=1), inside
     successor = np.roll(ring, -1)
     solid = ~forward[ring] & forward[successor]
-    return np.stack([group[ring[solid]], group[successor[solid]]], axis=1).reshape(-1, 2)
+    return np.stack([group[ring[solid]], group[successor[solid]]], axis=1).reshape(-1, 2), np.zeros(len(group), bool)
 
 
-def split_non_manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
+def split_non_manifold(vertices: np.ndarray, faces: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
     """Give each fan of faces glued around a vertex its own copy of the vertex.
 
-    vertices (n, 3), faces (m, 3) -> vertices (n + a, 3) (the a copies appended), faces (m, 3), the number
+    vertices (n, 3), faces (m, 3), weights (m,) face multiplicities -> vertices (n + a, 3) (the a copies appended), faces (m, 3), the number
     of non-manifold edges, the number of vertices split. The fan holding a vertex's first corner keeps
     its index; arrays come back unchanged when nothing is split.
     """
     m = len(faces)
-    pairs, n_non_manifold = glued_corner_pairs(vertices, faces)
+    pairs, n_non_manifold = glued_corner_pairs(vertices, faces, weights)
     graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(3 * m, 3 * m))
     n_fans, fan = csgraph.connected_components(graph, directed=False)
     fan_vertex = np.empty(n_fans, dtype=np.int64)
@@ -243,14 +337,16 @@ def split_non_manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndar
     return vertices, new_index[fan].reshape(m, 3), n_non_manifold, n_split
 
 
-def split_edges_at_midpoints(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """At each edge still shared by more than two faces, keep one pair of faces on the edge (a solid-wedge
+def split_edges_at_midpoints(vertices: np.ndarray, faces: np.ndarray,
+                             weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """At each edge still shared by more than two faces, keep one pair of faces on the edge (an outer-shell
     pair, else the first two faces) and split every other face in two at a midpoint of the edge: the
-    faces of another solid-wedge pair share one midpoint, a face without a partner gets its own.
+    faces of another pair share one midpoint, a face without a partner gets its own.
 
     The surface stays the same point set; midpoints of one edge coincide. A face is split at most once
-    per call (call again until it returns 0). vertices (n, 3), faces (m, 3) -> vertices (n + p, 3),
-    faces (m + s, 3) (each split face keeps its row for its first half, the second halves appended), p.
+    per call (call again until it returns 0). vertices (n, 3), faces (m, 3), weights (m,) -> vertices
+    (n + p, 3), faces (m + s, 3) (each split face keeps its row for its first half, the second halves
+    appended), weights (m + s,) (halves weigh as their face), p.
     """
     m = len(faces)
     start, end, apex = faces.ravel(), faces[:, [1, 2, 0]].ravel(), faces[:, [2, 0, 1]].ravel()
@@ -258,7 +354,7 @@ def split_edges_at_midpoints(vertices: np.ndarray, faces: np.ndarray) -> tuple[n
     _, edge, count = np.unique(np.stack([low, high], axis=1), axis=0, return_inverse=True, return_counts=True)
     edge = edge.ravel()
     if not (count > 2).any():
-        return vertices, faces, 0
+        return vertices, faces, weights, 0
     order = np.lexsort((np.arange(3 * m), edge))
     offsets = np.concatenate([[0], np.cumsum(count)])
     midpoint_of = {}  # half-edge -> index of its midpoint vertex
@@ -267,7 +363,8 @@ def split_edges_at_midpoints(vertices: np.ndarray, faces: np.ndarray) -> tuple[n
     for e in np.flatnonzero(count > 2):
         group = order[offsets[e]:offsets[e + 1]]
         forward = start[group] == low[group[0]]
-        pairs = solid_wedge_pairs(vertices, low[group[0]], high[group[0]], apex[group], forward, group).tolist()
+        pairs = outer_shell_pairs(vertices, low[group[0]], high[group[0]], apex[group], forward, group,
+                                  weights[group // 3])[0].tolist()
         keep = pairs.pop(0) if pairs else group[:2].tolist()
         partner = {h: g for pair in pairs for h, g in (pair, pair[::-1])}
         for h in group.tolist():
@@ -278,16 +375,18 @@ def split_edges_at_midpoints(vertices: np.ndarray, faces: np.ndarray) -> tuple[n
                 split_faces.add(member // 3)
             n_new += 1
     if n_new == 0:
-        return vertices, faces, 0
+        return vertices, faces, weights, 0
     middles = np.zeros((n_new, 3))
     faces = faces.copy()
-    halves = []
+    halves, half_weights = [], []
     for h, index in sorted(midpoint_of.items()):
         middles[index - len(vertices)] = 0.5 * (vertices[start[h]] + vertices[end[h]])
         f = h // 3
         faces[f] = (start[h], index, apex[h])
         halves.append((index, end[h], apex[h]))
-    return np.concatenate([vertices, middles]), np.concatenate([faces, np.asarray(halves, dtype=np.int64)]), n_new
+        half_weights.append(weights[f])
+    return (np.concatenate([vertices, middles]), np.concatenate([faces, np.asarray(halves, dtype=np.int64)]),
+            np.concatenate([weights, half_weights]).astype(np.int64), n_new)
 
 
 def count_face_components(n_vertices: int, faces: np.ndarray) -> int:
@@ -303,6 +402,7 @@ def describe_repair(report: dict) -> str:
     words = {"merged_vertices": "merged {} duplicate vertices", "zero_area_faces": "dropped {} zero-area faces",
              "closed_sliver_holes": "closed the holes of {} of them",
              "duplicate_faces": "dropped {} duplicate faces", "non_manifold_edges": "split {} non-manifold edges",
+             "interior_faces": "dropped {} faces inside the part",
              "edge_midpoints": "inserted {} edge midpoints",
              "split_vertices": "split {} non-manifold vertices", "unused_vertices": "dropped {} unused vertices"}
     done = [words[key].format(f"{report[key]:,}") for key in REPAIR_COUNTS if report[key]]
