@@ -1,16 +1,16 @@
 """Mesh repair on load: turn a CAD export into a mesh that `Surface` accepts and every task can use.
 
-`repair_mesh(vertices, faces)` merges duplicate vertices, drops zero-area and duplicate faces, splits
-non-manifold edges and non-manifold (bow-tie) vertices, and drops vertices no face uses. It returns the
-repaired arrays and a report of what it changed and how many. A mesh that needs none of this comes back
-unchanged (the same arrays, bit for bit) with zero counts. Everything is deterministic: ties are broken
-by face and vertex order.
+`repair_mesh(vertices, faces)` merges duplicate vertices, drops zero-area faces (closing the zero-width
+hole a sliver leaves) and duplicate faces, makes non-manifold edges manifold, splits non-manifold
+(bow-tie) vertices, and drops vertices no face uses. It returns the repaired arrays and a report of what
+it changed and how many. A mesh that needs none of this comes back unchanged (the same arrays, bit for
+bit) with zero counts. Everything is deterministic: ties are broken by face and vertex order.
 
-Splitting keeps every face (so the sprayed surface is kept): at an edge shared by more than two faces,
-the faces that bound the outside of the bodies meeting there are glued in pairs, so the outer shell
-stays one surface; faces inside (a wall between two bodies, a face inside another body) are cut loose
-there. Then each vertex gets one copy per fan of faces glued around it, which also splits bow-tie
-vertices, so boundary loops are simple.
+Non-manifold edges keep the sprayed surface, the outer shell: at an edge shared by more than two faces,
+the faces that bound the outside of the bodies meeting there are glued in pairs, and the faces inside (a
+wall between two bodies, a face inside another body) are cut loose there. A sheet of such faces that is
+enclosed by these edges lies inside the part and is dropped. Then each vertex gets one copy per fan of
+faces glued around it, which also splits bow-tie vertices, so boundary loops are simple.
 """
 
 from __future__ import annotations
@@ -23,8 +23,7 @@ from ..errors import MeshError
 from . import operators
 
 REPAIR_COUNTS = ("merged_vertices", "zero_area_faces", "closed_sliver_holes", "duplicate_faces", "non_manifold_edges",
-                 "interior_faces", "edge_midpoints",
-                 "split_vertices", "unused_vertices")
+                 "interior_faces", "edge_midpoints", "split_vertices", "unused_vertices")
 
 
 def merge_duplicate_vertices(vertices: np.ndarray, faces: np.ndarray, decimals: int = 9) -> tuple[np.ndarray, np.ndarray]:
@@ -69,8 +68,9 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
     """Repair a triangle mesh; vertices (n, 3) float64, faces (m, 3) int64 with valid indices.
 
     Returns (vertices (n', 3), faces (m', 3), report) where report holds the counts in REPAIR_COUNTS
-    (merged duplicate vertices, dropped zero-area faces, dropped duplicate faces, split non-manifold
-    edges, split non-manifold vertices, dropped unused vertices) and `components` of the result.
+    (merged duplicate vertices, dropped zero-area faces and how many of their holes were closed, dropped
+    duplicate faces, non-manifold edges made manifold, dropped faces inside the part, edge midpoints
+    inserted, split non-manifold vertices, dropped unused vertices) and `components` of the result.
     """
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
