@@ -229,6 +229,13 @@ def plan_cover(surface: Surface, gun: GunModel, vertex_target: np.ndarray, optio
         raise CoverError(f"cover: cannot place guns: {error}") from None
     base, axis, area = gun_pts.points, gun_pts.normals, gun_pts.areas
     beyond = gun_pts.face_index >= surface.n_faces
+    # A gun whose Voronoi cell holds no surface (where the extension folds over the part, on parts with many
+    # boundary loops) would get rho = 1 / A = inf; it sprays nothing, so it goes.
+    empty = ~(area > 0)
+    if empty.any():
+        _warn(messages, f"cover: {int(empty.sum())} of {len(base)} guns stand for no surface area (where the boundary "
+                        "extension folds over the part) and were dropped")
+        base, axis, area, beyond = base[~empty], axis[~empty], area[~empty], beyond[~empty]
     if len(base) < 3:
         raise CoverError(f"cover: spacing_mm {opts.spacing_mm} leaves only {len(base)} guns on the part; use a smaller spacing")
 
