@@ -146,3 +146,17 @@ def test_repaired_cad_mesh_runs_through_simulate(tmp_path, capsys, taichi_cpu):
     assert written["mesh"]["repair"] == report["mesh"]["repair"]
     metrics = report["tasks"][0]["metrics"]
     assert np.isfinite(metrics["rmse_percent"]) and metrics["deposited_volume_mm3"] > 0
+
+
+def test_repaired_cad_mesh_runs_through_cover(tmp_path, taichi_cpu):
+    """kuka link 2's boundary touches itself at 19 vertices: without repair the cover stops with
+    "cannot order boundary loops"."""
+    mesh = cad_mesh("kuka_iiwa/meshes/link_2.stl")
+    scene = base_scene(workpiece={"mesh": str(mesh), "units": "m"})
+    scene["tasks"] = [{"cover": {"spacing_mm": 8, "max_iterations": 3,
+                                 "distance_mm": {"desired": 100, "min": 50, "max": 130}}}]
+    report = run_scene(write_scene(tmp_path, scene), tmp_path / "result", arch="cpu", quiet=True)
+    assert report["mesh"]["repair"]["split_vertices"] == 19 and report["mesh"]["boundary_loops"] == 2
+    metrics = report["tasks"][0]["metrics"]
+    assert metrics["n_guns_beyond_boundary"] > 0
+    assert np.isfinite(metrics["rmse_percent"]) and metrics["rmse_percent"] < metrics["initial_rmse_percent"]
