@@ -317,8 +317,8 @@ def load_surface(path: str | Path, units: str = "mm", name: str | None = None, r
     faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
     name = name or path.stem
     report = None
-    usable = len(vertices) and len(faces) and np.isfinite(vertices).all()  # else validation names the problem
-    if repair and usable:
+    usable = len(vertices) and np.isfinite(vertices).all()  # else validation names the problem
+    if repair and usable and len(faces):
         if np.array_equal(faces.ravel(), np.arange(faces.size)):
             # A triangle soup (STL stores every triangle with its own corners): identical corners are one
             # vertex by the format, not duplicates to report.
