@@ -82,6 +82,10 @@ def main(argv: list[str] | None = None) -> int:
         from .runner import run_scene
 
         report = run_scene(args.scene, args.out, arch=args.arch, seed=args.seed, quiet=args.quiet)
+        if "repair" in report["mesh"]:  # a mesh file was loaded: say what repair changed
+            from .surface.repair import describe_repair
+
+            print(describe_repair(report["mesh"]["repair"]))
         for index, task in enumerate(report["tasks"]):
             print(f"task {index + 1} {task['kind']}: {task_summary(task)}")
         return 0

@@ -160,3 +160,14 @@ def test_repaired_cad_mesh_runs_through_cover(tmp_path, taichi_cpu):
     metrics = report["tasks"][0]["metrics"]
     assert metrics["n_guns_beyond_boundary"] > 0
     assert np.isfinite(metrics["rmse_percent"]) and metrics["rmse_percent"] < metrics["initial_rmse_percent"]
+
+
+def test_the_command_line_prints_what_repair_changed(tmp_path, capsys):
+    from scene_helpers import run_cli
+
+    mesh = cad_mesh("differential/diff_arm.stl")
+    scene = base_scene(workpiece={"mesh": str(mesh), "units": "mm"})
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", tmp_path / "out", "--quiet"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "mesh repaired: dropped 1 zero-area faces, closed the holes of 1 of them"
+    assert len(lines) == 2 and lines[1].startswith("task 1 simulate: rmse ")
