@@ -177,6 +177,19 @@ def count_non_manifold_edges(faces: np.ndarray) -> int:
     return int((np.unique(edges, axis=0, return_counts=True)[1] > 2).sum())
 
 
+def corner_edges(faces: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The directed edge of each face corner and the undirected edge it lies on.
+
+    faces (m, 3) -> start, end, apex, low, high (3m,) vertex ids of corner k = 3 f + i (edge v_i -> v_i+1
+    of face f, the opposite vertex, the edge's smaller and larger vertex id), edge (3m,) id of its
+    undirected edge, count (e,) faces on each edge.
+    """
+    start, end, apex = faces.ravel(), faces[:, [1, 2, 0]].ravel(), faces[:, [2, 0, 1]].ravel()
+    low, high = np.minimum(start, end), np.maximum(start, end)
+    _, edge, count = np.unique(np.stack([low, high], axis=1), axis=0, return_inverse=True, return_counts=True)
+    return start, end, apex, low, high, edge.ravel(), count
+
+
 def drop_interior_faces(vertices: np.ndarray, faces: np.ndarray,
                         weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """Drop the sheets that lie inside the bodies: faces with a body on both sides at a non-manifold edge,
@@ -187,10 +200,7 @@ def drop_interior_faces(vertices: np.ndarray, faces: np.ndarray,
     (m, 3), weights (m,) -> faces (m', 3), weights (m',), m - m'. Unchanged arrays when none is dropped.
     """
     m = len(faces)
-    start, end, apex = faces.ravel(), faces[:, [1, 2, 0]].ravel(), faces[:, [2, 0, 1]].ravel()
-    low, high = np.minimum(start, end), np.maximum(start, end)
-    _, edge, count = np.unique(np.stack([low, high], axis=1), axis=0, return_inverse=True, return_counts=True)
-    edge = edge.ravel()
+    start, end, apex, low, high, edge, count = corner_edges(faces)
     if not (count > 2).any():
         return faces, weights, 0
     order = np.lexsort((np.arange(3 * m), edge))
@@ -349,10 +359,7 @@ def split_edges_at_midpoints(vertices: np.ndarray, faces: np.ndarray,
     appended), weights (m + s,) (halves weigh as their face), p.
     """
     m = len(faces)
-    start, end, apex = faces.ravel(), faces[:, [1, 2, 0]].ravel(), faces[:, [2, 0, 1]].ravel()
-    low, high = np.minimum(start, end), np.maximum(start, end)
-    _, edge, count = np.unique(np.stack([low, high], axis=1), axis=0, return_inverse=True, return_counts=True)
-    edge = edge.ravel()
+    start, end, apex, low, high, edge, count = corner_edges(faces)
     if not (count > 2).any():
         return vertices, faces, weights, 0
     order = np.lexsort((np.arange(3 * m), edge))
