@@ -183,7 +183,7 @@ def test_velocity_adaptation_follows_eq_3_8(plate):
     t_m = 1e-4 * (1.5 + base[:, 0] / 200.0)
     cover = SimpleNamespace(base=base, axis=plate.vertex_normals, distance=np.full(len(base), 100.0), time_density=t_m)
     path = direction_parallel(plate, "boundary_lower", 10.0)
-    spray = velocity_adapted_path(path, plate.faces, cover_at_vertices(cover, plate.vertices))
+    spray = velocity_adapted_path(path, plate, cover_at_vertices(cover, plate.vertices))
     expected_t = 1e-4 * (1.5 + path.points[:, 0] / 200.0)
     np.testing.assert_allclose(spray.time_density, expected_t, rtol=1e-9)
     np.testing.assert_allclose(spray.speed * spray.interval * spray.time_density, 1.0, rtol=1e-12)  # Eq. 3.8

@@ -205,17 +205,17 @@ def cover_at_vertices(cover, vertices: np.ndarray) -> VertexGuns:
                       time_density=np.einsum("nk,nk->n", weight, cover.time_density[near]))
 
 
-def velocity_adapted_path(path: SurfacePath, faces: np.ndarray, vertex_guns: VertexGuns, cover=None) -> SprayPath:
+def velocity_adapted_path(path: SurfacePath, surface, vertex_guns: VertexGuns, cover=None) -> SprayPath:
     """Gun poses and t_M interpolated barycentrically onto the path, speeds by Eq. 3.8 (divided by the
     path's spray weight, which is 1 except on the closing loop of a spiral).
 
-    faces (m, 3) of the mesh the path lies on. Points off the surface (overruns, edge passes) carry the
+    surface: the Surface the path lies on (its faces locate the path points). Points off the surface (overruns, edge passes) carry the
     mesh location of the surface point they continue. With `cover` given (the CoverResult behind
     vertex_guns), they instead take the cover's guns around their own position, the guns on the
     virtual extension beyond the boundary included. Without it they copy that surface point's pose and
     t_M, which at a corner is the same for a whole fan of pass points.
     """
-    corners = faces[path.face]  # (k, 3)
+    corners = surface.faces[path.face]  # (k, 3)
     bary = path.bary
     axis = np.einsum("kc,kcd->kd", bary, vertex_guns.axis[corners])
     distance = np.einsum("kc,kc->k", bary, vertex_guns.distance[corners])

@@ -64,7 +64,7 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover):
         speed = spec.speed_mm_s or speed_for_height(gun, float(np.mean(context.target)), spec.spacing_mm)
         spray = constant_speed_path(path, standoff_mm=spec.standoff_mm, speed_mm_s=speed)
     else:
-        spray = velocity_adapted_path(path, surface.faces, cover_at_vertices(cover, surface.vertices), cover)
+        spray = velocity_adapted_path(path, surface, cover_at_vertices(cover, surface.vertices), cover)
     facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun}
     return path, spray, standoff, facts
 
