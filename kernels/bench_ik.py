@@ -78,6 +78,7 @@ def run_joint_path(repeats: int = 5, seed: int = 0) -> list[dict]:
     from spraytaichi.robot.joint_path import solve_joint_path, van_der_corput_order
     from spraytaichi.robot.kinematics import irb4600, spray_tcp_poses
     from spraytaichi.robot.world import RobotWorld
+    from spraytaichi.surface.mesh import Surface
     from spraytaichi.surface.shapes import make_shape
 
     robot = irb4600()
@@ -89,7 +90,7 @@ def run_joint_path(repeats: int = 5, seed: int = 0) -> list[dict]:
     points = np.array([(x, y, top + 0.2) for i, y in enumerate(ys) for x in (xs if i % 2 == 0 else xs[::-1])])
     tcp = spray_tcp_poses(points + pose[:3, 3], np.tile([0.0, 0.0, -1.0], (len(points), 1)))
     tracking = time_call(lambda: solve_joint_path(robot, tcp), repeats)
-    with RobotWorld(robot, hood.vertices, hood.faces, pose) as world:
+    with RobotWorld(robot, Surface(hood.vertices, hood.faces), pose) as world:
         path = solve_joint_path(robot, tcp, collision=world)
         order = van_der_corput_order(len(tcp))
         culled = time_call(lambda: world.first_collision(path.q, order), repeats)

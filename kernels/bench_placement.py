@@ -46,19 +46,21 @@ def hood_problem():
     from spraytaichi.robot.placement_chart import tilts_from_directions
     from spraytaichi.robot.placement_evaluation import PlacementProblem
     from spraytaichi.robot.reduction import max_reach, reduce_search_space
+    from spraytaichi.surface.mesh import Surface
     from spraytaichi.surface.shapes import make_shape
 
     shape = make_shape("hood_small", edge_mm=25)
     path = raster_tool_path(shape.vertices, n_poses=3714, standoff_mm=200, pitch_mm=50, speed_mm_s=500)
     robot = irb4600()
-    reduction = reduce_search_space(path.poses[:, :3, 3], shape.vertices, shape.faces, max_reach(robot.tool),
+    workpiece = Surface(shape.vertices, shape.faces)
+    reduction = reduce_search_space(path.poses[:, :3, 3], workpiece, max_reach(robot.tool),
                                     shape=(36, 36, 30), method="obstacle_aware")
     directions = healpix_directions(2)
     tilts = tilts_from_directions(directions[directions[:, 2] >= -1e-12])
     positions = reduction.positions()
     candidates = np.concatenate([np.column_stack([positions, np.repeat(t[None], len(positions), axis=0)])
                                  for t in tilts])
-    problem = PlacementProblem(path.poses, path.times, shape.vertices, shape.faces, tool=robot.tool)
+    problem = PlacementProblem(path.poses, path.times, workpiece, tool=robot.tool)
     return problem, candidates
 
 

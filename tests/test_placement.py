@@ -208,11 +208,12 @@ def test_box_behnken_quadratic_fit_is_exact():
 def hood_problem():
     from spraytaichi.paths.tool_path import raster_tool_path
     from spraytaichi.robot.placement_evaluation import PlacementProblem
+    from spraytaichi.surface.mesh import Surface
     from spraytaichi.surface.shapes import make_shape
 
     shape = make_shape("hood_small", edge_mm=40)
     path = raster_tool_path(shape.vertices, n_poses=400, pitch_mm=100)
-    return PlacementProblem(path.poses, path.times, shape.vertices, shape.faces), path
+    return PlacementProblem(path.poses, path.times, Surface(shape.vertices, shape.faces)), path
 
 
 def test_tool_path_has_the_requested_poses_and_timing():

@@ -8,6 +8,7 @@ import pytest
 from spraytaichi.compute.bvh import TriangleBVH
 from spraytaichi.compute.grid_eikonal import blocked_edge_masks, grid_distances, grid_nodes
 from spraytaichi.robot.reduction import ball_intersection_mask, ball_mask, grid_around, max_reach, reduce_search_space
+from spraytaichi.surface.mesh import Surface
 
 H = 0.1
 ORIGIN = np.array([-1.5, -1.5, -1.5])
@@ -103,7 +104,7 @@ def test_obstacle_aware_reduction_is_inside_the_ball_intersection():
     V = np.array([[-a, -a, 0], [a, -a, 0], [a, a, 0], [-a, a, 0]])
     F = np.array([[0, 1, 2], [0, 2, 3]])
     tool = np.column_stack([np.linspace(-0.3, 0.3, 50), np.zeros(50), np.full(50, 0.2)])
-    reduction = reduce_search_space(tool, V, F, 1.0, shape=(20, 20, 20), n_centres=10)
+    reduction = reduce_search_space(tool, Surface(V, F), 1.0, shape=(20, 20, 20), n_centres=10)
     counts = reduction.counts()
     assert np.all(reduction.masks["obstacle_aware"] <= reduction.masks["ball_intersection"])
     assert counts["obstacle_aware"] < counts["ball_intersection"]

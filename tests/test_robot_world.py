@@ -9,6 +9,7 @@ from spraytaichi.robot.joint_path import solve_joint_path
 from spraytaichi.robot.kinematics import irb4600, spray_tcp_poses
 from spraytaichi.robot.urdf import write_urdf
 from spraytaichi.robot.world import RobotWorld, convex_parts
+from spraytaichi.surface.mesh import Surface
 
 
 def translation(x, y, z):
@@ -25,13 +26,13 @@ def robot():
 @pytest.fixture(scope="module")
 def plate():
     """A 100 x 100 mm plate (z = 0 in its frame, normal +z), 10 mm grid."""
-    return grid_plane(100.0, 10.0)
+    return Surface(*grid_plane(100.0, 10.0))
 
 
 @pytest.fixture(scope="module")
 def world(robot, plate):
     # plate centred under the gun at height 1.3 m: the gun's underside (1.570 - 0.045) is 0.225 m above it
-    with RobotWorld(robot, *plate, translation(1.50, 0.0, 1.30)) as w:
+    with RobotWorld(robot, plate, translation(1.50, 0.0, 1.30)) as w:
         yield w
 
 
@@ -70,7 +71,7 @@ def test_floor_and_workpiece_penetration(robot, world, plate):
 
 def test_self_collision_with_a_gun_pointing_back(plate):
     tool = translation(-0.6, 0.0, 0.0)  # a "gun" running back through the wrist and the forearm
-    with RobotWorld(irb4600(tool), *plate, translation(3.0, 0.0, 0.5)) as w:
+    with RobotWorld(irb4600(tool), plate, translation(3.0, 0.0, 0.5)) as w:
         assert w.distances(np.zeros(6))["self"] < 0
         assert w.collides(np.zeros(6))
 
@@ -104,7 +105,7 @@ def test_joint_path_with_world_collisions(robot):
     points = np.array([(x, y, 0.30) for i, y in enumerate(np.linspace(-0.2, 0.2, 11))
                        for x in (xs if i % 2 == 0 else xs[::-1])]) + pose[:3, 3]
     T = spray_tcp_poses(points, np.tile([0.0, 0.0, -1.0], (len(points), 1)))
-    with RobotWorld(robot, V, F, pose) as w:
+    with RobotWorld(robot, Surface(V, F), pose) as w:
         path = solve_joint_path(robot, T, collision=w)
         assert path.feasible and path.collision_checks == len(T)
         assert min(w.min_distance(q) for q in path.q[::20]) > 0
@@ -116,8 +117,8 @@ def test_joint_path_with_world_collisions(robot):
 
 
 def test_worlds_do_not_clash(robot, plate):
-    far = RobotWorld(robot, *plate, translation(3.0, 0.0, 0.5))
-    near = RobotWorld(robot, *plate, translation(1.50, 0.0, 1.55))
+    far = RobotWorld(robot, plate, translation(3.0, 0.0, 0.5))
+    near = RobotWorld(robot, plate, translation(1.50, 0.0, 1.55))
     try:
         assert far.client != near.client
         assert near.collides(np.zeros(6)) and not far.collides(np.zeros(6))
@@ -166,21 +167,21 @@ def test_sphere_cover_contains_every_solid(robot):
 def test_urdf_files(robot, plate, tmp_path):
     path = write_urdf(robot, tmp_path / "arm.urdf")
     assert path.read_text().count("<joint ") == 8
-    with RobotWorld(robot, *plate, translation(3, 0, 0.5), urdf_path=path) as w:
+    with RobotWorld(robot, plate, translation(3, 0, 0.5), urdf_path=path) as w:
         q = np.array([0.1, 0.2, -0.3, 0.4, 0.5, 0.6])
         assert np.allclose(w.pybullet_fk(q), robot.fk(q), atol=1e-6)
     # a hand-edited URDF (bigger gun) is loaded as it is, without the capsule culling of urdf.py's solids
     edited = tmp_path / "edited.urdf"
     edited.write_text(path.read_text().replace('radius="0.045"', 'radius="0.3"'))
-    with RobotWorld(robot, *plate, translation(1.50, 0.0, 1.30), urdf_path=edited) as w:
+    with RobotWorld(robot, plate, translation(1.50, 0.0, 1.30), urdf_path=edited) as w:
         assert np.isclose(w.distances(np.zeros(6))["workpiece"], 1.570 - 0.3 - 1.30, atol=1e-6)
         assert w.first_collision(np.zeros((1, 6))) == (0, 1)  # the fat gun reaches 30 mm into the plate
     with pytest.raises(RobotError, match="does not exist"):
-        RobotWorld(robot, *plate, np.eye(4), urdf_path=tmp_path / "missing.urdf")
+        RobotWorld(robot, plate, np.eye(4), urdf_path=tmp_path / "missing.urdf")
     with pytest.raises(RobotError, match="folder"):
         write_urdf(robot, tmp_path / "no_such_folder" / "arm.urdf")
     with pytest.raises(RobotError, match="rigid"):
-        RobotWorld(robot, *plate, np.diag([2.0, 1.0, 1.0, 1.0]))
+        RobotWorld(robot, plate, np.diag([2.0, 1.0, 1.0, 1.0]))
 
 
 @pytest.mark.slow
@@ -197,7 +198,7 @@ def test_small_hood_raster_joint_path_end_to_end(robot, tmp_path):
     top = hood.vertices[:, 2].max() / 1000.0
     points = np.array([(x, y, top + 0.2) for i, y in enumerate(ys) for x in (xs if i % 2 == 0 else xs[::-1])])
     tcp = spray_tcp_poses(points + pose[:3, 3], np.tile([0.0, 0.0, -1.0], (len(points), 1)))
-    with RobotWorld(robot, hood.vertices, hood.faces, pose) as w:
+    with RobotWorld(robot, Surface(hood.vertices, hood.faces), pose) as w:
         path = solve_joint_path(robot, tcp, collision=w)
         assert path.feasible and path.collision_checks == len(tcp)
         assert not any(w.collides(q) for q in path.q)

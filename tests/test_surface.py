@@ -162,6 +162,23 @@ def test_surface_caches_solver_kdtree_and_bvh(taichi_cpu):
     np.testing.assert_array_equal(surface.vertex_kdtree.query(queries)[1], cKDTree(vertices).query(queries)[1])
 
 
+def test_pickled_surface_keeps_its_mesh_and_drops_the_caches(taichi_cpu):
+    """A Surface sent to a worker process (the placement problem is) carries vertices, faces, normals and
+    names, not its cached Taichi objects; the copy rebuilds what it needs and agrees with the original."""
+    import pickle
+
+    vertices, faces = grid_plane(size_mm=40.0, edge_mm=4.0, jitter=0.2)
+    surface = Surface(vertices, faces, name="plate", boundary_sides={"lower": np.arange(3)})
+    surface.bvh, surface.geodesic_solver, surface.vertex_areas  # fill the caches
+    copy = pickle.loads(pickle.dumps(surface))
+    assert set(vars(copy)) == {"vertices", "faces", "given_normals", "name", "boundary_sides", "repair"}
+    np.testing.assert_array_equal(copy.vertices, surface.vertices)
+    np.testing.assert_array_equal(copy.faces, surface.faces)
+    assert copy.name == "plate" and list(copy.boundary_sides) == ["lower"]
+    np.testing.assert_array_equal(copy.vertex_areas, surface.vertex_areas)
+    assert copy.bvh is not surface.bvh and copy.bvh.n_triangles == surface.n_faces
+
+
 def test_reused_geodesic_solver_is_bit_identical_to_fresh_ones(taichi_cpu):
     """One solver solving several source sets in a row gives exactly the distances and nearest sources of
     a new solver per set (no state of one solve leaks into the next), for every source form."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from .objectives import (
 from .placement_chart import axis_from_tilt, base_pose_in_workpiece, placement_from_axis, workpiece_pose
 from .sphere_proxy import SphereClearance
 
+if TYPE_CHECKING:
+    from ..surface.mesh import Surface
+
 # Fitness of an infeasible placement: above any feasible fitness; 1e3 plus up to 1e3 more for the share
 # of pre-checked tool poses no IK branch reaches, so that "closer" infeasible placements rank first.
 INFEASIBLE_FITNESS = 1e3
@@ -45,7 +49,7 @@ class PlacementProblem:
     """Everything one placement evaluation needs, as plain (picklable) data.
 
     tool_poses (n, 4, 4) m: the tool path P_T_T in the workpiece frame; times (n,) s its time stamps;
-    workpiece_vertices_mm (V, 3), workpiece_faces (F, 3): the workpiece mesh in P (mm, for pybullet);
+    workpiece: the Surface in P (mm; pickled without its cached quantities);
     tool (4, 4) m: flange -> TCP of the gun (None: the robot module's default);
     min_height m and max_tilt rad: the placement constraints; collisions: check them with pybullet;
     precheck_poses: how many tool poses (van der Corput order) the vectorised reachability pre-check tests;
@@ -56,8 +60,7 @@ class PlacementProblem:
 
     tool_poses: np.ndarray
     times: np.ndarray
-    workpiece_vertices_mm: np.ndarray
-    workpiece_faces: np.ndarray
+    workpiece: Surface
     tool: np.ndarray | None = None
     weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
     min_height: float = 0.0
@@ -75,10 +78,10 @@ class PlacementProblem:
         self.tool_poses = poses
         self.times = np.asarray(self.times, float)
         # points that must stay above the base plane: the workpiece vertices (m)
-        self.constraint_points = np.asarray(self.workpiece_vertices_mm, float) * 1e-3
+        self.constraint_points = self.workpiece.vertices * 1e-3
         self.precheck_order = van_der_corput_order(len(poses))
         self.precheck_index = self.precheck_order[: self.precheck_poses]
-        self.clearance = SphereClearance.build(self.workpiece_vertices_mm, self.workpiece_faces, self.tool,
+        self.clearance = SphereClearance.build(self.workpiece, self.tool,
                                                self.clearance_margin) if self.collisions else None
 
     def project(self, x: np.ndarray) -> np.ndarray:
@@ -163,7 +166,7 @@ class PlacementWorker:
         from .world import RobotWorld  # pybullet only on first use
 
         if self.world is None:
-            self.world = RobotWorld(self.robot, self.problem.workpiece_vertices_mm, self.problem.workpiece_faces, pose)
+            self.world = RobotWorld(self.robot, self.problem.workpiece, pose)
         else:
             self.world.set_workpiece_pose(pose)
         return self.world

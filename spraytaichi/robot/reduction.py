@@ -17,8 +17,12 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..surface.mesh import Surface
 
 SHOULDER = math.hypot(0.175, 0.495)
 UPPER_ARM = 0.900
@@ -84,16 +88,15 @@ def ball_intersection_mask(nodes: np.ndarray, centres: np.ndarray, radius: float
     return farthest_distance(nodes, centres) <= radius
 
 
-def obstacle_aware_mask(grid: SearchGrid, centres: np.ndarray, radius: float, workpiece_vertices_mm: np.ndarray,
-                        workpiece_faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes whose longest obstacle-aware distance to the centres (k, 3) m is at most radius.
+def obstacle_aware_mask(grid: SearchGrid, centres: np.ndarray, radius: float,
+                        workpiece: Surface) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes whose longest obstacle-aware distance to the centres (k, 3) m is at most radius; the
+    workpiece (a Surface, mm) is the obstacle, through its cached BVH.
 
     Returns (mask (nx, ny, nz) bool, that longest distance (nx, ny, nz) m)."""
-    from ..compute.bvh import TriangleBVH
     from ..compute.grid_eikonal import grid_distances
 
-    bvh = TriangleBVH(workpiece_vertices_mm, workpiece_faces)
-    distances = grid_distances(grid.origin, grid.spacing, grid.shape, centres, bvh=bvh, to_mesh=1000.0)
+    distances = grid_distances(grid.origin, grid.spacing, grid.shape, centres, bvh=workpiece.bvh, to_mesh=1000.0)
     farthest = distances.max(axis=0)
     return farthest <= radius, farthest
 
@@ -130,10 +133,10 @@ class Reduction:
 REDUCTION_METHODS = ("distance_ball", "ball_intersection", "obstacle_aware")
 
 
-def reduce_search_space(tool_positions: np.ndarray, workpiece_vertices_mm: np.ndarray, workpiece_faces: np.ndarray,
-                        radius: float, *, shape: tuple = (36, 36, 30), n_centres: int = 100,
+def reduce_search_space(tool_positions: np.ndarray, workpiece: Surface, radius: float, *, shape: tuple = (36, 36, 30), n_centres: int = 100,
                         method: str = "obstacle_aware") -> Reduction:
-    """All three heuristics on the grid around the tool positions (n, 3) m grown by radius.
+    """All three heuristics on the grid around the tool positions (n, 3) m grown by radius; workpiece:
+    the Surface (mm) in the same frame.
 
     The distance ball sits at the tool point nearest the centroid of all tool points; the ball
     intersection and the obstacle-aware distances use n_centres tool points spread over the path.
@@ -155,7 +158,6 @@ def reduce_search_space(tool_positions: np.ndarray, workpiece_vertices_mm: np.nd
         farthest = np.linalg.norm(nodes - central, axis=-1)
     if method == "obstacle_aware":
         start = time.perf_counter()
-        masks["obstacle_aware"], farthest = obstacle_aware_mask(grid, centres, radius, workpiece_vertices_mm,
-                                                                workpiece_faces)
+        masks["obstacle_aware"], farthest = obstacle_aware_mask(grid, centres, radius, workpiece)
         timings["obstacle_aware"] = time.perf_counter() - start
     return Reduction(grid, radius, method, masks, timings, farthest)

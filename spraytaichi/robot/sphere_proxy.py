@@ -11,11 +11,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .kinematics import irb4600, load_tool
 from .urdf import collision_solids
+
+if TYPE_CHECKING:
+    from ..surface.mesh import Surface
 
 # link name of a collision solid -> index of the joint frame it rides on in `RobotModel.joint_frames`
 # (-1: the base frame, which does not move; the gun rides on the flange, joint frame 5)
@@ -47,7 +51,7 @@ def link_proxy_spheres(robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(links), np.array(centres), np.array(radii)
 
 
-def self_free_elbow_range(vertices_mm: np.ndarray, faces: np.ndarray, tool, step_deg: float = 0.25) -> tuple:
+def self_free_elbow_range(workpiece: Surface, tool, step_deg: float = 0.25) -> tuple:
     """The interval of q3 (rad) in which the forearm does not hit the upper arm (pybullet, exact solids).
 
     The upper arm (link 2) and the forearm cylinder (link 4, turning about its own axis) meet only by
@@ -59,7 +63,7 @@ def self_free_elbow_range(vertices_mm: np.ndarray, faces: np.ndarray, tool, step
     far = np.eye(4)
     far[:3, 3] = 1000.0
     q3 = np.arange(robot.lower[2], robot.upper[2] + 1e-12, math.radians(step_deg))
-    with RobotWorld(robot, vertices_mm, faces, far) as world:
+    with RobotWorld(robot, workpiece, far) as world:
         free = np.array([world.distances(np.array([0.0, 0.0, a, 0.0, 0.0, 0.0]), 0.05)["self"] > 0.0 for a in q3])
     zero = int(np.argmin(np.abs(q3)))
     if not free[zero]:
@@ -96,14 +100,14 @@ class SphereClearance:
     q3_range: tuple = (-math.inf, math.inf)
 
     @classmethod
-    def build(cls, vertices_mm: np.ndarray, faces: np.ndarray, tool: np.ndarray | None, margin: float,
+    def build(cls, workpiece: Surface, tool: np.ndarray | None, margin: float,
               spacing: float = 0.03, extent: float = 0.5, sample: float = 0.005) -> SphereClearance:
         import trimesh
         from scipy.spatial import cKDTree
 
         robot_like = type("ToolOnly", (), {"tool": load_tool(tool)})()
         links, centres, radii = link_proxy_spheres(robot_like)
-        mesh = trimesh.Trimesh(np.asarray(vertices_mm, float) * 1e-3, np.asarray(faces), process=False)
+        mesh = trimesh.Trimesh(workpiece.vertices * 1e-3, workpiece.faces, process=False)
         # keep the grid under ~2 million nodes and the samples under 300,000 on very large parts
         volume = np.prod(mesh.bounds[1] - mesh.bounds[0] + 2 * extent)
         spacing = max(spacing, float((volume / 2e6) ** (1.0 / 3.0)))
@@ -118,7 +122,7 @@ class SphereClearance:
         distance = cKDTree(points).query(nodes, workers=-1)[0].reshape(shape).astype(np.float32)
         grid_error = 0.5 * math.sqrt(3.0) * spacing + sample
         return cls(lo, spacing, distance, links, centres, radii, margin + grid_error,
-                   self_free_elbow_range(vertices_mm, faces, tool))
+                   self_free_elbow_range(workpiece, tool))
 
     def __post_init__(self):
         # the grid padded by one node of +inf on every side: an index clipped into [-1, n] then reads inf

@@ -25,6 +25,7 @@ from __future__ import annotations
 import shutil
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pybullet
@@ -35,6 +36,9 @@ from spraytaichi.errors import MeshError, RobotError
 from spraytaichi.robot.kinematics import RobotModel, check_joints, check_poses
 from spraytaichi.robot.rotations import quaternion_xyzw
 from spraytaichi.robot.urdf import ADJACENT, LINKS, collision_solids, urdf_text, write_urdf
+
+if TYPE_CHECKING:
+    from spraytaichi.surface.mesh import Surface
 
 FACES_PER_PART = 300
 MAX_PARTS = 64
@@ -128,12 +132,12 @@ def _matrix(position, quaternion) -> np.ndarray:
 class RobotWorld:
     """Arm, gun, workpiece and floor in one pybullet DIRECT client.
 
-    robot: RobotModel; workpiece_vertices_mm (n, 3) mm and workpiece_faces (m, 3) in the workpiece frame;
+    robot: RobotModel; workpiece: the Surface (mm) in the workpiece frame;
     workpiece_pose (4, 4), metres: workpiece frame -> robot base frame; urdf_path: an existing URDF to
     load instead of writing one (missing file -> RobotError); n_parts, thickness_m: see convex_parts.
     Use as a context manager or call close()."""
 
-    def __init__(self, robot: RobotModel, workpiece_vertices_mm, workpiece_faces, workpiece_pose=None, *,
+    def __init__(self, robot: RobotModel, workpiece: Surface, workpiece_pose=None, *,
                  urdf_path=None, n_parts: int | None = None, thickness_m: float = 0.005, seed: int = 0):
         self.robot = robot
         pose = np.eye(4) if workpiece_pose is None else check_poses(workpiece_pose, "workpiece pose")
@@ -145,7 +149,7 @@ class RobotWorld:
             self._temp_dir = urdf_path.parent
         elif not Path(urdf_path).is_file():
             raise RobotError(f"URDF file {str(urdf_path)!r} does not exist")
-        parts = convex_parts(np.asarray(workpiece_vertices_mm, dtype=float) / 1000.0, workpiece_faces,
+        parts = convex_parts(workpiece.vertices / 1000.0, workpiece.faces,
                              n_parts, thickness_m, seed)
         self.n_parts = len(parts)
         self.client = pybullet.connect(pybullet.DIRECT)

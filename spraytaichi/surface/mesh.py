@@ -252,6 +252,11 @@ class Surface:
         """Implicit diffusion smoothing of vertex scalars (n,) or vectors (n, d) (Sec. 2.5.4)."""
         return operators.diffuse(self.vertices, self.faces, values, tau_mm2, steps, renormalize)
 
+    def __getstate__(self) -> dict:
+        """Pickled state: the defining fields only. The cached quantities are dropped (some hold Taichi
+        arrays of this process, and they are cheaper to rebuild than to send to a worker process)."""
+        return {name: self.__dict__[name] for name in self.__dataclass_fields__}
+
     def smoothed_normals(self, tau_mm2: float, steps: int = 1) -> np.ndarray:
         """(n, 3) vertex normals smoothed by diffusion and renormalised (spray directions, Sec. 2.5.4)."""
         if tau_mm2 == 0.0 or steps == 0:

@@ -87,7 +87,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
                                condition=spec.weights.condition)
     start = time.perf_counter()
     with timer.stage("placement search-space reduction", f"grid {spec.grid}, {spec.reduction}"):
-        reduction = reduce_search_space(tp.poses[:, :3, 3], vertices, faces, max_reach(robot.tool),
+        reduction = reduce_search_space(tp.poses[:, :3, 3], context.surface, max_reach(robot.tool),
                                         shape=tuple(spec.grid), method=spec.reduction)
     timings["reduction"] = time.perf_counter() - start
     say(f"  feasible grid nodes: {reduction.counts()} of {int(np.prod(spec.grid))}")
@@ -104,7 +104,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
                   "reduction": {"method": spec.reduction, "grid": list(spec.grid), "feasible_nodes": reduction.counts()},
                   "methods": [], "timings_s": timings, "metrics": {}}
         return TaskResult(report, outputs=[methods_records(f"{prefix}/methods.csv", [])])
-    problem = PlacementProblem(tp.poses, tp.times, vertices, faces, tool=robot.tool, weights=weights,
+    problem = PlacementProblem(tp.poses, tp.times, context.surface, tool=robot.tool, weights=weights,
                                min_height=spec.min_height_mm * 1e-3, max_tilt=math.radians(spec.max_tilt_deg),
                                collisions=spec.collisions, clearance_margin=spec.clearance_margin_mm * 1e-3)
     with PlacementEvaluator(problem, workers=spec.workers, robot=robot) as evaluator:
