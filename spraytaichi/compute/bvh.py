@@ -154,6 +154,11 @@ VEC3 = ti.types.vector(3, ti.f64)
 VEC3_ARRAY = ti.types.ndarray(dtype=VEC3, ndim=1)
 F64_ARRAY = ti.types.ndarray(dtype=ti.f64, ndim=1)
 I32_ARRAY = ti.types.ndarray(dtype=ti.i32, ndim=1)
+# The tree on the device as one kernel argument: node boxes (N, 3), first child (N,) (-1 at leaves),
+# leaf ranges (N,), and the triangles in tree order: corner and edge vectors (m, 3), original face (m,).
+BVHPack = ti.types.argpack(node_lo=VEC3_ARRAY, node_hi=VEC3_ARRAY, node_child=I32_ARRAY, node_start=I32_ARRAY,
+                           node_count=I32_ARRAY, tri_v0=VEC3_ARRAY, tri_e1=VEC3_ARRAY, tri_e2=VEC3_ARRAY,
+                           tri_face=I32_ARRAY)
 
 
 @ti.func
@@ -200,10 +205,9 @@ def safe_inverse(direction):
 
 
 @ti.func
-def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template(), node_lo: ti.template(),
-                node_hi: ti.template(), node_child: ti.template(), node_start: ti.template(), node_count: ti.template(),
-                tri_v0: ti.template(), tri_e1: ti.template(), tri_e2: ti.template(), tri_face: ti.template()):
-    """Traverse the BVH: the nearest hit with t in (t_min, t_max) on a face other than skip_face.
+def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template(), tree: ti.template()):
+    """Traverse the BVH `tree` (a BVHPack): the nearest hit with t in (t_min, t_max) on a face other than
+    skip_face.
 
     Returns (t, face) with face = -1 when nothing is hit. With any_hit=1 it returns the first hit
     found instead of the nearest (enough for occlusion).
@@ -216,26 +220,26 @@ def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template
     stack = ti.Vector.zero(ti.i32, STACK_SIZE)
     stack_t = ti.Vector.zero(ti.f64, STACK_SIZE)
     top = 0
-    if ray_box_entry(origin, inv_dir, node_lo[0], node_hi[0], best_t) <= best_t:
+    if ray_box_entry(origin, inv_dir, tree.node_lo[0], tree.node_hi[0], best_t) <= best_t:
         top = 1
     while top > 0:
         top -= 1
         node = stack[top]
         if stack_t[top] <= best_t:
-            if node_child[node] < 0:
-                for k in range(node_start[node], node_start[node] + node_count[node]):
-                    if tri_face[k] != skip_face:
-                        t = ray_triangle(origin, direction, tri_v0[k], tri_e1[k], tri_e2[k])
+            if tree.node_child[node] < 0:
+                for k in range(tree.node_start[node], tree.node_start[node] + tree.node_count[node]):
+                    if tree.tri_face[k] != skip_face:
+                        t = ray_triangle(origin, direction, tree.tri_v0[k], tree.tri_e1[k], tree.tri_e2[k])
                         if t > t_min and t < best_t:
                             best_t = t
-                            best_face = tri_face[k]
+                            best_face = tree.tri_face[k]
                 if any_hit == 1 and best_face >= 0:
                     top = 0
             else:
-                left = node_child[node]
+                left = tree.node_child[node]
                 right = left + 1
-                t_left = ray_box_entry(origin, inv_dir, node_lo[left], node_hi[left], best_t)
-                t_right = ray_box_entry(origin, inv_dir, node_lo[right], node_hi[right], best_t)
+                t_left = ray_box_entry(origin, inv_dir, tree.node_lo[left], tree.node_hi[left], best_t)
+                t_right = ray_box_entry(origin, inv_dir, tree.node_lo[right], tree.node_hi[right], best_t)
                 near, far, t_near, t_far = left, right, t_left, t_right
                 if t_right < t_left:
                     near, far, t_near, t_far = right, left, t_right, t_left
@@ -253,26 +257,20 @@ def closest_hit(origin, direction, t_min, t_max, skip_face, any_hit: ti.template
 
 @ti.kernel
 def _segments_blocked_kernel(origins: VEC3_ARRAY, targets: VEC3_ARRAY, skip_face: I32_ARRAY, end_margin: ti.f64,
-                             node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, node_child: I32_ARRAY, node_start: I32_ARRAY,
-                             node_count: I32_ARRAY, tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY,
-                             tri_face: I32_ARRAY, blocked: ti.types.ndarray(dtype=ti.i8, ndim=1)):
+                             tree: BVHPack, blocked: ti.types.ndarray(dtype=ti.i8, ndim=1)):
     for i in range(origins.shape[0]):
         direction = targets[i] - origins[i]
         length = direction.norm()
         t_end = 1.0 - end_margin / ti.max(length, 1e-300)
-        _, face = closest_hit(origins[i], direction, end_margin / ti.max(length, 1e-300), t_end, skip_face[i], 1,
-                              node_lo, node_hi, node_child, node_start, node_count, tri_v0, tri_e1, tri_e2, tri_face)
+        _, face = closest_hit(origins[i], direction, end_margin / ti.max(length, 1e-300), t_end, skip_face[i], 1, tree)
         blocked[i] = ti.cast(1 if face >= 0 else 0, ti.i8)
 
 
 @ti.kernel
-def _first_hit_kernel(origins: VEC3_ARRAY, directions: VEC3_ARRAY, t_max: F64_ARRAY,
-                      node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, node_child: I32_ARRAY, node_start: I32_ARRAY,
-                      node_count: I32_ARRAY, tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY,
-                      tri_face: I32_ARRAY, hit_t: F64_ARRAY, hit_face: I32_ARRAY):
+def _first_hit_kernel(origins: VEC3_ARRAY, directions: VEC3_ARRAY, t_max: F64_ARRAY, tree: BVHPack,
+                      hit_t: F64_ARRAY, hit_face: I32_ARRAY):
     for i in range(origins.shape[0]):
-        t, face = closest_hit(origins[i], directions[i], 0.0, t_max[i], -1, 0,
-                              node_lo, node_hi, node_child, node_start, node_count, tri_v0, tri_e1, tri_e2, tri_face)
+        t, face = closest_hit(origins[i], directions[i], 0.0, t_max[i], -1, 0, tree)
         hit_t[i] = t if face >= 0 else ti.math.inf
         hit_face[i] = face
 
@@ -305,18 +303,11 @@ class TriangleBVH:
         self.n_triangles = len(faces)
         diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
         self.end_margin_mm = float(end_margin_mm if end_margin_mm is not None else 1e-6 * diagonal)
-        self._tree_args = (
-            _device_array(tree["node_lo"], ti.f64, True), _device_array(tree["node_hi"], ti.f64, True),
-            _device_array(tree["node_child"], ti.i32, False), _device_array(tree["node_start"], ti.i32, False),
-            _device_array(tree["node_count"], ti.i32, False),
-            _device_array(tree["tri_v0"], ti.f64, True), _device_array(tree["tri_e1"], ti.f64, True),
-            _device_array(tree["tri_e2"], ti.f64, True), _device_array(tree["tri_face"], ti.i32, False),
-        )
-
-    @property
-    def tree_args(self) -> tuple:
-        """The device arrays in the argument order of `closest_hit` (for other kernels)."""
-        return self._tree_args
+        # the tree on the device as one BVHPack: the `tree` argument of `closest_hit` in other kernels
+        vectors = ("node_lo", "node_hi", "tri_v0", "tri_e1", "tri_e2")
+        self.pack = BVHPack(**{name: _device_array(tree[name], ti.f64 if name in vectors else ti.i32, name in vectors)
+                               for name in ("node_lo", "node_hi", "node_child", "node_start", "node_count",
+                                            "tri_v0", "tri_e1", "tri_e2", "tri_face")})
 
     def segments_blocked(self, origins: np.ndarray, targets: np.ndarray, skip_face: np.ndarray | None = None) -> np.ndarray:
         """Which segments origins[i] -> targets[i] are blocked by the mesh, (k,) bool.
@@ -331,7 +322,7 @@ class TriangleBVH:
         skip_face = np.ascontiguousarray(skip_face, dtype=np.int32)
         blocked = np.zeros(len(origins), dtype=np.int8)
         if len(origins):
-            _segments_blocked_kernel(origins, targets, skip_face, self.end_margin_mm, *self.tree_args, blocked)
+            _segments_blocked_kernel(origins, targets, skip_face, self.end_margin_mm, self.pack, blocked)
         return blocked.astype(bool)
 
     def first_hit(self, origins: np.ndarray, directions: np.ndarray, t_max: np.ndarray | float = np.inf) -> tuple[np.ndarray, np.ndarray]:
@@ -346,5 +337,5 @@ class TriangleBVH:
         hit_t = np.empty(len(origins))
         hit_face = np.empty(len(origins), dtype=np.int32)
         if len(origins):
-            _first_hit_kernel(origins, directions, t_max, *self.tree_args, hit_t, hit_face)
+            _first_hit_kernel(origins, directions, t_max, self.pack, hit_t, hit_face)
         return hit_t, hit_face

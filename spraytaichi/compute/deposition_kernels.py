@@ -17,7 +17,7 @@ id and the profile table (T,) as produced by GunModel.kernel_params().
 import numpy as np
 import taichi as ti
 
-from .bvh import F64_ARRAY, I32_ARRAY, VEC3_ARRAY, TriangleBVH, closest_hit
+from .bvh import F64_ARRAY, I32_ARRAY, VEC3_ARRAY, BVHPack, TriangleBVH, closest_hit
 from .device import ensure_init
 
 I8_ARRAY = ti.types.ndarray(dtype=ti.i8, ndim=1)
@@ -97,17 +97,13 @@ def _cone_pair_fill(gun_pos: VEC3_ARRAY, spray_dir: VEC3_ARRAY, sample_pos: VEC3
 
 @ti.kernel
 def _pairs_blocked(pair_sample: I32_ARRAY, pair_gun: I32_ARRAY, gun_pos: VEC3_ARRAY, sample_pos: VEC3_ARRAY,
-                   sample_face: I32_ARRAY, end_margin: ti.f64,
-                   node_lo: VEC3_ARRAY, node_hi: VEC3_ARRAY, node_child: I32_ARRAY, node_start: I32_ARRAY,
-                   node_count: I32_ARRAY, tri_v0: VEC3_ARRAY, tri_e1: VEC3_ARRAY, tri_e2: VEC3_ARRAY, tri_face: I32_ARRAY,
-                   blocked: I8_ARRAY):
+                   sample_face: I32_ARRAY, end_margin: ti.f64, tree: BVHPack, blocked: I8_ARRAY):
     for k in range(pair_sample.shape[0]):
         i = pair_sample[k]
         origin = gun_pos[pair_gun[k]]
         direction = sample_pos[i] - origin
         margin = end_margin / ti.max(direction.norm(), 1e-300)
-        _, face = closest_hit(origin, direction, margin, 1.0 - margin, sample_face[i], 1,
-                              node_lo, node_hi, node_child, node_start, node_count, tri_v0, tri_e1, tri_e2, tri_face)
+        _, face = closest_hit(origin, direction, margin, 1.0 - margin, sample_face[i], 1, tree)
         blocked[k] = ti.cast(1 if face >= 0 else 0, ti.i8)
 
 
@@ -177,7 +173,7 @@ def pairs_blocked(bvh: TriangleBVH, sample_ptr: np.ndarray, pair_gun: np.ndarray
     blocked = np.zeros(len(pair_gun), dtype=np.int8)
     if len(pair_gun):
         _pairs_blocked(pair_sample, pair_gun, _vec3(gun_pos), _vec3(sample_pos), sample_face, bvh.end_margin_mm,
-                       *bvh.tree_args, blocked)
+                       bvh.pack, blocked)
     return blocked.astype(bool)
 
 
