@@ -120,7 +120,7 @@ def run(repeats: int = 5, batch: int = 4096, seed: int = 0) -> list[dict]:
     flange = worker.flange_path
     batched = time_call(lambda: precheck(worker.robot, problem, X, flange), repeats)
     one_by_one = time_call(lambda: [precheck(worker.robot, problem, c[None], flange) for c in X], max(1, repeats // 2))
-    reach, blocked = precheck(worker.robot, problem, X, flange)
+    reach, blocked, _, _ = precheck(worker.robot, problem, X, flange)
     size = f"{len(problem.tool_poses):,} tool poses"
     return [
         {"kernel": "placement evaluation", "size": size, "taichi": ours,

@@ -247,7 +247,7 @@ def test_a_reachable_placement_is_feasible_and_its_joint_path_follows_the_tool(h
     # independent check: forward kinematics of the joint path reproduces the placed tool path
     np.testing.assert_allclose(robot.tcp_fk(result.q), workpiece_pose(x) @ path.poses, atol=1e-9)
     assert result.fitness == pytest.approx(result.sub.fitness(), rel=1e-12)
-    assert not far.feasible and far.reason.startswith("unreachable") and far.fitness >= 1e3
+    assert not far.feasible and far.reason.startswith("unreachable") and far.fitness >= 3 * problem.infeasible_floor
 
 
 def test_worker_processes_evaluate_exactly_as_this_process(hood_problem):
@@ -506,7 +506,7 @@ def test_prefilter_rejects_only_what_the_full_evaluation_rejects(hood_problem):
     assert rejected.sum() > 20 and (~rejected).sum() > 20
     for fast, slow, was_rejected in zip(with_filter, full, rejected):
         if was_rejected:
-            assert not slow.feasible and slow.fitness == 1e3
+            assert not slow.feasible and slow.fitness >= problem.infeasible_floor
         else:
             assert (fast.feasible, fast.fitness) == (slow.feasible, slow.fitness)
     assert sum(r.feasible for r in full) > 5
@@ -546,3 +546,88 @@ def test_cma_es_restarts_find_the_global_basin_and_count_the_design():
     design_best = result.X[np.argmin(result.fitness[:1000])]
     plain = evolution_strategies.cma_es(two_basins, design_best, steps, max_evaluations=3000, seed=2)
     assert plain.best_fitness == pytest.approx(0.3, abs=1e-6)
+
+
+# ---------------------------------------------------------------- infeasible placements (issue 14, item 5)
+
+def _brute_force_penetration(clearance, robot, q, base_in_workpiece):
+    """The plain definition of SphereClearance.penetration_depths: every sphere at its nearest grid node."""
+    frames = robot.joint_frames(q)
+    depth = np.maximum(clearance.q3_range[0] - q[:, 2], q[:, 2] - clearance.q3_range[1]).clip(0.0, None)
+    for k in range(len(q)):
+        for link, c, r in zip(clearance.links, clearance.centres, clearance.radii):
+            T = np.eye(4) if link < 0 else frames[k, link]
+            p = T[:3, :3] @ c + T[:3, 3]
+            if link >= 1:
+                depth[k] = max(depth[k], r - p[2])
+            w = base_in_workpiece[:3, :3] @ p + base_in_workpiece[:3, 3]
+            i = np.rint((w - clearance.grid_origin) / clearance.spacing).astype(int)
+            if np.all(i >= 0) and np.all(i < clearance.distance.shape):
+                depth[k] = max(depth[k], r + clearance.margin - float(clearance.distance[tuple(i)]))
+    return depth.clip(0.0, None)
+
+
+def test_penetration_depth_is_positive_exactly_where_the_sphere_model_collides(hood_problem):
+    from spraytaichi.robot import irb4600
+
+    problem, _ = hood_problem
+    robot = irb4600()
+    rng = np.random.default_rng(11)
+    base = base_pose_in_workpiece(np.array([-1.3, 0.0, -0.6, 0.0, 0.0]))
+    q = rng.uniform(robot.lower, robot.upper, (300, 6))
+    q[:, 3:] *= 0.3
+    depth = problem.clearance.penetration_depths(robot, q, base)
+    np.testing.assert_allclose(depth, _brute_force_penetration(problem.clearance, robot, q, base), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(depth > 0, problem.clearance.reference_collisions(robot, q, base))
+    assert 30 < (depth > 0).sum() < 270 and depth.max() > 0.1
+
+
+def test_feasible_fitness_bound_is_reached_by_the_worst_continuous_track():
+    """The acceleration bound of feasible_fitness_bound is what a track stepping +-max_step on every joint
+    at every sample gives (|alpha| = 2 max_step / (h0 h1)); any other continuous track stays below."""
+    from spraytaichi.robot.objectives import (
+        ObjectiveWeights,
+        feasible_fitness_bound,
+        joint_accelerations,
+        joint_limit_barrier,
+        time_weights,
+    )
+
+    rng = np.random.default_rng(3)
+    times = np.cumsum(rng.uniform(0.005, 0.02, 200))
+    step = np.pi / 2
+    saw = np.where(np.arange(200) % 2 == 0, 0.0, step)[:, None] * np.ones(6)
+    dt = time_weights(times)
+    only_accel = ObjectiveWeights(joint_limits=0.0, acceleration=1.0, condition=0.0)
+    worst = float(np.sum(joint_accelerations(saw, times) ** 2, axis=1) @ dt)
+    assert worst == pytest.approx(feasible_fitness_bound(only_accel, times, step), rel=1e-12)
+    smooth = np.cumsum(rng.uniform(-step, step, (200, 6)), axis=0)
+    assert float(np.sum(joint_accelerations(smooth, times) ** 2, axis=1) @ dt) < worst
+    # the barrier: joints at their limits stay below the bound
+    lower, upper = -np.ones(6), np.ones(6)
+    only_barrier = ObjectiveWeights(joint_limits=1.0, acceleration=0.0, condition=0.0)
+    at_limits = np.tile(upper, (200, 1))
+    assert float(joint_limit_barrier(at_limits, lower, upper) @ dt) <= feasible_fitness_bound(only_barrier, times, step)
+
+
+def test_infeasible_placements_rank_after_every_feasible_one_and_slope_towards_reach(hood_problem):
+    """Placements on a line from a reachable one out to 6 m: every feasible fitness lies below the floor,
+    every infeasible one above it, and the unreachable ones get worse the farther out they are."""
+    from spraytaichi.robot.placement_evaluation import PlacementWorker, violation
+
+    problem, _ = hood_problem
+    worker = PlacementWorker(problem)
+    X = np.array([[x, 0.0, -0.6, 0.0, 0.0] for x in np.linspace(-1.3, -6.0, 12)])
+    results = worker.evaluate(X)
+    feasible = np.array([r.feasible for r in results])
+    fitness = np.array([r.fitness for r in results])
+    assert feasible[0] and not feasible[-1]
+    assert fitness[feasible].max() < problem.infeasible_floor <= fitness[~feasible].min()
+    unreachable = np.array([r.reason.startswith("unreachable") for r in results])
+    assert unreachable.sum() >= 8
+    assert np.all(np.diff(fitness[unreachable]) > 0)
+    # the order of the kinds: any collision < any broken track < any unreachable placement
+    assert violation("collision", 10.0) < violation("track", 0.0) < violation("track", 1.0) < violation("unreachable", 0.0)
+    assert violation("unreachable", 1.0, 0.5) < violation("unreachable", 1.0, 2.0) <= 3.0
+    with pytest.raises(ValueError, match="unknown infeasibility kind"):
+        violation("beyond", 1.0)

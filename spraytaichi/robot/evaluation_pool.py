@@ -143,7 +143,7 @@ class PlacementEvaluator:
     def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The batch objective the methods take: (fitness (k,), feasible (k,) bool, objectives (k, 3)) of
         placements X (k, 5); objectives are the weighted terms lambda_l F_l, lambda_alpha F_alpha,
-        lambda_c F_c of Eq. 5.34 (INFEASIBLE_FITNESS each for an infeasible placement)."""
+        lambda_c F_c of Eq. 5.34 (the placement's infeasible fitness each for an infeasible placement)."""
         results = self.evaluate(X)
         w = self.problem.weights
         objectives = np.array([[w.joint_limits * r.sub.joint_limits, w.acceleration * r.sub.acceleration,

@@ -170,7 +170,8 @@ def mo_cma_es(f: BatchObjective, starts: np.ndarray, stds: np.ndarray, *, iterat
     stds = np.asarray(stds, float)
     track(starts)
     if reference_point is None:
-        # the infeasible penalty: infeasible points dominate nothing
+        # infeasible points (objectives = their fitness, above problem.infeasible_floor >= 1e3) lie beyond
+        # it and dominate nothing
         reference_point = np.full(track.objectives[-1].shape[1], 1e3)
     kernels = comocma.get_cmas([list(x) for x in starts], 1.0,
                                {"CMA_stds": list(stds), "verbose": -9, "seed": seed + 1})

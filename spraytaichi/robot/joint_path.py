@@ -28,6 +28,7 @@ from spraytaichi.robot.kinematics import LIMIT_TOLERANCE, RobotModel, check_join
 # poses checked by IK before the whole path is solved (cheap early rejection)
 FIRST_CHECK = 32
 ORDERS = ("van_der_corput", "sequential")
+MAX_STEP = np.pi / 2  # rad: a larger joint step between two samples is a jump, not a continuous track
 
 
 def van_der_corput_order(n: int) -> np.ndarray:
@@ -171,7 +172,7 @@ def nearest_tracks(robot: RobotModel, solutions: np.ndarray, max_step: float, q_
     return tracks, failure
 
 
-def continuous_tracks(robot: RobotModel, solutions: np.ndarray, max_step: float = np.pi / 2, q_start=None):
+def continuous_tracks(robot: RobotModel, solutions: np.ndarray, max_step: float = MAX_STEP, q_start=None):
     """Steps 2./3. of `solve_joint_path` on IK solutions (n, 8, 6) (every pose reachable): the continuous,
     in-limit tracks {branch: (n, 6)} and, when there are none, {branch: (failed_index, reason)}."""
     if q_start is not None:
@@ -195,7 +196,7 @@ def _smoothness(q: np.ndarray) -> float:
 
 
 def solve_joint_path(robot: RobotModel, tcp_poses, *, q_start=None, order: str = "van_der_corput",
-                     collision=None, max_step: float = np.pi / 2, score=None) -> JointPath:
+                     collision=None, max_step: float = MAX_STEP, score=None) -> JointPath:
     """Joint path for a TCP path: tcp_poses (n, 4, 4) m in the robot base frame.
 
     q_start (6,) rad: only the initial branch nearest to it is tracked and wrist turns are chosen near it;

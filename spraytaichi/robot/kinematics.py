@@ -310,6 +310,16 @@ class RobotModel:
         q = check_joints(q)
         return ((q < self.lower - tolerance) | (q > self.upper + tolerance)).any(axis=-1)
 
+    def reach_excess(self, poses) -> np.ndarray:
+        """How far (m) the wrist centre of each flange pose (..., 4, 4) lies outside the shell that the
+        upper arm and forearm can reach from joint 2 (turned towards it by joint 1), (...); 0 where the
+        wrist centre is inside. Joint limits are not considered: it grades how far out of reach a pose is."""
+        T = np.asarray(poses, dtype=float)
+        wrist = T[..., :3, 3] - self.c4 * T[..., :3, 0]
+        arm = float(np.hypot(self.c3, self.a2))
+        to_wrist = np.hypot(np.hypot(wrist[..., 0], wrist[..., 1]) - self.a1, wrist[..., 2] - self.c1)
+        return np.maximum(np.maximum(to_wrist - (self.c2 + arm), abs(self.c2 - arm) - to_wrist), 0.0)
+
     # ---------------------------------------------------------------- inverse kinematics
     def ik(self, poses, q_ref=None) -> np.ndarray:
         """All closed-form solutions: flange poses (..., 4, 4) m -> (..., 8, 6) rad.

@@ -24,6 +24,7 @@ cone of allowed axes, then o is moved along -u until the lowest point is high en
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -197,6 +198,29 @@ def cheap_fitness(robot, q: np.ndarray, times: np.ndarray, weights: ObjectiveWei
     limit = float(joint_limit_barrier(q, robot.lower, robot.upper) @ dt)
     accel = float(np.sum(joint_accelerations(q, times) ** 2, axis=1) @ dt)
     return weights.joint_limits * limit + weights.acceleration * accel
+
+
+def feasible_fitness_bound(weights: ObjectiveWeights, times: np.ndarray, max_step: float) -> float:
+    """An upper bound of the fitness of every feasible joint path at the time stamps times (n,) s whose
+    joints step by at most max_step rad between samples (the tracks of `joint_path.continuous_tracks`).
+
+    Per sample: the barrier w_l is at most -log(eps) for each side of each joint with c_i = 1 (desired
+    angle in the middle, so both sides have scale 1); the second difference of Eq. 5.17 with steps of at
+    most max_step is at most 2 max_step / (h0 h1) per joint; L_m, L_c are at most 1 / eps_m; L_col at
+    most -log(eps); at most n samples collide. Each kernel bound is integrated with the weights of
+    Eq. 5.29. Infeasible placements are ranked above this value (placement_evaluation)."""
+    t = np.asarray(times, float)
+    dt = time_weights(t)
+    total = float(dt.sum())
+    barrier = 5 * 2 * -math.log(EPS_BARRIER)  # joints 2..6 (c_1 = 0), both limits
+    accel = np.zeros(len(t))
+    if len(t) >= 3:
+        h0, h1 = np.diff(t)[:-1], np.diff(t)[1:]
+        accel[1:-1] = 6 * (2.0 * max_step / (h0 * h1)) ** 2
+        accel[0], accel[-1] = accel[1], accel[-2]
+    return float(weights.joint_limits * barrier * total + weights.acceleration * (accel @ dt)
+                 + (weights.manipulability + weights.condition) * total / EPS_MANIPULABILITY
+                 + abs(weights.collision) * -math.log(EPS_BARRIER) * total + weights.colliding_samples * len(t))
 
 
 def best_branch(robot, tracks: dict, times: np.ndarray, weights: ObjectiveWeights) -> list:

@@ -19,11 +19,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .joint_path import continuous_tracks, van_der_corput_order
+from .joint_path import MAX_STEP, continuous_tracks, van_der_corput_order
 from .kinematics import irb4600
 from .objectives import (
     ObjectiveWeights,
     SubObjectives,
+    feasible_fitness_bound,
     jacobian_measures,
     lift_above_base_plane,
     limit_and_acceleration,
@@ -38,9 +39,32 @@ from .sphere_proxy import SphereClearance
 if TYPE_CHECKING:
     from ..surface.mesh import Surface
 
-# Fitness of an infeasible placement: above any feasible fitness; 1e3 plus up to 1e3 more for the share
-# of pre-checked tool poses no IK branch reaches, so that "closer" infeasible placements rank first.
-INFEASIBLE_FITNESS = 1e3
+# An infeasible placement's fitness is floor * (1 + violation), floor = twice the bound of every feasible
+# fitness (objectives.feasible_fitness_bound), so it ranks after every feasible placement; the violation
+# grades it (see `violation`), so that the optimisers move towards feasibility.
+VIOLATION_UNREACHABLE = 2.0  # + half the share of unreachable tool poses + half the graded reach excess
+VIOLATION_TRACK = 1.0        # + half the share of the path after which no continuous in-limit track goes on
+# lengths (m) that grade a reach excess e and a penetration depth d as e / (e + scale) in [0, 1)
+REACH_SCALE = 1.0
+PENETRATION_SCALE = 0.1
+
+
+def violation(kind: str, amount: float, reach_excess: float = 0.0) -> float:
+    """The graded infeasibility of a placement, in [0, 3]: collision [0, 1), track [1, 1.5], unreachable
+    (2, 3). Kind 'unreachable' (amount: share of the tool
+    poses without an in-limit IK solution, 0..1; reach_excess: their mean distance beyond the arm's reach,
+    m, `RobotModel.reach_excess`) ranks after 'track' (amount: share of the path that no continuous
+    in-limit joint track covers, 0..1), which ranks after 'collision' (amount: penetration depth, m).
+    Within a kind, less is closer to feasible; a placement far out of reach still gets a slope back."""
+    amount = max(float(amount), 0.0)
+    if kind == "unreachable":
+        excess = max(float(reach_excess), 0.0)
+        return VIOLATION_UNREACHABLE + 0.5 * min(amount, 1.0) + 0.5 * excess / (excess + REACH_SCALE)
+    if kind == "track":
+        return VIOLATION_TRACK + 0.5 * min(amount, 1.0)
+    if kind == "collision":
+        return amount / (amount + PENETRATION_SCALE)
+    raise ValueError(f"unknown infeasibility kind {kind!r}")
 UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -83,6 +107,11 @@ class PlacementProblem:
         self.precheck_index = self.precheck_order[: self.precheck_poses]
         self.clearance = SphereClearance.build(self.workpiece, self.tool,
                                                self.clearance_margin) if self.collisions else None
+        self.infeasible_floor = 2.0 * feasible_fitness_bound(self.weights, self.times, MAX_STEP) + 1.0
+
+    def infeasible_fitness(self, kind: str, amount: float, reach_excess: float = 0.0) -> float:
+        """The fitness of an infeasible placement: above every feasible one, graded by `violation`."""
+        return self.infeasible_floor * (1.0 + violation(kind, amount, reach_excess))
 
     def project(self, x: np.ndarray) -> np.ndarray:
         """x (5,) projected onto the two placement constraints (Sec. 5.5): tilt first, then height."""
@@ -127,16 +156,23 @@ def precheck(robot, problem: PlacementProblem, X: np.ndarray, flange_path: np.nd
     pose every solution collides. Both only reject what the full evaluation rejects too: a joint path
     takes one of these solutions at each pose (joints 4 and 6 shifted by whole turns, which moves no
     link), so a pose with no solution, or with only colliding ones, leaves no feasible path.
-    flange_path (n, 4, 4): tool_poses @ tool^-1 (computed when not given)."""
+    flange_path (n, 4, 4): tool_poses @ tool^-1 (computed when not given).
+    Returns (reach (k,), blocked (k,) bool, depth (k,) m, excess (k,) m): depth grades a blocked placement,
+    the largest over the pre-check poses of the smallest penetration depth among that pose's solutions;
+    excess grades an unreachable one, the mean reach excess over its pre-check poses without a solution."""
     X = np.atleast_2d(np.asarray(X, float))
     if flange_path is None:
         flange_path = problem.tool_poses @ robot.tool_inverse
     index = problem.precheck_index
     poses = np.stack([workpiece_pose(x) for x in X])  # (k, 4, 4) M_T_P
-    q = robot.ik(poses[:, None] @ flange_path[index][None])  # (k, K, 8, 6), NaN rows for missing branches
+    flanges = poses[:, None] @ flange_path[index][None]  # (k, K, 4, 4)
+    q = robot.ik(flanges)  # (k, K, 8, 6), NaN rows for missing branches
     valid = np.all(np.isfinite(q), axis=-1)  # (k, K, 8)
-    reach = np.any(valid, axis=-1).mean(axis=1)
+    reached = np.any(valid, axis=-1)  # (k, K)
+    reach = reached.mean(axis=1)
+    excess = np.where(reached, 0.0, robot.reach_excess(flanges)).sum(axis=1) / np.maximum((~reached).sum(axis=1), 1)
     blocked = np.zeros(len(X), bool)
+    depth = np.zeros(len(X))
     if problem.clearance is not None and np.any(reach == 1.0):
         candidate, pose, branch = np.nonzero(valid & (reach == 1.0)[:, None, None])
         base_in_workpiece = np.stack([base_pose_in_workpiece(x) for x in X])[candidate]  # P_T_M
@@ -144,7 +180,13 @@ def precheck(robot, problem: PlacementProblem, X: np.ndarray, flange_path: np.nd
         free = np.zeros(valid.shape[:2], bool)  # (k, K): some solution at that pose is collision free
         np.logical_or.at(free, (candidate, pose), ~collides)
         blocked = (reach == 1.0) & ~np.all(free | ~np.any(valid, axis=-1), axis=1)
-    return reach, blocked
+        for i in np.flatnonzero(blocked):
+            least = np.full(valid.shape[1], np.inf)  # per pre-check pose: the least deep solution
+            rows = np.flatnonzero(candidate == i)
+            depths = problem.clearance.penetration_depths(robot, q[i, pose[rows], branch[rows]], base_in_workpiece[rows[0]])
+            np.minimum.at(least, pose[rows], depths)
+            depth[i] = least[np.isfinite(least)].max()
+    return reach, blocked, depth, excess
 
 
 class PlacementWorker:
@@ -177,16 +219,17 @@ class PlacementWorker:
         problem = self.problem
         X = np.atleast_2d(np.asarray(X, float))
         used = np.stack([problem.project(x) for x in X])
-        fractions, blocked = precheck(self.robot, problem, used, self.flange_path)
+        fractions, blocked, depths, excesses = precheck(self.robot, problem, used, self.flange_path)
         results = []
-        for x, x_used, fraction, block in zip(X, used, fractions, blocked):
+        for x, x_used, fraction, block, depth, excess in zip(X, used, fractions, blocked, depths, excesses):
             if fraction < 1.0:
-                results.append(Evaluation(x, x_used, False, INFEASIBLE_FITNESS * (2.0 - fraction),
+                results.append(Evaluation(x, x_used, False, problem.infeasible_fitness("unreachable", 1.0 - fraction, excess),
                                           reason="unreachable: a tool pose has no IK solution inside the joint limits",
                                           reach_fraction=float(fraction)))
             elif block and not all_poses:
-                results.append(Evaluation(x, x_used, False, INFEASIBLE_FITNESS,
-                                          reason="collision: every IK solution collides at a pre-check tool pose"))
+                results.append(Evaluation(x, x_used, False, problem.infeasible_fitness("collision", depth),
+                                          reason="collision: every IK solution collides at a pre-check tool pose "
+                                                 f"(penetration {1000 * depth:.0f} mm)"))
             else:
                 results.append(self.evaluate_reachable(x, x_used, keep_path, all_poses))
         return results
@@ -205,13 +248,16 @@ class PlacementWorker:
         pose = workpiece_pose(x_used)
         solutions = robot.ik(pose @ self.flange_path)
         missing = np.flatnonzero(~np.any(np.all(np.isfinite(solutions), axis=-1), axis=-1))
+        n = len(solutions)
         if len(missing):
-            return Evaluation(x, x_used, False, INFEASIBLE_FITNESS,
-                              reason=f"unreachable: no IK solution inside the joint limits at pose {missing[0]}")
+            excess = float(robot.reach_excess(pose @ self.flange_path[missing]).mean())
+            return Evaluation(x, x_used, False, problem.infeasible_fitness("unreachable", len(missing) / n, excess),
+                              reason=f"unreachable: no IK solution inside the joint limits at pose {missing[0]}",
+                              reach_fraction=1.0 - len(missing) / n)
         tracks, failure = continuous_tracks(robot, solutions)
         if not tracks:
             index, reason = max(failure.values(), key=lambda item: item[0]) if failure else (0, "joint jump")
-            return Evaluation(x, x_used, False, INFEASIBLE_FITNESS,
+            return Evaluation(x, x_used, False, problem.infeasible_fitness("track", 1.0 - index / n),
                               reason=f"{reason}: no continuous joint path inside the limits (at pose {index})")
         weights, dt = problem.weights, self.dt
         terms = {branch: limit_and_acceleration(robot, q, problem.times, dt) for branch, q in tracks.items()}
@@ -237,8 +283,11 @@ class PlacementWorker:
             if best is None or fitness < best[0]:
                 best = (fitness, sub, q)
         if best is None:
-            return Evaluation(x, x_used, False, INFEASIBLE_FITNESS,
-                              reason=f"collision: every joint-path branch collides (branch {first_hit[1]} at pose {first_hit[0]})")
+            depth = min(problem.clearance.penetration_depths(robot, q, base_in_workpiece).max()
+                        for q in tracks.values()) if problem.clearance is not None else 0.0
+            return Evaluation(x, x_used, False, problem.infeasible_fitness("collision", depth),
+                              reason=f"collision: every joint-path branch collides (branch {first_hit[1]} at pose "
+                                     f"{first_hit[0]}, penetration {1000 * depth:.0f} mm)")
         return Evaluation(x, x_used, True, best[0], sub=best[1], q=best[2] if keep_path else None)
 
     def close(self) -> None:

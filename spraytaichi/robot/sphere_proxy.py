@@ -207,6 +207,28 @@ class SphereClearance:
         folded = (q[:, 2] < self.q3_range[0]) | (q[:, 2] > self.q3_range[1])
         return folded | self.sphere_collisions(R, o, base_in_workpiece)
 
+    def penetration_depths(self, robot, q: np.ndarray, base_in_workpiece: np.ndarray) -> np.ndarray:
+        """How deep the arm reaches into what it must not touch, per configuration q (m, 6): (m,) m, 0
+        where `collisions` finds nothing. The largest of: a sphere's depth below the floor (links 2..6
+        and the gun), its depth into the workpiece (radius + margin minus the grid distance, the
+        workpiece being a shell), and an elbow folded past the self-collision-free range (the excess
+        angle in rad times 1 m). base_in_workpiece (4, 4) is P_T_M. Plain numpy, every sphere: this
+        grades infeasible placements, it is not on the path of feasible ones."""
+        q = np.atleast_2d(np.asarray(q, float))
+        R, o = robot.frame_rotations_origins(q)
+        B = np.asarray(base_in_workpiece, float)
+        depth = np.maximum(self.q3_range[0] - q[:, 2], q[:, 2] - self.q3_range[1]).clip(0.0, None)
+        for link, c, r in self._groups:
+            if link < 0:
+                base = np.broadcast_to(c.T[None], (len(q), 3, len(r)))
+            else:
+                base = np.einsum("mij,sj->mis", R[:, link], c) + o[:, link, :, None]  # (m, 3, s) base frame
+                if link >= 1:
+                    depth = np.maximum(depth, (r - base[:, 2, :]).max(axis=1))
+            d = self.lookup_axes(self._to_workpiece(B[None], base))
+            depth = np.maximum(depth, (r + self.margin - d).max(axis=1))
+        return depth.clip(0.0, None)
+
     def sphere_collisions(self, R: np.ndarray, o: np.ndarray, base_in_workpiece: np.ndarray) -> np.ndarray:
         """(m,) bool: a sphere below the floor z = 0 of the base frame (links 2..6 and the gun; the base and
         link 1 stand on it) or closer to the workpiece than its radius + margin, for joint frames R
