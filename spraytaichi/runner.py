@@ -2,7 +2,7 @@
 
 It builds the workpiece, the target and the gun once, runs each task through its module in
 spraytaichi.tasks (dispatched by kind), hands the outputs a task describes to io (tables, text) and
-render (images), and writes report.json, all into a temporary folder that replaces the destination at
+render (images), and writes report.json and the results page index.html, all into a temporary folder that replaces the destination at
 the end (spraytaichi.io.output.ResultFolder).
 """
 
@@ -21,6 +21,7 @@ from .deposition.gun import GunModel
 from .errors import MeshError, RenderError, SceneError
 from .io.guns_csv import read_guns_csv
 from .io.output import ResultFolder, write_json
+from .io.results_page import PAGE_NAME, write_results_page
 from .io.tables import write_records, write_table, write_text
 from .progress import StageTimer
 from .scene import ConstantTarget, FileTarget, GaussianTarget, Scene, gun_model_kwargs, load_scene, resolve
@@ -197,5 +198,6 @@ def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: s
             "wall_time_s": (datetime.datetime.now(datetime.timezone.utc) - started).total_seconds(),
         }
         write_json(folder.file("report.json"), report)
-    timer.say(f"results in {destination.resolve()}")
+        write_results_page(folder.file(PAGE_NAME), report, Path(scene_path).read_text(encoding="utf-8", errors="replace"))
+    timer.say(f"results in {destination.resolve()} (open {PAGE_NAME} in a browser)")
     return report

@@ -67,9 +67,11 @@ def test_a_result_without_manifest_is_replaced_only_if_it_holds_only_its_listed_
     scene_path, _ = earlier_result
     out = tmp_path / "result"
     assert run_cli(["run", scene_path, "--out", out, "--quiet"]) == 0
-    (out / MANIFEST_NAME).unlink()  # as written by a version before the manifest
+    (out / MANIFEST_NAME).unlink()  # as written by a version before the manifest (and the results page)
+    (out / "index.html").unlink()
     assert run_cli(["run", scene_path, "--out", out, "--quiet"]) == 0
     (out / MANIFEST_NAME).unlink()
+    (out / "index.html").unlink()
     (out / "extra.png").write_bytes(b"x")
     capsys.readouterr()
     assert run_cli(["run", scene_path, "--out", out, "--quiet"]) == 2
