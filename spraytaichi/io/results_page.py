@@ -80,22 +80,16 @@ def records_html(records: list[dict]) -> str:
 
 
 def task_section(number: int, task: dict) -> str:
-    """One task: its facts, metrics and other report entries as tables, its images, links to its files."""
+    """One task: its facts and metrics as tables, its images, its other report entries, links to its files."""
     kind = task.get("kind", "task")
     parts = [f'<h2 id="task-{number}">Task {number}: {html.escape(str(kind))}</h2>']
     entries = {key: value for key, value in task.items() if key not in ("kind", "files")}
     scalars = [(key, value) for key, value in entries.items() if not isinstance(value, dict | list)]
     if scalars:
         parts.append(table_html(scalars))
-    # the metrics first, then the other entries in the report's order
-    for key in sorted(entries, key=lambda key: key != "metrics"):
-        value = entries[key]
-        if isinstance(value, dict) and value:
-            parts.append(f"<h3>{html.escape(key)}</h3>\n{table_html(flatten(value))}")
-        elif isinstance(value, list) and value and all(isinstance(item, dict) for item in value):
-            parts.append(f"<h3>{html.escape(key)}</h3>\n{records_html(value)}")
-        elif isinstance(value, list) and value:
-            parts.append(f"<h3>{html.escape(key)}</h3>\n{table_html([(str(i + 1), v) for i, v in enumerate(value)])}")
+    metrics = entries.pop("metrics", None)
+    if isinstance(metrics, dict) and metrics:
+        parts.append(f"<h3>metrics</h3>\n{table_html(flatten(metrics))}")
     files = [str(name) for name in task.get("files", [])]
     images = [name for name in files if name.lower().endswith(IMAGE_SUFFIXES)]
     others = [name for name in files if name not in images]
@@ -103,6 +97,15 @@ def task_section(number: int, task: dict) -> str:
         link = html.escape(name, quote=True)
         parts.append(f'<figure><a href="{link}"><img src="{link}" alt="{link}"></a>'
                      f"<figcaption>{html.escape(name)}</figcaption></figure>")
+    # the other entries, in the report's order
+    for key in entries:
+        value = entries[key]
+        if isinstance(value, dict) and value:
+            parts.append(f"<h3>{html.escape(key)}</h3>\n{table_html(flatten(value))}")
+        elif isinstance(value, list) and value and all(isinstance(item, dict) for item in value):
+            parts.append(f"<h3>{html.escape(key)}</h3>\n{records_html(value)}")
+        elif isinstance(value, list) and value:
+            parts.append(f"<h3>{html.escape(key)}</h3>\n{table_html([(str(i + 1), v) for i, v in enumerate(value)])}")
     if others:
         links = "".join(f'<li><a href="{html.escape(name, quote=True)}">{html.escape(name)}</a></li>' for name in others)
         parts.append(f"<h3>files</h3>\n<ul>{links}</ul>")
