@@ -173,15 +173,18 @@ def iso_levels(values: np.ndarray, spacing_mm: float, first_offset: float) -> np
 
 
 def direction_parallel(surface, seed, spacing_mm: float, *, first_offset: float = 0.5, edge_passes: int = 0,
-                       metric=None, smoothing_radius_mm: float | None = None) -> SurfacePath:
+                       metric=None, smoothing_radius_mm: float | None = None,
+                       distances: np.ndarray | None = None) -> SurfacePath:
     """A zigzag of isolines of the distance to the seed (see module docstring).
 
     edge_passes: extra lines beside the part before the first and after the last isoline, copies of
     those isolines moved by multiples of the spacing along the distance gradient (off the surface; they
     take the poses of the points they were moved from), so the rim gets the overlap of neighbouring
-    passes like the inside.
+    passes like the inside. distances: the distance field (n,) already computed from this seed (then
+    seed, metric and smoothing_radius_mm are not used).
     """
-    dist = distance_field(surface, seed_sources(surface, seed), metric=metric, smoothing_radius_mm=smoothing_radius_mm)
+    dist = distances if distances is not None else distance_field(
+        surface, seed_sources(surface, seed), metric=metric, smoothing_radius_mm=smoothing_radius_mm)
     lines = isolines(surface.vertices, surface.faces, dist, iso_levels(dist, spacing_mm, first_offset),
                      vertex_normals=surface.vertex_normals)
     lines += outer_passes(surface, dist, lines, spacing_mm, edge_passes)
@@ -215,14 +218,21 @@ def outer_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: fl
 
 
 def contour_parallel(surface, spacing_mm: float, *, spiral: bool = False, first_offset: float = 0.5,
-                     edge_passes: int = 0, metric=None, smoothing_radius_mm: float | None = None) -> SurfacePath:
+                     edge_passes: int = 0, metric=None, smoothing_radius_mm: float | None = None,
+                     seed="boundary", distances: np.ndarray | None = None,
+                     closing_weight_min: float = CLOSING_WEIGHT_MIN) -> SurfacePath:
     """Loops parallel to the boundary, concentric or as spirals (see module docstring).
 
     edge_passes: extra loops outside the part, copies of the outermost loops moved outwards by multiples
-    of the spacing (off the surface), visited as loops of their own.
+    of the spacing (off the surface), visited as loops of their own. seed: the loops' seed (default the
+    whole boundary; a {'point': ...} seed gives loops round that point, a spiral from it outwards, as in
+    Fig. 3.10; the spiral then starts at the point itself, with a first turn from the point out to the
+    innermost loop). distances: the distance field (n,) already computed from this seed (then seed,
+    metric and smoothing_radius_mm are not used). closing_weight_min: where the spiral's closing loop
+    stops (see _spiral; 0 runs it in full, as a milling tool must).
     """
-    dist = distance_field(surface, seed_sources(surface, "boundary"), metric=metric,
-                          smoothing_radius_mm=smoothing_radius_mm)
+    dist = distances if distances is not None else distance_field(
+        surface, seed_sources(surface, seed), metric=metric, smoothing_radius_mm=smoothing_radius_mm)
     lines = isolines(surface.vertices, surface.faces, dist, iso_levels(dist, spacing_mm, first_offset),
                      vertex_normals=surface.vertex_normals)
     lines = [line for line in lines if len(line) >= 3]
@@ -235,9 +245,15 @@ def contour_parallel(surface, spacing_mm: float, *, spiral: bool = False, first_
     for line in outside:
         passes_of.setdefault(id(line.source), []).append(line)
     spirals, weights = [], []
+    centre = _seed_point(surface, seed)
+    lowest = min((line.value for line in lines), default=None)
     for stack in loop_stacks(lines):
         lead = sorted(passes_of.get(id(stack[0]), []), key=lambda line: -abs(line.value - stack[0].value))
-        line, weight = _spiral(surface, lead + stack)
+        if centre is not None and stack[0].closed and stack[0].value == lowest:
+            # A loop round the seed point shrunk almost onto it: the first turn runs from the point out.
+            lead = [Isoline(value=0.0, points=centre + 0.01 * (stack[0].points - centre), face=stack[0].face,
+                            bary=stack[0].bary, normals=stack[0].normals, closed=True)]
+        line, weight = _spiral(surface, lead + stack, closing_weight_min)
         spirals.append(line)
         weights.append(weight)
     return _join_segments(surface, dist, spirals, spacing_mm, weights)
@@ -295,7 +311,15 @@ def loop_stacks(lines: list[Isoline]) -> list[list[Isoline]]:
     return stacks
 
 
-def _spiral(surface, stack: list[Isoline]) -> Isoline:
+def _seed_point(surface, seed) -> np.ndarray | None:
+    """The surface point (3,) of a {'point': ...} seed, None for other seeds."""
+    if not (isinstance(seed, dict) and set(seed) == {"point"}):
+        return None
+    face, bary = seed_sources(surface, seed)
+    return np.einsum("c,cd->d", bary[0], surface.vertices[surface.faces[face[0]]])
+
+
+def _spiral(surface, stack: list[Isoline], closing_weight_min: float = CLOSING_WEIGHT_MIN) -> Isoline:
     """One open line that turns once per loop of the stack, from the outer loop inwards (Fig. 3.10).
 
     Loops are aligned (each starts at its point nearest to the start of the loop before) and parametrised
@@ -319,7 +343,7 @@ def _spiral(surface, stack: list[Isoline]) -> Isoline:
         s = _arc_parameter(outer)
         turns.append((1.0 - s)[:, None] * outer + s[:, None] * _at_parameter(inner, s))
     closing_s = _arc_parameter(aligned[-1])
-    closing = closing_s <= 1.0 - CLOSING_WEIGHT_MIN
+    closing = closing_s <= 1.0 - closing_weight_min
     turns.append(aligned[-1][closing])
     weight = np.concatenate([np.ones(sum(len(turn) for turn in turns[:-1])), 1.0 - closing_s[closing]])
     points = np.vstack(turns)
