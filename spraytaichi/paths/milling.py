@@ -325,6 +325,7 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
         "ridge_p95_mm": float(np.percentile(ridge, 95)), "ridge_max_mm": float(ridge.max()),
         "strip_max_min_mm": float(strips.min()) if len(strips) else float("nan"),
         "strip_max_max_mm": float(strips.max()) if len(strips) else float("nan"),
+        "ridge_fraction_in_0.7_1.1_h0": float(np.mean((ridge >= 0.7 * cusp_height_mm) & (ridge <= 1.1 * cusp_height_mm))),
         "band_mm": band, "n_interior_vertices": int(inside.sum()), "n_ridge_vertices": int(deep.sum()),
     }
     report.update({f"{key[:-3]}_over_h0": value / h0 for key, value in list(report.items())

@@ -1,0 +1,143 @@
+"""Cusp-height milling (thesis Sec. 3.5): Eq. 3.3 against the exact two-ball cusp over a plane and over
+convex and concave cylinders, the Eq. 3.5 metric, the tool-fit check, and the milling simulation
+kernel against closed forms and its numpy reference."""
+
+import numpy as np
+import pytest
+
+from spraytaichi.compute.milling_kernels import material_left, material_left_reference, tool_reach
+from spraytaichi.errors import PathError
+from spraytaichi.paths import milling
+from spraytaichi.paths.patterns import SurfacePath
+from spraytaichi.surface.curvature import curvature_tensors
+from spraytaichi.surface.mesh import Surface
+from spraytaichi.surface.shapes import make_shape
+
+
+def exact_cusp(w, r, R=None, convex=True):
+    """The cusp between two balls of radius r whose contact points are w apart (arc length) on a plane
+    (R None) or on a cylinder of radius R: ball centres on the circle of radius R + r (convex) or R - r
+    (concave) at angles -+ w / (2 R); the cusp tip lies on the bisector where the two spheres meet."""
+    if R is None:
+        return r - np.sqrt(r * r - w * w / 4)
+    half = w / (2 * R)
+    rho = R + r if convex else R - r
+    root = np.sqrt(r * r - (rho * np.sin(half)) ** 2)
+    if convex:
+        return rho * np.cos(half) - root - R
+    return R - (rho * np.cos(half) + root)
+
+
+@pytest.mark.parametrize("R, convex", [(None, True), (60.0, True), (60.0, False), (20.0, False)])
+def test_eq_3_3_agrees_with_the_exact_cusp_to_its_order(R, convex):
+    r = 10.0
+    k = 0.0 if R is None else (1 / R if convex else -1 / R)
+    errors = []
+    for h0 in (0.1, 0.05, 0.025):
+        omega = float(milling.cusp_interval(h0, r, k))
+        relative = exact_cusp(omega, r, R, convex) / h0 - 1
+        # leading-order agreement: the relative error is O(omega^2 / r^2)
+        assert abs(relative) < 0.3 * (omega / r) ** 2
+        errors.append(relative)
+    # second order: halving h_0 halves omega^2 and so the relative error
+    assert errors[1] / errors[0] == pytest.approx(0.5, abs=0.05)
+    assert errors[2] / errors[1] == pytest.approx(0.5, abs=0.05)
+
+
+def test_eq_3_3_over_a_plane_in_closed_form():
+    assert float(milling.cusp_interval(0.1, 25.0, 0.0)) == pytest.approx(np.sqrt(8 * 0.1 * 25.0))
+    # convex surfaces need closer passes, concave ones allow wider
+    assert milling.cusp_interval(0.1, 25.0, 0.01) < milling.cusp_interval(0.1, 25.0, 0.0) < milling.cusp_interval(0.1, 25.0, -0.01)
+    with pytest.raises(PathError, match="concave"):
+        milling.cusp_interval(0.1, 25.0, -0.05)
+
+
+def shape_surface(name, **params):
+    mesh = make_shape(name, **params)
+    return Surface(mesh.vertices, mesh.faces, given_normals=mesh.normals, name=name, boundary_sides=mesh.boundary_sides)
+
+
+def test_cusp_metric_unit_length_is_the_interval():
+    surface = shape_surface("cylinder", edge_mm=6.0, radius_mm=100.0)
+    curvature = curvature_tensors(surface)
+    r, h0 = 12.0, 0.05
+    tensors = milling.cusp_adapted_metric(surface, curvature, r, h0)
+    centre = int(np.argmin(np.linalg.norm(surface.vertices[:, :2], axis=1)))
+    around, axis = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    # metric length of a unit step = 1 / omega_0 of Eq. 3.3 with the curvature in that direction
+    assert np.sqrt(around @ tensors[centre] @ around) == pytest.approx(
+        1 / float(milling.cusp_interval(h0, r, 1 / 100)), rel=0.01)
+    assert np.sqrt(axis @ tensors[centre] @ axis) == pytest.approx(1 / float(milling.cusp_interval(h0, r, 0.0)), rel=0.01)
+    assert np.linalg.eigvalsh(tensors).min() > 0
+    assert milling.isotropic_spacing(curvature, r, h0) == pytest.approx(float(milling.cusp_interval(h0, r, 1 / 100)),
+                                                                         rel=0.01)
+
+
+def test_a_surface_more_concave_than_the_tool_names_the_region():
+    surface = shape_surface("interior_cylinder", edge_mm=6.0, radius_mm=20.0, size_mm=(60.0, 100.0))
+    curvature = curvature_tensors(surface)
+    with pytest.raises(PathError, match=r"more concave than the tool of radius 25 mm at (\d+) vertices \(x -19\.\d\.\.19"
+                                        r"\.\d, y -50\.0\.\.50\.0.*tightest concave radius is (1[89]|2[01])\.\d mm") as caught:
+        milling.cusp_adapted_metric(surface, curvature, 25.0, 0.1)
+    assert int(str(caught.value).split(" at ")[1].split()[0]) == surface.n_vertices
+    milling.check_tool_fits(surface, curvature, 15.0)  # a smaller ball fits
+
+
+def straight_passes(xs, length=80.0, step=2.0):
+    """Parallel passes along y at the given x over the plane z = 0, as a SurfacePath (one segment each)."""
+    y = np.arange(-length / 2, length / 2 + 1e-9, step)
+    points = np.vstack([np.column_stack([np.full(len(y), x), y, np.zeros(len(y))]) for x in xs])
+    segment = np.repeat(np.arange(len(xs)), len(y))
+    normals = np.tile([0.0, 0.0, 1.0], (len(points), 1))
+    return SurfacePath(points=points, face=np.zeros(len(points), dtype=np.int64), bary=np.zeros((len(points), 3)),
+                       normals=normals, segment=segment, interval=np.ones(len(points)), iso_value=segment.astype(float))
+
+
+def test_parallel_passes_over_a_plane_leave_the_exact_cusp():
+    r, w = 10.0, 4.0
+    path = straight_passes(w * np.arange(-5, 6))
+    x = np.linspace(-2 * w, 2 * w, 801)  # across the passes, 0.02 mm apart
+    query = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
+    normals = np.tile([0.0, 0.0, 1.0], (len(x), 1))
+    cusp = milling.cusp_at(query, normals, path, r, 0.25, 2.0, 0.0)
+    exact = r - np.sqrt(r * r - w * w / 4)
+    assert cusp.max() == pytest.approx(exact, abs=2e-3)
+    # the profile between two passes is the ball's: r - sqrt(r^2 - s^2) at distance s from the nearer pass
+    s = np.abs(x - w * np.round(x / w))
+    np.testing.assert_allclose(cusp, r - np.sqrt(r * r - s * s), atol=1e-3)
+
+
+def test_passes_along_a_cylinder_leave_the_exact_two_ball_cusp():
+    r, w = 10.0, 4.0
+    for R, convex in ((60.0, True), (40.0, False)):
+        angles = (w / R) * np.arange(-4, 5)
+        sign = 1.0 if convex else -1.0
+        y = np.arange(-30.0, 30.0 + 1e-9, 1.0)
+        points, normals, segment = [], [], []
+        for k, a in enumerate(angles):
+            radial = np.array([np.sin(a), 0.0, np.cos(a)])
+            points.append(R * radial + np.outer(y, [0.0, 1.0, 0.0]))
+            normals.append(np.tile(sign * radial, (len(y), 1)))
+            segment.append(np.full(len(y), k))
+        points, normals, segment = np.vstack(points), np.vstack(normals), np.concatenate(segment)
+        path = SurfacePath(points=points, face=np.zeros(len(points), dtype=np.int64), bary=np.zeros((len(points), 3)),
+                           normals=normals, segment=segment, interval=np.ones(len(points)),
+                           iso_value=segment.astype(float))
+        phi = np.linspace(-1.5 * w / R, 1.5 * w / R, 601)
+        radial = np.column_stack([np.sin(phi), np.zeros_like(phi), np.cos(phi)])
+        cusp = milling.cusp_at(R * radial, sign * radial, path, r, 0.5, 2.0, 1 / R if convex else 0.0)
+        assert cusp.max() == pytest.approx(exact_cusp(w, r, R, convex), rel=0.01)
+
+
+def test_kernel_matches_the_numpy_reference_on_a_mesh():
+    surface = shape_surface("sphere", edge_mm=4.0, radius_mm=80.0, size_mm=(80.0, 80.0), jitter=0.3)
+    r, h0 = 8.0, 0.1
+    plan = milling.plan_milling_path(surface, tool_radius_mm=r, cusp_height_mm=h0, metric="isotropic",
+                                     seed="boundary_lower")
+    contact, normals = milling.path_samples(plan.path, 0.5)
+    centres = contact + r * normals
+    cap = 1.0
+    ours = material_left(surface.vertices, surface.vertex_normals, centres, r, cap, tool_reach(r, cap, 1 / 80))
+    reference = material_left_reference(surface.vertices, surface.vertex_normals, centres, r, cap)
+    np.testing.assert_allclose(ours, reference, atol=1e-12)
+    assert (ours < cap).mean() > 0.95
