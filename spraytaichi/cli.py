@@ -45,6 +45,10 @@ def task_summary(task: dict) -> str:
         if task.get("result") != "feasible":
             return f"{task.get('result', 'no result')}"
         return f"best fitness {metrics['fitness']:.6g} ({metrics['method']})"
+    if task["kind"] == "milling":
+        return (f"path {metrics['path_length_mm']:.0f} mm in {metrics['n_segments']} segments; interior cusp max "
+                f"{metrics['cusp_max_mm']:.4g} mm, p95 {metrics['cusp_p95_mm']:.4g} mm, mean {metrics['cusp_mean_mm']:.4g} mm; "
+                f"maxima between segments {metrics['ridge_min_over_h0']:.2f}..{metrics['ridge_max_over_h0']:.2f} h_0")
     line = (f"rmse {metrics['rmse_percent']:.4f} %  max {metrics['max_percent']:.4f} %  "
             f"mean |error| {metrics['mean_percent']:.4f} %  deposited {metrics['deposited_volume_mm3']:.1f} mm^3")
     inside = metrics.get("interior")

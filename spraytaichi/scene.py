@@ -29,7 +29,8 @@ from .tasks import TASK_MODULES
 
 SHAPES = ("plane", "saddle", "cylinder", "sphere", "interior_cylinder", "interior_sphere", "hood_small", "hood_large",
           "die_part")
-IMAGE_NAMES = ("coating_error", "coating_height", "guns", "cover_distance", "cover_time_density", "convergence", "path")
+IMAGE_NAMES = ("coating_error", "coating_height", "guns", "cover_distance", "cover_time_density", "convergence", "path",
+               "cusp_height")
 TASK_KINDS = tuple(TASK_MODULES)  # the kinds that have a task module (spraytaichi.tasks)
 PLANNED_TASKS: dict = {}
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -245,6 +246,41 @@ class SprayPathTask(Strict):
     error_band_mm: NonNegativeFloat | None = None
 
 
+class MillingTask(Strict):
+    """A ball-end finishing path of bounded cusp height, simulated (thesis Sec. 3.5).
+
+    A ball of radius `tool_radius_mm` should leave cusps of at most `cusp_height_mm` (h_0). pattern
+    direction_parallel: a zigzag of the isolines of the distance to `seed_curve` (a boundary side, a
+    polyline or a point); contour_parallel: loops round the seed (default the boundary; a point seed
+    with `spiral: true` gives a spiral from that point, Fig. 3.10). metric cusp_adapted: isolines of the
+    Eq. 3.5 anisotropic distance at increment 1 (the interval follows the curvature across the path);
+    isotropic: isolines `spacing_mm` apart (default: the spacing that meets h_0 by Eq. 3.3 at the most
+    convex point). The milling is simulated with ball positions every `sample_mm` along the path; the
+    material left is reported up to `cap_mm` (default min(r / 5, 10 h_0)).
+    """
+
+    tool_radius_mm: PositiveFloat
+    cusp_height_mm: PositiveFloat
+    pattern: Literal["direction_parallel", "contour_parallel"] = "direction_parallel"
+    seed_curve: str | PolylineSeed | PointSeed = "boundary_lower"
+    spiral: bool = False
+    metric: Literal["isotropic", "cusp_adapted"] = "cusp_adapted"
+    spacing_mm: PositiveFloat | None = None
+    first_offset: Annotated[float, Field(ge=0, le=1)] = 0.5
+    sample_mm: PositiveFloat = 0.5
+    cap_mm: PositiveFloat | None = None
+
+    @model_validator(mode="after")
+    def _spacing_for_isotropic(self):
+        if self.spacing_mm is not None and self.metric != "isotropic":
+            raise ValueError("spacing_mm applies to metric 'isotropic' only (the 'cusp_adapted' metric sets the "
+                             "interval from the curvature)")
+        if self.cusp_height_mm >= self.tool_radius_mm:
+            raise ValueError(f"cusp_height_mm ({self.cusp_height_mm:g}) must be smaller than tool_radius_mm "
+                             f"({self.tool_radius_mm:g})")
+        return self
+
+
 PLACEMENT_METHODS = ("regular_sampling", "lhs", "mo_cma_es_rs", "mo_cma_es_lhs", "cma_es", "mu_plus_lambda",
                      "nelder_mead", "gradient_fd", "gradient_rs")
 
@@ -316,6 +352,7 @@ class TaskEntry(Strict):
     cover: CoverTask | None = None
     spray_path: SprayPathTask | None = None
     placement: PlacementTask | None = None
+    milling: MillingTask | None = None
 
     @model_validator(mode="before")
     @classmethod

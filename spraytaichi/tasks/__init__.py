@@ -19,6 +19,7 @@ TASK_MODULES: dict[str, str] = {
     "cover": "spraytaichi.tasks.cover",
     "spray_path": "spraytaichi.tasks.spray_path",
     "placement": "spraytaichi.tasks.placement",
+    "milling": "spraytaichi.tasks.milling",
 }
 
 
