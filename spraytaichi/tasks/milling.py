@@ -19,8 +19,8 @@ import numpy as np
 from ..errors import GeodesicError, MeshError, PathError, SceneError
 from ..paths import milling
 from ..surface.curvature import curvature_tensors
-from .context import Table, TaskContext, TaskResult
 from .coating import field_image
+from .context import Table, TaskContext, TaskResult
 from .spray_path import impact_polylines
 
 if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
