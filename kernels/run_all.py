@@ -1,7 +1,7 @@
 """Run every kernel speed test and print one table (`make bench`).
 
 The deposition, occlusion and cover kernels share the die-part problem; the geodesic, smoothing and
-inverse-kinematics and shape-meshing tests build their own inputs (see each file's docstring).
+inverse-kinematics, shape-meshing and milling tests build their own inputs (see each file's docstring).
 
     python kernels/run_all.py [--arch cpu|cuda] [--json results/bench.json]
 """
@@ -18,6 +18,7 @@ import bench_cover  # noqa: E402
 import bench_deposition  # noqa: E402
 import bench_geodesic  # noqa: E402
 import bench_ik  # noqa: E402
+import bench_milling  # noqa: E402
 import bench_occlusion  # noqa: E402
 import bench_placement  # noqa: E402
 import bench_shapes  # noqa: E402
@@ -37,7 +38,7 @@ def main() -> None:
     rows = (bench_occlusion.run(problem, args.repeats) + bench_deposition.run(problem, args.repeats)
             + bench_cover.run(problem, args.repeats) + bench_geodesic.run(problem, args.repeats)
             + bench_smoothing.run(args.repeats) + bench_ik.run(args.repeats) + bench_ik.run_joint_path(args.repeats)
-            + bench_placement.run(args.repeats) + bench_shapes.run(args.repeats))
+            + bench_placement.run(args.repeats) + bench_shapes.run(args.repeats) + bench_milling.run(args.repeats))
     for row in rows:
         row["arch"] = arch
     print_table(rows)

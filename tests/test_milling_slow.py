@@ -1,0 +1,78 @@
+"""Reproductions of thesis Fig. 3.10 and 3.11 (cusp-height milling, Sec. 3.5.3) through the scene files,
+and the same comparison on a wavy panel nobody tuned for (a mesh file, Delaunay triangles).
+
+Bars (issue 12): with the cusp-adapted metric the cusp maxima between neighbouring segments stay
+within [0.7, 1.1] h_0 over the part (away from a boundary band of one or two path intervals), and the
+adapted path is shorter than the isotropic path whose spacing meets h_0 at the most convex point.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+import yaml
+from scene_helpers import REPO, run_cli, write_scene
+from scipy.spatial import Delaunay
+
+
+def run_scene(tmp_path, scene: dict) -> list[dict]:
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    return json.loads((out / "report.json").read_text())["tasks"]
+
+
+def check_pair(isotropic: dict, adapted: dict, h0: float, ridge_range=(0.7, 1.1)):
+    iso, ada = isotropic["metrics"], adapted["metrics"]
+    # the isotropic path meets h_0 (Eq. 3.3 at the most convex point; + feed marks and Eq. 3.3's order)
+    assert iso["cusp_max_mm"] < 1.05 * h0
+    low, high = ridge_range
+    assert ada["ridge_min_mm"] >= low * h0 and ada["ridge_max_mm"] <= high * h0, ada
+    assert ada["path_length_mm"] < iso["path_length_mm"]
+
+
+@pytest.mark.slow
+def test_fig_3_10_saddle_spiral(tmp_path, taichi_cpu):
+    scene = yaml.safe_load((REPO / "scenes" / "milling_saddle.yaml").read_text())
+    scene["output"] = {"images": []}
+    isotropic, adapted = run_scene(tmp_path, scene)
+    check_pair(isotropic, adapted, 0.1)
+    # the isotropic spiral is uniform only where the radial curvature is the most convex: its maxima
+    # between segments fall to about (kappa_t - 1/R) / (kappa_t + 1/R) = 0.88 h_0 across the concave axis
+    assert isotropic["metrics"]["ridge_p5_mm"] < 0.93 * 0.1 < adapted["metrics"]["ridge_p5_mm"]
+
+
+def wavy_panel(tmp_path, size=(200.0, 150.0), edge=1.1, seed=3):
+    """z = 5 sin(2 pi x / 130) sin(2 pi y / 110) + 3 cos(2 pi (x + y) / 170) over a jittered point set,
+    Delaunay-triangulated and written as an STL (a part none of the parameters were tuned on)."""
+    rng = np.random.default_rng(seed)
+    nx, ny = int(size[0] / edge) + 1, int(size[1] / edge) + 1
+    x, y = np.meshgrid(np.linspace(-size[0] / 2, size[0] / 2, nx), np.linspace(-size[1] / 2, size[1] / 2, ny))
+    inner = (np.abs(x) < size[0] / 2 - 1e-6) & (np.abs(y) < size[1] / 2 - 1e-6)
+    x = np.where(inner, x + rng.uniform(-0.35, 0.35, x.shape) * edge, x)
+    y = np.where(inner, y + rng.uniform(-0.35, 0.35, y.shape) * edge, y)
+    xy = np.column_stack([x.ravel(), y.ravel()])
+    faces = Delaunay(xy).simplices
+    z = 5 * np.sin(2 * np.pi * xy[:, 0] / 130) * np.sin(2 * np.pi * xy[:, 1] / 110) + 3 * np.cos(
+        2 * np.pi * (xy[:, 0] + xy[:, 1]) / 170)
+    vertices = np.column_stack([xy, z])
+    normal_z = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])[:, 2]
+    faces = np.where((normal_z < 0)[:, None], faces[:, ::-1], faces)
+    path = tmp_path / "wavy_panel.stl"
+    trimesh.Trimesh(vertices, faces, process=False).export(path)
+    return path
+
+
+@pytest.mark.slow
+def test_wavy_panel_nobody_tuned_for(tmp_path, taichi_cpu):
+    mesh = wavy_panel(tmp_path)
+    seed = {"polyline": [[-100.0, -75.0, float(3 * np.cos(2 * np.pi * -175 / 170))], [100.0, -75.0, 0.0]]}
+    task = {"tool_radius_mm": 10, "cusp_height_mm": 0.1, "pattern": "direction_parallel"}
+    scene = {"name": "milling-wavy-panel", "workpiece": {"mesh": str(mesh)},
+             "target": {"kind": "constant", "thickness_mm": 0.02},
+             "tasks": [{"milling": {**task, "seed_curve": "boundary", "metric": "isotropic"}},
+                       {"milling": {**task, "seed_curve": "boundary", "metric": "cusp_adapted"}}],
+             "output": {"images": []}}
+    del seed
+    isotropic, adapted = run_scene(tmp_path, scene)
+    check_pair(isotropic, adapted, 0.1)
