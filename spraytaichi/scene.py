@@ -255,8 +255,8 @@ class MillingTask(Strict):
     with `spiral: true` gives a spiral from that point, Fig. 3.10). metric cusp_adapted: isolines of the
     Eq. 3.5 anisotropic distance at increment 1 (the interval follows the curvature across the path);
     isotropic: isolines `spacing_mm` apart (default: the spacing that meets h_0 by Eq. 3.3 at the most
-    convex point). The first isoline lies first_offset intervals from the seed (default 0.5; 1 for a
-    spiral from a point). The milling is simulated with ball positions every `sample_mm` along the
+    convex point). The first isoline lies first_offset intervals from the seed (a spiral from a point
+    starts at the point: 0.75 keeps its first turns near one interval apart). The milling is simulated with ball positions every `sample_mm` along the
     path; the material left is reported up to `cap_mm` (default min(r / 5, 10 h_0)).
     """
 
@@ -267,7 +267,7 @@ class MillingTask(Strict):
     spiral: bool = False
     metric: Literal["isotropic", "cusp_adapted"] = "cusp_adapted"
     spacing_mm: PositiveFloat | None = None
-    first_offset: Annotated[float, Field(ge=0, le=1)] | None = None
+    first_offset: Annotated[float, Field(ge=0, le=1)] = 0.5
     sample_mm: PositiveFloat = 0.5
     cap_mm: PositiveFloat | None = None
 

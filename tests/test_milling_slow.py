@@ -42,9 +42,13 @@ def test_fig_3_10_saddle_spiral(tmp_path, taichi_cpu):
     assert isotropic["metrics"]["ridge_p5_mm"] < 0.93 * 0.1 < adapted["metrics"]["ridge_p5_mm"]
 
 
+def wavy_height(x, y):
+    return 5 * np.sin(2 * np.pi * x / 130) * np.sin(2 * np.pi * y / 110) + 3 * np.cos(2 * np.pi * (x + y) / 170)
+
+
 def wavy_panel(tmp_path, size=(200.0, 150.0), edge=1.1, seed=3):
-    """z = 5 sin(2 pi x / 130) sin(2 pi y / 110) + 3 cos(2 pi (x + y) / 170) over a jittered point set,
-    Delaunay-triangulated and written as an STL (a part none of the parameters were tuned on)."""
+    """The height field wavy_height over a jittered point set, Delaunay-triangulated and written as an
+    STL (a part none of the parameters were tuned on)."""
     rng = np.random.default_rng(seed)
     nx, ny = int(size[0] / edge) + 1, int(size[1] / edge) + 1
     x, y = np.meshgrid(np.linspace(-size[0] / 2, size[0] / 2, nx), np.linspace(-size[1] / 2, size[1] / 2, ny))
@@ -53,9 +57,7 @@ def wavy_panel(tmp_path, size=(200.0, 150.0), edge=1.1, seed=3):
     y = np.where(inner, y + rng.uniform(-0.35, 0.35, y.shape) * edge, y)
     xy = np.column_stack([x.ravel(), y.ravel()])
     faces = Delaunay(xy).simplices
-    z = 5 * np.sin(2 * np.pi * xy[:, 0] / 130) * np.sin(2 * np.pi * xy[:, 1] / 110) + 3 * np.cos(
-        2 * np.pi * (xy[:, 0] + xy[:, 1]) / 170)
-    vertices = np.column_stack([xy, z])
+    vertices = np.column_stack([xy, wavy_height(xy[:, 0], xy[:, 1])])
     normal_z = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])[:, 2]
     faces = np.where((normal_z < 0)[:, None], faces[:, ::-1], faces)
     path = tmp_path / "wavy_panel.stl"
@@ -66,13 +68,12 @@ def wavy_panel(tmp_path, size=(200.0, 150.0), edge=1.1, seed=3):
 @pytest.mark.slow
 def test_wavy_panel_nobody_tuned_for(tmp_path, taichi_cpu):
     mesh = wavy_panel(tmp_path)
-    seed = {"polyline": [[-100.0, -75.0, float(3 * np.cos(2 * np.pi * -175 / 170))], [100.0, -75.0, 0.0]]}
-    task = {"tool_radius_mm": 10, "cusp_height_mm": 0.1, "pattern": "direction_parallel"}
+    x = np.linspace(-99.0, 99.0, 45)  # the lower edge, y = -75 mm
+    seed = {"polyline": np.column_stack([x, np.full_like(x, -75.0), wavy_height(x, -75.0)]).tolist()}
+    task = {"tool_radius_mm": 10, "cusp_height_mm": 0.1, "pattern": "direction_parallel", "seed_curve": seed}
     scene = {"name": "milling-wavy-panel", "workpiece": {"mesh": str(mesh)},
              "target": {"kind": "constant", "thickness_mm": 0.02},
-             "tasks": [{"milling": {**task, "seed_curve": "boundary", "metric": "isotropic"}},
-                       {"milling": {**task, "seed_curve": "boundary", "metric": "cusp_adapted"}}],
+             "tasks": [{"milling": {**task, "metric": "isotropic"}}, {"milling": {**task, "metric": "cusp_adapted"}}],
              "output": {"images": []}}
-    del seed
     isotropic, adapted = run_scene(tmp_path, scene)
     check_pair(isotropic, adapted, 0.1)

@@ -124,7 +124,7 @@ class MillingPlan:
 
 def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, metric: str = "cusp_adapted",
                       pattern: str = "direction_parallel", seed="boundary_lower", spiral: bool = False,
-                      spacing_mm: float | None = None, first_offset: float | None = None,
+                      spacing_mm: float | None = None, first_offset: float = 0.5,
                       curvature: CurvatureTensors | None = None) -> MillingPlan:
     """Plan a ball-end finishing path (see module docstring).
 
@@ -132,9 +132,10 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
     Eq. 3.5 metric, isolines at increment 1. pattern 'direction_parallel': a zigzag of the isolines of
     the distance to `seed`; 'contour_parallel': loops round `seed` (default the boundary; a
     {'point': [x, y, z]} seed with spiral=True gives the spiral from a point of Fig. 3.10). first_offset:
-    the first isoline's value in increments (default 0.5, so the seed curve lies half an interval
-    inside the first pass; 1 for a spiral from a point, whose first turn starts at the point, so that
-    its turns are one interval apart from the start).
+    the first isoline's value in increments (0.5: the seed curve lies half an interval inside the first
+    pass). A spiral from a point starts at the point and reaches the first loop after one turn, so
+    first_offset sets the cusps round the point: on the saddle of Fig. 3.10 the cusp maxima there are
+    0.71 h_0 at least with 0.5, up to 1.15 h_0 with 1, and 0.79-1.02 h_0 with 0.75 (measured).
     """
     if metric not in ("isotropic", "cusp_adapted"):
         raise PathError(f"unknown milling metric {metric!r}: use 'isotropic' or 'cusp_adapted'")
@@ -154,9 +155,6 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
         tensors = cusp_adapted_metric(surface, curvature, tool_radius_mm, cusp_height_mm)
     if pattern == "contour_parallel" and seed == "boundary_lower":
         seed = "boundary"
-    if first_offset is None:
-        point_spiral = pattern == "contour_parallel" and spiral and isinstance(seed, dict) and "point" in seed
-        first_offset = 1.0 if point_spiral else 0.5
     dist = patterns.distance_field(surface, patterns.seed_sources(surface, seed), metric=tensors)
     if pattern == "direction_parallel":
         path = patterns.direction_parallel(surface, seed, spacing, first_offset=first_offset, distances=dist)
