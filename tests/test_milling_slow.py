@@ -42,6 +42,29 @@ def test_fig_3_10_saddle_spiral(tmp_path, taichi_cpu):
     assert isotropic["metrics"]["ridge_p5_mm"] < 0.93 * 0.1 < adapted["metrics"]["ridge_p5_mm"]
 
 
+@pytest.mark.slow
+def test_fig_3_11_die_part(tmp_path, taichi_cpu):
+    """The die part at 1.5 mm edges (the scene has 1 mm). Known shortfall, reported rather than hidden:
+    on the cut locus of the distance field, where the front that went round the ends of the part meets
+    the front that came over the plateau, the isolines have corners and the next pass's corner lies
+    farther than one interval from the ridge; there the cusp maxima reach 1.68 h_0 (1.58 h_0 in the
+    1 mm scene; the isotropic path reaches 1.36 h_0 and 1.29 h_0 there), on about 2 % of the part.
+    Everywhere else they stay within [0.7, 1.1] h_0."""
+    scene = yaml.safe_load((REPO / "scenes" / "milling_die_part.yaml").read_text())
+    scene["workpiece"]["edge_mm"] = 1.5
+    scene["output"] = {"images": []}
+    isotropic, adapted = run_scene(tmp_path, scene)
+    iso, ada, h0 = isotropic["metrics"], adapted["metrics"], 0.1
+    # the isotropic path meets h_0 except on the same cut locus (1.36 h_0 there at 1.5 mm edges)
+    assert iso["ridge_p95_mm"] < 1.02 * h0
+    assert ada["path_length_mm"] < 0.8 * iso["path_length_mm"]
+    assert ada["ridge_min_mm"] >= 0.7 * h0
+    assert ada["ridge_p95_mm"] <= 1.1 * h0
+    assert ada["ridge_fraction_in_0.7_1.1_h0"] > 0.95
+    # the isotropic path is finer than needed away from the convex fillet
+    assert iso["ridge_p5_mm"] < 0.3 * h0
+
+
 def wavy_height(x, y):
     return 5 * np.sin(2 * np.pi * x / 130) * np.sin(2 * np.pi * y / 110) + 3 * np.cos(2 * np.pi * (x + y) / 170)
 
