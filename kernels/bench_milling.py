@@ -1,10 +1,10 @@
 """Kernel speed test: the ball-end milling simulation (thesis Sec. 3.5.3) on the saddle of Fig. 3.10.
 
 The saddle at 1.25 mm edges (about 31,000 vertices), the isotropic spiral from the centre for a
-25 mm ball and h_0 = 0.1 mm (scenes/milling_saddle.yaml), sampled every 0.5 mm (about 19,000 ball
-positions). The Taichi kernel (uniform grid of the ball centres, one thread per vertex) against the
-numpy reference (scipy cKDTree neighbour lists within r + cap of each vertex, the line-ball test
-vectorised) on the same vertices and balls; the path planning is set-up, timed once and reported
+25 mm ball and h_0 = 0.1 mm (as scenes/milling_saddle.yaml, first_offset 0.5), sampled every
+0.5 mm (about 28,600 ball positions). The Taichi kernel (uniform grid of the ball centres, one
+thread per vertex) against the numpy reference (scipy cKDTree neighbour lists within r + cap of each
+vertex, the line-ball test vectorised) on the same vertices and balls; the path planning is set-up, timed once and reported
 apart, and the first call (kernel compile or cache load) is reported separately.
 
     python kernels/bench_milling.py [--arch cpu|cuda] [--repeats N] [--json F]
