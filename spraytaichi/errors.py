@@ -45,3 +45,7 @@ class PathError(SprayTaichiError):
 class RobotError(SprayTaichiError):
     """The robot model or its input is unusable: a pose that is not a rigid transform, a badly shaped joint
     array, a URDF or tool file that does not exist, a malformed joint path or program request."""
+
+
+class ThicknessTableError(SprayTaichiError):
+    """A measured thickness table (CSV, per vertex or x, y, z, thickness points) is malformed."""

@@ -225,9 +225,26 @@ class SprayPathTask(Strict):
     `overrun_mm` (default: the footprint radius). method constant: the gun along the normals at
     `standoff_mm`, at `speed_mm_s` (default: the speed that lays the mean target on a plane); method
     velocity: poses and spray time densities from the cover of the previous cover task, speeds by
-    Eq. 3.8. The moving gun is simulated in steps of `sample_mm`. Metrics are reported for the whole
-    part and for the vertices at least `error_band_mm` (default: the footprint radius) from the boundary.
+    Eq. 3.8. Method interval (Sec. 3.6.1, Eq. 3.10): the cover's poses, a gun speed field (constant
+    `speed_mm_s`, default the speed whose intervals average `spacing_mm`; or with `speed_limits_mm_s`
+    [min, max] the velocity-adapted speeds of the isotropic path clipped to that range) and isolines
+    whose interval is 1 / (v t_M). Method error_controlled (Sec. 3.6.2, Eq. 3.11): the constant path,
+    then `error_control.iterations` updates of its interval by the coating error. The moving gun is
+    simulated in steps of `sample_mm`. Metrics are reported for the whole part and for the vertices at
+    least `error_band_mm` (default: the footprint radius) from the boundary.
     """
+
+    class ErrorControl(Strict):
+        """Sec. 3.6.2: `iterations` updates omega <- omega bar(h / h_target) (Eq. 3.11); the ratio smoothed
+        by geodesic Gaussian convolution of `smoothing_radius_mm` (none: unsmoothed); the update taken
+        at least `band_mm` (default: the footprint radius) inside the boundary and filled into the band
+        from there; `measured`: a thickness CSV of the constant path sprayed on the real part (per vertex,
+        or x_mm,y_mm,z_mm,thickness_mm points) that replaces the first simulation."""
+
+        iterations: Annotated[int, Field(ge=1, le=50)] = 2
+        smoothing_radius_mm: PositiveFloat | None = None
+        band_mm: NonNegativeFloat | None = None
+        measured: str | None = None
 
     pattern: Literal["direction_parallel", "contour_parallel"] = "direction_parallel"
     seed_curve: str | PolylineSeed | PointSeed = "boundary_lower"
@@ -236,13 +253,30 @@ class SprayPathTask(Strict):
     first_offset: Annotated[float, Field(ge=0, le=1)] = 0.5
     edge_passes: Annotated[int, Field(ge=0, le=50)] | Literal["auto"] = "auto"
     overrun_mm: NonNegativeFloat | None = None
-    method: Literal["constant", "velocity"] = "constant"
+    method: Literal["constant", "velocity", "interval", "error_controlled"] = "constant"
     standoff_mm: PositiveFloat = 100.0
     speed_mm_s: PositiveFloat | None = None
+    speed_limits_mm_s: tuple[PositiveFloat, PositiveFloat] | None = None
+    error_control: ErrorControl | None = None
     sample_mm: PositiveFloat = 1.0
     smoothing_radius_mm: PositiveFloat | None = None
     visibility: bool = True
     error_band_mm: NonNegativeFloat | None = None
+
+    @model_validator(mode="after")
+    def _method_keys(self):
+        if self.error_control is not None and self.method != "error_controlled":
+            raise ValueError(f"key 'error_control' only applies to method 'error_controlled', not {self.method!r}")
+        if self.speed_limits_mm_s is not None:
+            if self.method != "interval":
+                raise ValueError(f"key 'speed_limits_mm_s' only applies to method 'interval', not {self.method!r}")
+            if self.speed_limits_mm_s[0] > self.speed_limits_mm_s[1]:
+                raise ValueError(f"speed_limits_mm_s must be [min, max] with min <= max, got {list(self.speed_limits_mm_s)}")
+            if self.speed_mm_s is not None:
+                raise ValueError("give either speed_mm_s (a constant speed) or speed_limits_mm_s, not both")
+        if self.method == "error_controlled" and self.error_control is None:
+            self.error_control = SprayPathTask.ErrorControl()
+        return self
 
 
 PLACEMENT_METHODS = ("regular_sampling", "lhs", "mo_cma_es_rs", "mo_cma_es_lhs", "cma_es", "mu_plus_lambda",

@@ -3,7 +3,8 @@
 Wiring only: the planners are spraytaichi.paths.patterns (the surface path) and spraytaichi.paths.spray_path
 (gun poses, speeds, dense gun sampling); the coating comes from the same deposition kernels as the
 `simulate` task. Method `velocity` takes its gun poses and spray time densities from the latest `cover`
-task. Hands on the SprayPath. Outputs: path.csv, coating.csv and the images named in output.images.
+task; methods `interval` and `error_controlled` (path interval adaptation, Sec. 3.6.1-3.6.2) are wired in
+spraytaichi.tasks.spray_interval. Hands on the SprayPath. Outputs: path.csv, coating.csv and the images named in output.images.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..deposition.metrics import coating_metrics, relative_error_percent
-from ..errors import GeodesicError, PathError, SceneError
+from ..errors import GeodesicError, PathError, SceneError, ThicknessTableError
 from ..paths import patterns
 from ..paths.spray_path import (
     add_overruns,
@@ -60,6 +61,10 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover):
         path, passes, overrun = build_surface_path(spec, surface, gun, standoff)
     timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
               f"non-impact {path.travel_length:,.0f} mm")
+    if spec.method == "interval":
+        from .spray_interval import interval_plan
+
+        return interval_plan(spec, context, cover)
     if spec.method == "constant":
         speed = spec.speed_mm_s or speed_for_height(gun, float(np.mean(context.target)), spec.spacing_mm)
         spray = constant_speed_path(path, standoff_mm=spec.standoff_mm, speed_mm_s=speed)
@@ -74,9 +79,11 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
     prefix = context.prefix(KIND)
     cover_result = context.results.get("cover")
     cover = cover_result.handed_on if cover_result is not None else None
-    if spec.method == "velocity" and cover is None:
-        raise SceneError(f"tasks.{context.index}.spray_path: method 'velocity' takes gun poses and spray time "
+    if spec.method in ("velocity", "interval") and cover is None:
+        raise SceneError(f"tasks.{context.index}.spray_path: method '{spec.method}' takes gun poses and spray time "
                          "densities from a cover; put a 'cover' task before this one (or use method 'constant')")
+    if spec.method == "error_controlled":
+        return run_error_controlled(spec, context, prefix)
     try:
         path, spray, standoff, facts = plan_spray(spec, context, cover)
         guns = path_guns(spray, spec.sample_mm)
@@ -89,6 +96,25 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
         context.say(f"  at least {band:.3g} mm from the boundary: rmse {metrics['interior']['rmse_percent']:.3f} %, "
                     f"max {metrics['interior']['max_percent']:.3f} %")
     facts.update({"simulated_gun_samples": len(guns), **spray.summary()})
+    outputs = path_outputs(spec, context, prefix, path, spray, heights, metrics)
+    return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=spray, outputs=outputs)
+
+
+def run_error_controlled(spec: SprayPathTask, context: TaskContext, prefix: str) -> TaskResult:
+    """Method error_controlled (Sec. 3.6.2): the iterations, then the last one's outputs as for one path."""
+    from .spray_interval import error_controlled_run
+
+    try:
+        path, spray, heights, metrics, facts, outputs = error_controlled_run(spec, context, prefix)
+    except (PathError, GeodesicError, ThicknessTableError) as error:
+        raise SceneError(f"tasks.{context.index}.spray_path: {error}") from None
+    facts.update(spray.summary())
+    outputs += path_outputs(spec, context, prefix, path, spray, heights, metrics)
+    return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=spray, outputs=outputs)
+
+
+def path_outputs(spec: SprayPathTask, context: TaskContext, prefix: str, path, spray, heights, metrics) -> list:
+    """path.csv, coating.csv and the images named in output.images of a simulated path."""
     outputs = []
     if context.scene.output.csv:
         outputs += [path_table(f"{prefix}/path.csv", spray, path),
@@ -101,7 +127,7 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
             outputs.append(error_image(f"{prefix}/path.png", context, relative_error_percent(heights, context.target),
                                        title=f"{context.scene.name}: {label} ({segments}) over the coating error",
                                        polylines=impact_polylines(path), polyline_label="path (spraying segments)"))
-    return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=spray, outputs=outputs)
+    return outputs
 
 
 def interior_metrics(surface, heights: np.ndarray, target: np.ndarray, band_mm: float) -> dict:

@@ -1,0 +1,165 @@
+"""Path interval adaptation by metric tensor fields (thesis Sec. 3.6.1 end, Eq. 3.10; Sec. 3.6.2, Eq. 3.11).
+
+Both methods prescribe a path interval omega_v (mm) at every mesh vertex and let the isolines of an
+anisotropic distance follow it: with the metric D_v = I / omega_v^2 (Eq. 3.10) a step of length l at v
+has metric length l / omega_v, so isolines at iso-value increment 1 lie omega_v apart.
+
+- From a cover (Sec. 3.6.1): a gun speed v_v per vertex and the cover's spray time density t_M,v give
+  omega_v = 1 / (v_v t_M,v) (Eq. 3.9 solved for omega); the gun then runs at v along the isolines and
+  lays the cover's time density. The speed field is a constant, or (`speed_field_from_limits`) the
+  speeds that velocity adaptation would ask on a first isotropic path, clipped to the robot's range
+  and carried back to the vertices: where the robot can follow, the interval stays the isotropic one;
+  where it cannot, the interval changes instead of the speed.
+- Coating-error control (Sec. 3.6.2): omega_v <- omega_v * smooth(h_v / h_target,v) (Eq. 3.11), where
+  h is a simulated or measured coating of the path built from the current omega, the update being
+  extended into the boundary band (where the coating of an impact path is not meaningful) from the
+  inside by a harmonic fill.
+
+The distance is computed with D_v = (s / omega_v)^2 I for a reference interval s (mm) and the isolines
+taken at increment s: these are exactly the isolines at increment 1 of Eq. 3.10 (all metric lengths
+scale by s), but the existing path builders then keep working in mm - their first offset, edge passes
+beside the part and overruns are measured in s, close to the real interval near the boundary.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse.csgraph as csgraph
+import scipy.sparse.linalg as spla
+from scipy.spatial import cKDTree
+
+from ..errors import PathError
+from ..geodesic.fields import GaussianSmoother
+from .patterns import SurfacePath, contour_parallel, direction_parallel, distance_field, seed_sources
+from .spray_path import SprayPath, VertexGuns, velocity_adapted_path
+
+# Path points used for the inverse-distance weighting of a speed field onto a vertex.
+SPEED_NEIGHBOURS = 8
+
+
+def interval_from_speed(speed_mm_s: np.ndarray, time_density: np.ndarray) -> np.ndarray:
+    """omega_v = 1 / (v_v t_M,v) (Eq. 3.9 resolved for omega): (n,) mm from speeds (n,) mm/s and spray
+    time densities (n,) s/mm^2."""
+    speed = np.asarray(speed_mm_s, dtype=np.float64)
+    density = np.asarray(time_density, dtype=np.float64)
+    if not (np.isfinite(speed).all() and (speed > 0).all()):
+        raise PathError("the gun speed field must be positive and finite at every vertex")
+    if not (np.isfinite(density).all() and (density > 0).all()):
+        raise PathError("the cover's spray time density is not positive everywhere on the part")
+    return 1.0 / (speed * density)
+
+
+def default_speed(time_density: np.ndarray, spacing_mm: float, areas: np.ndarray) -> float:
+    """The constant speed whose intervals 1 / (v t_M) have the area-weighted mean spacing_mm, mm/s."""
+    return float(np.dot(areas, 1.0 / time_density) / areas.sum() / spacing_mm)
+
+
+def speed_field_from_limits(path: SurfacePath, path_speed: np.ndarray, vertices: np.ndarray,
+                            limits_mm_s: tuple[float, float]) -> np.ndarray:
+    """Per-vertex speed (n,) mm/s from the speeds along a first path (end of Sec. 3.6.1).
+
+    path_speed (k,) is clipped to the robot's range limits_mm_s = (min, max) and carried to the vertices
+    (n, 3) by inverse-distance weighting over the SPEED_NEIGHBOURS nearest points of the path that lie
+    on the surface.
+    """
+    low, high = (float(value) for value in limits_mm_s)
+    if not (0 < low <= high and np.isfinite(high)):
+        raise PathError(f"the speed limits must be 0 < min <= max mm/s, got {list(limits_mm_s)}")
+    on = path.on_surface
+    points, speed = path.points[on], np.clip(np.asarray(path_speed, dtype=np.float64)[on], low, high)
+    k = min(SPEED_NEIGHBOURS, len(points))
+    gap, near = cKDTree(points).query(vertices, k=k)
+    gap, near = gap.reshape(len(vertices), k), near.reshape(len(vertices), k)
+    weight = 1.0 / np.maximum(gap, 1e-9) ** 2
+    return np.einsum("nk,nk->n", weight, speed[near]) / weight.sum(axis=1)
+
+
+def interval_metric(interval_mm: np.ndarray, reference_mm: float) -> np.ndarray:
+    """The metric (n, 3, 3) (reference / omega_v)^2 I: Eq. 3.10 scaled by reference^2 (module docstring)."""
+    omega = np.asarray(interval_mm, dtype=np.float64)
+    if not (np.isfinite(omega).all() and (omega > 0).all()):
+        bad = int(np.flatnonzero(~(np.isfinite(omega) & (omega > 0)))[0])
+        raise PathError(f"the path interval must be positive and finite at every vertex; vertex {bad} has {omega[bad]}")
+    return ((reference_mm / omega) ** 2)[:, None, None] * np.eye(3)[None]
+
+
+def interval_path(surface, interval_mm: np.ndarray, reference_mm: float, *, pattern: str = "direction_parallel",
+                  seed="boundary_lower", spiral: bool = False, first_offset: float = 0.5, edge_passes: int = 0,
+                  smoothing_radius_mm: float | None = None) -> SurfacePath:
+    """Isolines whose interval follows interval_mm (n,) at the vertices: isolines at increment
+    reference_mm of the distance under interval_metric (the path builders of `patterns`, same keys)."""
+    metric = interval_metric(interval_mm, reference_mm)
+    if pattern == "direction_parallel":
+        return direction_parallel(surface, seed, reference_mm, first_offset=first_offset, edge_passes=edge_passes,
+                                  metric=metric, smoothing_radius_mm=smoothing_radius_mm)
+    if pattern == "contour_parallel":
+        return contour_parallel(surface, reference_mm, spiral=spiral, first_offset=first_offset,
+                                edge_passes=edge_passes, metric=metric, smoothing_radius_mm=smoothing_radius_mm)
+    raise PathError(f"unknown pattern {pattern!r}: use direction_parallel or contour_parallel")
+
+
+def at_path(path: SurfacePath, faces: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """A vertex field (n,) interpolated barycentrically onto the path points (k,) (points off the surface
+    take the value at the surface point they continue)."""
+    return np.einsum("kc,kc->k", path.bary, np.asarray(values)[faces[path.face]])
+
+
+def speed_field_path(path: SurfacePath, surface, vertex_guns: VertexGuns, speed_mm_s: np.ndarray,
+                     cover=None) -> SprayPath:
+    """The gun of the cover (poses, t_M interpolated as in velocity adaptation) run at the speed field
+    speed_mm_s (n,) interpolated onto the path (divided by the path's spray weight)."""
+    spray = velocity_adapted_path(path, surface, vertex_guns, cover)
+    speed = at_path(path, surface.faces, speed_mm_s) / path.spray_weight
+    spray.speed = speed
+    spray.time_density = 1.0 / (speed * path.interval)
+    return spray
+
+
+def distance_to_boundary(surface) -> np.ndarray:
+    """Geodesic distance (n,) mm of every vertex to the boundary (inf everywhere on a closed surface)."""
+    if not surface.boundary_loops:
+        return np.full(surface.n_vertices, np.inf)
+    return distance_field(surface, seed_sources(surface, "boundary"))
+
+
+def harmonic_fill(surface, values: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """values (n,) kept where known (n,) bool and extended harmonically to the other vertices (cotangent
+    Laplacian, natural boundary condition at the rim: the fill runs on along the boundary's normal).
+    Vertices of a mesh component without any known vertex get the mean of the known values."""
+    values = np.asarray(values, dtype=np.float64).copy()
+    if known.all():
+        return values
+    if not known.any():
+        raise PathError("no vertex lies inside the boundary band: make band_mm smaller")
+    _, component = csgraph.connected_components(surface.laplacian, directed=False)
+    has_known = np.zeros(component.max() + 1, dtype=bool)
+    has_known[component[known]] = True
+    lonely = ~has_known[component]
+    values[lonely] = values[known].mean()
+    free = np.flatnonzero(~known & ~lonely)
+    if len(free):
+        fixed = np.flatnonzero(known | lonely)
+        laplacian = surface.laplacian.tocsr()
+        rows = laplacian[free]
+        values[free] = spla.spsolve(rows[:, free].tocsc(), -(rows[:, fixed] @ values[fixed]))
+    return values
+
+
+def interval_update(interval_mm: np.ndarray, heights: np.ndarray, target: np.ndarray, inside: np.ndarray, surface,
+                    smoother: GaussianSmoother | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 3.11: omega_v * bar(h_v / h_target,v), the ratio taken on the vertices `inside` (n,) bool and
+    filled into the band from there (harmonic_fill), then smoothed by the geodesic Gaussian convolution
+    when a smoother is given. Returns the new interval (n,) mm and the factor (n,) applied."""
+    heights = np.asarray(heights, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    if not (target > 0).all():
+        raise PathError("the coating-error update needs a positive target thickness at every vertex")
+    if not (np.isfinite(heights).all() and (heights[inside] > 0).all()):
+        bad = int(np.flatnonzero(~np.isfinite(heights) | (inside & ~(heights > 0)))[0])
+        raise PathError(f"the coating at vertex {bad} is {heights[bad]}: the update needs a positive coating "
+                        "inside the boundary band (is the whole part sprayed?)")
+    ratio = np.where(inside, heights / target, 1.0)
+    factor = harmonic_fill(surface, ratio, inside)
+    if smoother is not None:
+        factor = smoother.apply(factor)
+    return np.asarray(interval_mm, dtype=np.float64) * factor, factor
