@@ -3,8 +3,10 @@
 # side, gun along the normals at 100 mm, one speed); each iteration multiplies the interval by h / h_target
 # (Eq. 3.11), taken at least a footprint radius inside the boundary and filled into the band from there.
 # Thesis: iteration 1 rmse 0.93 % / max 1.73 %, iteration 2 rmse 0.11 % / max 0.66 % (inside the band).
+# The mesh is the thesis's size (22,686 triangles at edge 2.05 mm; thesis 22,440). No visibility test: the
+# saddle cannot shadow itself from guns along its normals (with it: the same coating, 0 pairs blocked).
 name: spray-path-saddle-error-controlled
-workpiece: {shape: saddle, size_mm: [200, 200], edge_mm: 4}
+workpiece: {shape: saddle, size_mm: [200, 200], edge_mm: 2.05}
 target: {kind: gaussian, base_mm: 0.1, peak_mm: 0.05, sigma_mm: 40}
 gun: {opening_angle_deg: 18.33, flow_mm3_s: 300, profile: gaussian, sticking: constant}
 tasks:
@@ -14,5 +16,6 @@ tasks:
       spacing_mm: 8
       method: error_controlled
       standoff_mm: 100
+      visibility: false
       error_control: {iterations: 2}
 output: {images: [coating_error, path, convergence]}

@@ -88,7 +88,7 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
 def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str):
     """Method error_controlled: the constant path and its updates. Returns (path, spray, heights,
     metrics, facts, outputs) of the last iteration, facts holding the per-iteration records."""
-    from .spray_path import build_surface_path, interior_metrics  # the task module imports this one
+    from .spray_path import build_surface_path  # the task module imports this one
 
     surface, gun, target, timer = context.surface, context.gun, context.target, context.timer
     control = spec.error_control
@@ -97,7 +97,9 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
     error_band = spec.error_band_mm if spec.error_band_mm is not None else gun.footprint_radius(standoff)
     speed = spec.speed_mm_s or speed_for_height(gun, float(np.mean(target)), spec.spacing_mm)
     passes, overrun = edge_passes_and_overrun(spec, gun, standoff)
-    inside = planner.distance_to_boundary(surface) >= band
+    to_boundary = planner.distance_to_boundary(surface)  # once: it serves the update and the metrics
+    inside = to_boundary >= band
+    evaluated = to_boundary >= error_band
     smoother = None
     if control.smoothing_radius_mm:
         with timer.stage("smoothing set-up", f"radius {control.smoothing_radius_mm:g} mm"):
@@ -121,7 +123,7 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
         path_seconds = time.perf_counter() - started
         started = time.perf_counter()
         heights, metrics = simulate_coating(path_guns(spray, spec.sample_mm), context, spec.visibility)
-        metrics["interior"] = interior_metrics(surface, heights, target, error_band)
+        metrics["interior"] = band_metrics(surface, heights, target, evaluated, error_band)
         simulation_seconds = time.perf_counter() - started
         interior = metrics["interior"] or {}
         timer.say(f"  iteration {iteration}: interior rmse {interior.get('rmse_percent', float('nan')):.3f} %, "
@@ -139,7 +141,7 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
             # the booth sprayed this path: the measurement, not the simulation, drives the first update
             heights = measured
             measured_metrics = coating_metrics(measured, target, surface.vertex_areas)
-            measured_metrics["interior"] = interior_metrics(surface, measured, target, error_band)
+            measured_metrics["interior"] = band_metrics(surface, measured, target, evaluated, error_band)
             records[-1]["measured"] = measured_metrics
             timer.say(f"  iteration 0 measured ({control.measured}): rmse {measured_metrics['rmse_percent']:.3f} %, "
                       f"max {measured_metrics['max_percent']:.3f} %")
@@ -157,6 +159,16 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
              "speed_mm_s": speed, "update_band_mm": band, "smoothing_radius_mm": control.smoothing_radius_mm,
              "measured": control.measured, "iterations": records}
     return path, spray, heights, metrics, facts, outputs
+
+
+def band_metrics(surface, heights: np.ndarray, target: np.ndarray, inside: np.ndarray, band_mm: float) -> dict:
+    """The coating metrics over the vertices inside (n,) bool, as spray_path's interior_metrics reports them
+    ({} when none)."""
+    if band_mm <= 0 or not inside.any() or inside.all():
+        return {}
+    result = coating_metrics(heights[inside], target[inside], surface.vertex_areas[inside])
+    result.update({"band_mm": float(band_mm), "n_vertices": int(inside.sum())})
+    return result
 
 
 def iteration_outputs(folder: str, context: TaskContext, path, spray, heights, metrics, iteration: int) -> list:
