@@ -206,7 +206,7 @@ def convergence_image(name: str, context: TaskContext, records: list[dict]) -> I
         if all(r["interior"] for r in records):
             series["rmse, inside the band"] = (steps, [r["interior"]["rmse_percent"] for r in records])
             series["max, inside the band"] = (steps, [r["interior"]["max_percent"] for r in records])
-        return plot_xy(out, series, title=f"{context.scene.name}: coating-error-controlled interval adaptation",
+        return plot_xy(out, series, title=f"{context.scene.name}: Eq. 3.11 iterations",
                        xlabel="iteration (0: constant path)", ylabel="coating error [% of mean target]", logy=True)
 
     return Image(name, draw)
