@@ -30,10 +30,11 @@ def plate(taichi_cpu):
 
 
 def simulate(surface, spray) -> np.ndarray:
+    """The coating (n,) of the path at the vertices; gun samples every 2 mm, no visibility (a plate)."""
     gun = GunModel()
-    guns = path_guns(spray, sample_mm=1.0)
+    guns = path_guns(spray, sample_mm=2.0)
     samples = sample_points_at_vertices(surface)
-    return coating_heights(gun, guns, samples, influence_pairs(surface.bvh, gun, guns, samples))
+    return coating_heights(gun, guns, samples, influence_pairs(surface.bvh, gun, guns, samples, visibility=False))
 
 
 def test_interval_method_with_constant_speed_and_time_density_gives_the_constant_interval(plate):
@@ -75,7 +76,7 @@ def test_interval_follows_a_time_density_that_varies_across_the_lines(plate):
 def test_eq_3_11_update_on_parallel_lines_reaches_the_target_in_one_step(plate):
     """Parallel lines 10 mm apart at the speed for 0.02 mm lay 0.02 mm; for a target of 0.025 mm Eq. 3.11 asks
     omega = 10 * h / 0.025 = 8 mm, and the new lines at the same speed lay the target up to the Riemann sum of
-    the footprint profile at 8 mm (measured 2026-12-17: before 20.0 % too little, after max 0.0034 % inside;
+    the footprint profile at 8 mm (measured 2026-12-17: before 20.0 % too little, after max 0.0049 % inside;
     the filled band within 0.004 % of 8 mm)."""
     gun = GunModel()
     target = np.full(plate.n_vertices, 0.025)
@@ -274,22 +275,20 @@ def test_saddle_error_controlled_iterations_reproduce_fig_3_15_a_b(tmp_path, tai
 
 @pytest.mark.slow
 def test_die_part_error_controlled_iterations_fig_3_16_to_3_18(tmp_path, taichi_cpu):
-    """Fig. 3.16-3.18 on our die part (6,236 triangles, constant target 0.2 mm), inside a footprint radius.
-    The thesis's numbers are for its own CAD part (iteration 1 3.87 % / 9.2 %; iteration 5 with smoothing
-    1.94 % / 5.7 %); ours has 5 mm fillets at the walls' foot and top, where the lines-on-a-plane model of
-    Eq. 3.11 holds least, and converges more slowly. Measured 2026-12-17 (rmse / max %): constant path
-    12.25 / 36.85; without smoothing iteration 1 6.41 / 22.37, 3 4.30 / 14.33, 5 3.85 / 13.81; with
-    smoothing (10 mm) iteration 1 6.74 / 22.32, 3 5.06 / 18.54, 5 4.85 / 19.74 (worse than without, as in
-    the thesis). The bounds are those numbers rounded up: they guard the method, they do not meet the
-    thesis's figures."""
+    """Fig. 3.16-3.18 on the die part with 16 mm fillets (6,162 triangles; the thesis's mesh has 6,170),
+    constant target 0.2 mm, inside a footprint radius. Thesis (its own CAD part): iteration 1 3.87 % /
+    9.2 %, iteration 5 with smoothing 1.94 % / 5.7 %. Measured 2026-12-17 (rmse / max %): constant path
+    4.21 / 10.95; without smoothing iteration 1 2.09 / 7.42, 3 1.24 / 4.42, 5 1.05 / 3.19; with smoothing
+    (10 mm) 2.30 / 7.59, 1.32 / 4.56, 1.14 / 3.64 (somewhat worse than without, as in the thesis)."""
     report = run_scene_file(tmp_path, "spray_path_die_part_error_controlled.yaml")
     plain, smoothed = (task["path"]["iterations"] for task in report["tasks"])
-    assert interior(plain[0])[0] > 12.0
-    assert interior(plain[1])[0] <= 6.5 and interior(plain[1])[1] <= 22.5
-    assert interior(plain[3])[0] <= 4.4 and interior(plain[5])[0] <= 3.9 and interior(plain[5])[1] <= 14.0
-    assert interior(smoothed[5])[0] <= 4.9 and interior(smoothed[5])[1] <= 20.0
-    # every iteration improves on the constant path
-    assert all(interior(record)[0] < interior(plain[0])[0] for record in plain[1:] + smoothed[1:])
+    assert interior(plain[0])[0] > 4.0
+    assert interior(plain[1])[0] <= 3.87 and interior(plain[1])[1] <= 9.2
+    assert interior(plain[5])[0] <= 1.94 and interior(plain[5])[1] <= 5.7
+    assert interior(smoothed[5])[0] <= 1.94 and interior(smoothed[5])[1] <= 5.7
+    # each iteration improves on the one before inside the band
+    for records in (plain, smoothed):
+        assert all(interior(b)[0] < interior(a)[0] for a, b in zip(records[:-1], records[1:]))
 
 
 def wavy_panel(folder):

@@ -24,6 +24,7 @@ beside the part and overruns are measured in s, close to the real interval near 
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
@@ -131,7 +132,10 @@ def harmonic_fill(surface, values: np.ndarray, known: np.ndarray) -> np.ndarray:
         return values
     if not known.any():
         raise PathError("no vertex lies inside the boundary band: make band_mm smaller")
-    _, component = csgraph.connected_components(surface.laplacian, directed=False)
+    faces = surface.faces
+    pairs = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    adjacency = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(values), len(values)))
+    _, component = csgraph.connected_components(adjacency, directed=False)
     has_known = np.zeros(component.max() + 1, dtype=bool)
     has_known[component[known]] = True
     lonely = ~has_known[component]
