@@ -78,6 +78,8 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
     timer.say(f"  speed field: {source}; interval {interval.min():.3g}..{interval.max():.3g} mm")
     with timer.stage("path", f"{spec.pattern}, interval from 1 / (v t_M)"):
         path = adapted_surface_path(spec, surface, interval, passes, overrun)
+    timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
+              f"non-impact {path.travel_length:,.0f} mm")
     spray = planner.speed_field_path(path, surface, vertex_guns, speed, cover)
     facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun,
              "speed_field": source, "vertex_interval_min_mm": float(interval.min()),

@@ -3,8 +3,9 @@
 Wiring only: the planners are spraytaichi.paths.patterns (the surface path) and spraytaichi.paths.spray_path
 (gun poses, speeds, dense gun sampling); the coating comes from the same deposition kernels as the
 `simulate` task. Method `velocity` takes its gun poses and spray time densities from the latest `cover`
-task; methods `interval` and `error_controlled` (path interval adaptation, Sec. 3.6.1-3.6.2) are wired in
-spraytaichi.tasks.spray_interval. Hands on the SprayPath. Outputs: path.csv, coating.csv and the images named in output.images.
+task; methods `interval` and `error_controlled` (path interval adaptation, Sec. 3.6.1-3.6.2) are wired
+in spraytaichi.tasks.spray_interval. Hands on the SprayPath. Outputs: path.csv, coating.csv and the
+images named in output.images.
 """
 
 from __future__ import annotations
@@ -55,16 +56,16 @@ def build_surface_path(spec: SprayPathTask, surface, gun, standoff_mm: float):
 
 def plan_spray(spec: SprayPathTask, context: TaskContext, cover):
     """The surface path and the spray path (gun poses, speeds) of the task, and facts for the report."""
+    if spec.method == "interval":
+        from .spray_interval import interval_plan
+
+        return interval_plan(spec, context, cover)
     timer, surface, gun = context.timer, context.surface, context.gun
     standoff = spec.standoff_mm if spec.method == "constant" else float(np.mean(cover.distance))
     with timer.stage("path", f"{spec.pattern}, spacing {spec.spacing_mm:g} mm"):
         path, passes, overrun = build_surface_path(spec, surface, gun, standoff)
     timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
               f"non-impact {path.travel_length:,.0f} mm")
-    if spec.method == "interval":
-        from .spray_interval import interval_plan
-
-        return interval_plan(spec, context, cover)
     if spec.method == "constant":
         speed = spec.speed_mm_s or speed_for_height(gun, float(np.mean(context.target)), spec.spacing_mm)
         spray = constant_speed_path(path, standoff_mm=spec.standoff_mm, speed_mm_s=speed)
