@@ -76,8 +76,8 @@ def test_interval_follows_a_time_density_that_varies_across_the_lines(plate):
 def test_eq_3_11_update_on_parallel_lines_reaches_the_target_in_one_step(plate):
     """Parallel lines 10 mm apart at the speed for 0.02 mm lay 0.02 mm; for a target of 0.025 mm Eq. 3.11 asks
     omega = 10 * h / 0.025 = 8 mm, and the new lines at the same speed lay the target up to the Riemann sum of
-    the footprint profile at 8 mm (measured 2026-12-17: before 20.0 % too little, after max 0.0049 % inside;
-    the filled band within 0.004 % of 8 mm)."""
+    the footprint profile at 8 mm (measured 2026-12-17: before 20.0 % too little, after max 0.0049 % inside and
+    0.041 % over the whole plate; the filled band within 0.004 % of 8 mm)."""
     gun = GunModel()
     target = np.full(plate.n_vertices, 0.025)
     speed = speed_for_height(gun, 0.02, 10.0)
@@ -90,9 +90,13 @@ def test_eq_3_11_update_on_parallel_lines_reaches_the_target_in_one_step(plate):
     omega, factor = planner.interval_update(np.full(plate.n_vertices, 10.0), heights, target, inside, plate)
     np.testing.assert_allclose(omega[inside], 10.0 * heights[inside] / 0.025, rtol=1e-12)
     assert np.abs(omega[~inside] / 8.0 - 1.0).max() < 1e-3  # filled into the band from the inside
-    path = add_overruns(planner.interval_path(plate, omega, 10.0, edge_passes=passes), overrun, plate)
+    # the edge passes beside the part are moved by multiples of the reference interval: the rim's 8 mm
+    reference = planner.rim_interval(plate, omega)
+    assert reference == pytest.approx(8.0, rel=1e-3)
+    path = add_overruns(planner.interval_path(plate, omega, reference, edge_passes=5), overrun, plate)
     after = simulate(plate, constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed))
     assert np.abs(after[inner] / 0.025 - 1.0).max() < 1e-3, np.abs(after[inner] / 0.025 - 1.0).max()
+    assert np.abs(after / 0.025 - 1.0).max() < 1e-3  # the whole plate, rim and corners included
 
 
 def test_harmonic_fill_keeps_the_known_values_and_stays_within_their_range(plate):

@@ -17,8 +17,9 @@ has metric length l / omega_v, so isolines at iso-value increment 1 lie omega_v 
 
 The distance is computed with D_v = (s / omega_v)^2 I for a reference interval s (mm) and the isolines
 taken at increment s: these are exactly the isolines at increment 1 of Eq. 3.10 (all metric lengths
-scale by s), but the existing path builders then keep working in mm - their first offset, edge passes
-beside the part and overruns are measured in s, close to the real interval near the boundary.
+scale by s), but the existing path builders then keep working in mm - their edge passes beside the part
+are copies of the first and last isolines moved by multiples of s, so s is taken as the mean interval on
+the boundary (`rim_interval`).
 """
 
 from __future__ import annotations
@@ -82,6 +83,14 @@ def interval_metric(interval_mm: np.ndarray, reference_mm: float) -> np.ndarray:
         bad = int(np.flatnonzero(~(np.isfinite(omega) & (omega > 0)))[0])
         raise PathError(f"the path interval must be positive and finite at every vertex; vertex {bad} has {omega[bad]}")
     return ((reference_mm / omega) ** 2)[:, None, None] * np.eye(3)[None]
+
+
+def rim_interval(surface, interval_mm: np.ndarray) -> float:
+    """The mean interval (mm) over the boundary vertices (over all vertices of a closed surface): the
+    reference interval whose multiples place the edge passes beside the part where they belong."""
+    interval_mm = np.asarray(interval_mm, dtype=np.float64)
+    rim = surface.boundary_vertices
+    return float(interval_mm[rim].mean() if rim.any() else interval_mm.mean())
 
 
 def interval_path(surface, interval_mm: np.ndarray, reference_mm: float, *, pattern: str = "direction_parallel",

@@ -37,22 +37,26 @@ ITERATIONS_CSV_HEADER = ("iteration,rmse_percent,max_percent,mean_percent,interi
                          "interior_mean_percent,interval_min_mm,interval_max_mm,path_s,simulation_s,coating_source")
 
 
-def edge_passes_and_overrun(spec: SprayPathTask, gun, standoff_mm: float) -> tuple[int, float]:
-    """The task's edge passes (resolving 'auto') and overrun (mm), as build_surface_path chooses them."""
+def edge_passes_and_overrun(spec: SprayPathTask, gun, standoff_mm: float, spacing_mm: float) -> tuple[int, float]:
+    """The task's edge passes at spacing_mm apart (resolving 'auto': enough to cover the footprint radius)
+    and overrun (mm), as build_surface_path chooses them."""
     passes = spec.edge_passes
     if passes == "auto":
-        passes = int(np.ceil(gun.footprint_radius(standoff_mm) / spec.spacing_mm))
+        passes = int(np.ceil(gun.footprint_radius(standoff_mm) / spacing_mm))
     overrun = spec.overrun_mm if spec.overrun_mm is not None else gun.footprint_radius(standoff_mm)
     return passes, overrun
 
 
-def adapted_surface_path(spec: SprayPathTask, surface, interval_mm: np.ndarray, passes: int, overrun: float):
-    """Isolines following interval_mm (n,) at the vertices (reference: the task's spacing), with overruns."""
+def adapted_surface_path(spec: SprayPathTask, surface, interval_mm: np.ndarray, gun, standoff_mm: float):
+    """Isolines following interval_mm (n,) at the vertices, with edge passes and overruns (reference
+    interval: the mean on the boundary, so that the passes beside the part follow the rim's interval)."""
+    reference = planner.rim_interval(surface, interval_mm)
+    passes, overrun = edge_passes_and_overrun(spec, gun, standoff_mm, reference)
     seed = spec.seed_curve if isinstance(spec.seed_curve, str) else spec.seed_curve.model_dump()
-    path = planner.interval_path(surface, interval_mm, spec.spacing_mm, pattern=spec.pattern, seed=seed,
+    path = planner.interval_path(surface, interval_mm, reference, pattern=spec.pattern, seed=seed,
                                  spiral=spec.spiral, first_offset=spec.first_offset, edge_passes=passes,
                                  smoothing_radius_mm=spec.smoothing_radius_mm)
-    return add_overruns(path, overrun, surface)
+    return add_overruns(path, overrun, surface), passes, overrun
 
 
 def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
@@ -61,7 +65,6 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
 
     timer, surface, gun = context.timer, context.surface, context.gun
     standoff = float(np.mean(cover.distance))
-    passes, overrun = edge_passes_and_overrun(spec, gun, standoff)
     vertex_guns = cover_at_vertices(cover, surface.vertices)
     if spec.speed_limits_mm_s is not None:
         with timer.stage("first path", f"isotropic, spacing {spec.spacing_mm:g} mm"):
@@ -77,7 +80,7 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
     interval = planner.interval_from_speed(speed, vertex_guns.time_density)
     timer.say(f"  speed field: {source}; interval {interval.min():.3g}..{interval.max():.3g} mm")
     with timer.stage("path", f"{spec.pattern}, interval from 1 / (v t_M)"):
-        path = adapted_surface_path(spec, surface, interval, passes, overrun)
+        path, passes, overrun = adapted_surface_path(spec, surface, interval, gun, standoff)
     timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
               f"non-impact {path.travel_length:,.0f} mm")
     spray = planner.speed_field_path(path, surface, vertex_guns, speed, cover)
@@ -98,7 +101,7 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
     band = control.band_mm if control.band_mm is not None else gun.footprint_radius(standoff)
     error_band = spec.error_band_mm if spec.error_band_mm is not None else gun.footprint_radius(standoff)
     speed = spec.speed_mm_s or speed_for_height(gun, float(np.mean(target)), spec.spacing_mm)
-    passes, overrun = edge_passes_and_overrun(spec, gun, standoff)
+    passes, overrun = edge_passes_and_overrun(spec, gun, standoff, spec.spacing_mm)
     to_boundary = planner.distance_to_boundary(surface)  # once: it serves the update and the metrics
     inside = to_boundary >= band
     evaluated = to_boundary >= error_band
@@ -120,7 +123,7 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
                 path, _, _ = build_surface_path(spec, surface, gun, standoff)
             else:
                 interval, factor = planner.interval_update(interval, heights, target, inside, surface, smoother)
-                path = adapted_surface_path(spec, surface, interval, passes, overrun)
+                path, passes, overrun = adapted_surface_path(spec, surface, interval, gun, standoff)
             spray = constant_speed_path(path, standoff_mm=standoff, speed_mm_s=speed)
         path_seconds = time.perf_counter() - started
         started = time.perf_counter()
