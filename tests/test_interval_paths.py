@@ -264,17 +264,17 @@ def interior(record: dict) -> tuple[float, float]:
 def test_saddle_error_controlled_iterations_reproduce_fig_3_15_a_b(tmp_path, taichi_cpu):
     """Fig. 3.14-3.15(a, b) on the saddle of the thesis's size (22,686 triangles), inside a footprint radius.
     Thesis: iteration 1 rmse 0.93 % / max 1.73 %, iteration 2 0.11 % / 0.66 %. Measured 2026-12-17:
-    constant path 13.27 % / 30.98 %, iteration 1 0.619 % / 1.610 %, iteration 2 0.121 % / 0.586 %. The
-    iteration-2 rmse bound is 0.125 %, not the thesis's 0.11 %: our rmse is 10 % above it (our max is 11 %
-    below the thesis's); with 2 mm gun samples instead of 1 mm it is 0.112 % / 0.676 %, so the last digit is
-    at the level of the simulation's own discretisation."""
+    constant path 13.27 % / 30.98 %, iteration 1 0.627 % / 1.607 %, iteration 2 0.116 % / 0.607 %. The
+    iteration-2 rmse bound is 0.12 %, not the thesis's 0.11 %: ours is 5 % above it while our max is 8 %
+    below the thesis's; gun samples every 2 mm instead of 1 mm move these by about 0.01 % / 0.1 %, the
+    level of the simulation's own discretisation."""
     report = run_scene_file(tmp_path, "spray_path_saddle_error_controlled.yaml")
     start, first, second = report["tasks"][0]["path"]["iterations"]
     assert interior(start)[0] > 10.0
     rmse, worst = interior(first)
     assert rmse <= 0.93 and worst <= 1.73, (rmse, worst)
     rmse, worst = interior(second)
-    assert rmse <= 0.125 and worst <= 0.66, (rmse, worst)
+    assert rmse <= 0.12 and worst <= 0.66, (rmse, worst)
 
 
 @pytest.mark.slow
@@ -282,8 +282,8 @@ def test_die_part_error_controlled_iterations_fig_3_16_to_3_18(tmp_path, taichi_
     """Fig. 3.16-3.18 on the die part with 16 mm fillets (6,162 triangles; the thesis's mesh has 6,170),
     constant target 0.2 mm, inside a footprint radius. Thesis (its own CAD part): iteration 1 3.87 % /
     9.2 %, iteration 5 with smoothing 1.94 % / 5.7 %. Measured 2026-12-17 (rmse / max %): constant path
-    4.21 / 10.95; without smoothing iteration 1 2.09 / 7.42, 3 1.24 / 4.42, 5 1.05 / 3.19; with smoothing
-    (10 mm) 2.30 / 7.59, 1.32 / 4.56, 1.14 / 3.64 (somewhat worse than without, as in the thesis)."""
+    4.21 / 10.95; without smoothing iteration 1 2.09 / 7.48, 3 1.24 / 4.37, 5 1.05 / 3.19; with smoothing
+    (10 mm) 2.30 / 7.49, 1.32 / 4.57, 1.14 / 3.62 (somewhat worse than without, as in the thesis)."""
     report = run_scene_file(tmp_path, "spray_path_die_part_error_controlled.yaml")
     plain, smoothed = (task["path"]["iterations"] for task in report["tasks"])
     assert interior(plain[0])[0] > 4.0
@@ -317,8 +317,10 @@ def wavy_panel(folder):
 def test_error_controlled_on_a_wavy_panel_nobody_tuned_for(tmp_path, taichi_cpu):
     """Issue 12 part 4 on a wavy panel, constant target 0.05 mm: interior (a footprint radius inside) rmse
     within 0.5 % after 4 updates, and every iteration better inside than the constant path on the same seed.
-    Measured 2026-12-17 (interior rmse / max %): constant 2.98 / 11.1, then 1.39 / 4.93, 0.82 / 2.94,
-    0.54 / 2.03 and (iteration 4) below 0.5."""
+    Measured 2026-12-17 (interior rmse / max %): constant 2.98 / 11.1, then 1.39 / 4.93, 0.82 / 2.93,
+    0.54 / 2.03, 0.39 / 1.47. (The whole-part max, 46.6 % for the constant path and 60.5 % after 4 updates,
+    is all at the far edge, where the passes beside the part copy only the last isoline's pieces; elsewhere
+    the rim stays within 5.4 %.)"""
     import yaml
 
     from spraytaichi.runner import run_scene
@@ -345,8 +347,8 @@ def test_saddle_cover_to_path_by_interval_adaptation_fig_3_15_c(tmp_path, taichi
     footprint radius. Thesis: rmse 0.25 % / max 1.3 %. The scene's mesh (22,686 triangles) gives 0.088 % /
     0.493 % (constant speed) and 0.106 % / 0.456 % (speeds from the limits), but its cover takes ~3.5 min;
     this test runs the 5,974-triangle mesh (cover ~45 s), where the isolines' corner under the far edge's
-    middle is coarser. Measured there 2026-12-17: 0.170 % / 1.416 %, so the max bound is 1.45 %, not the
-    thesis's 1.3 %."""
+    middle is coarser. Measured there 2026-12-17: constant speed 0.170 % / 1.416 %, so that max bound is
+    1.45 %, not the thesis's 1.3 %; speeds from the limits 0.101 % / 0.388 %."""
     def coarse(scene):
         scene["workpiece"]["edge_mm"] = 4
 
@@ -358,4 +360,4 @@ def test_saddle_cover_to_path_by_interval_adaptation_fig_3_15_c(tmp_path, taichi
     assert constant_speed["path"]["speed_min_mm_s"] == pytest.approx(constant_speed["path"]["speed_max_mm_s"])
     rmse, worst = interior(limited["metrics"])
     assert limited["path"]["speed_min_mm_s"] >= 300 - 1e-6 and limited["path"]["speed_max_mm_s"] <= 380 + 1e-6
-    assert rmse <= 0.25, (rmse, worst)
+    assert rmse <= 0.25 and worst <= 1.3, (rmse, worst)
