@@ -361,3 +361,18 @@ def test_saddle_cover_to_path_by_interval_adaptation_fig_3_15_c(tmp_path, taichi
     rmse, worst = interior(limited["metrics"])
     assert limited["path"]["speed_min_mm_s"] >= 300 - 1e-6 and limited["path"]["speed_max_mm_s"] <= 380 + 1e-6
     assert rmse <= 0.25 and worst <= 1.3, (rmse, worst)
+
+
+@pytest.mark.parametrize("keys, pattern", [
+    ({"method": "interval", "speed_limits_mm_s": [500, 100]}, r"\[min, max\] with min <= max, got \[500.0, 100.0\]"),
+    ({"method": "velocity", "speed_limits_mm_s": [100, 500]}, r"only applies to method 'interval', not 'velocity'"),
+    ({"method": "interval", "speed_limits_mm_s": [100, 500], "speed_mm_s": 300}, r"either speed_mm_s .* not both"),
+])
+def test_speed_limit_keys_are_checked(keys, pattern):
+    from pydantic import ValidationError
+
+    from spraytaichi.scene import SprayPathTask
+
+    with pytest.raises(ValidationError, match=pattern):
+        SprayPathTask(**keys)
+    assert SprayPathTask(method="error_controlled").error_control.iterations == 2  # the defaults
