@@ -214,6 +214,8 @@ def test_a_measured_coating_drives_the_update_and_the_corrected_path_is_written(
     iterations = np.loadtxt(out / "01_spray_path" / "iterations.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(iterations[:, 0], [0, 1])
     np.testing.assert_array_equal(iterations[:, -1], [1, 0])  # the measured flag
+    header = (out / "01_spray_path" / "iterations.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "iteration" and header[-1] == "measured" and len(header) == iterations.shape[1]
 
 
 @pytest.mark.parametrize("change, pattern", [

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from ..scene import SprayPathTask
 
 ITERATIONS_CSV_HEADER = ("iteration,rmse_percent,max_percent,mean_percent,interior_rmse_percent,interior_max_percent,"
-                         "interior_mean_percent,interval_min_mm,interval_max_mm,path_s,simulation_s,coating_source")
+                         "interior_mean_percent,interval_min_mm,interval_max_mm,path_s,simulation_s,measured")
 
 
 def edge_passes_and_overrun(spec: SprayPathTask, gun, standoff_mm: float, spacing_mm: float) -> tuple[int, float]:
