@@ -10,9 +10,13 @@
 The result is a `SurfacePath`: points on the surface (with face, barycentric coordinates and normal, so
 that data on the mesh can be interpolated onto them) in the order the tool visits them. The move from
 point i to point i + 1 is an impact move when both belong to the same segment, otherwise a non-impact
-jump. The path interval omega (the distance to the neighbouring isolines, used for spray speeds by
-Eq. 3.8) is the iso-value spacing divided by the distance function's gradient norm at the point, which is
-the spacing itself for an exact distance and the local path interval for an anisotropic one.
+jump. The path interval omega (used for spray speeds by Eq. 3.8) is the width of the strip a point
+stands for: the mean of its distances to the nearest lines one iso-level below and one above
+(`neighbour_intervals`). Where a neighbour level is missing or far off (a line's end, the last line)
+the one side found is used, and with neither the iso-value spacing divided by the distance function's
+gradient norm on the point's face. That gradient estimate alone is too noisy for speeds: a piecewise
+linear distance on an irregular mesh has |grad d| off by 2-4 % on many faces (up to 15 %) even where the
+exact distance has |grad d| = 1, and the gun speed would follow that noise.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..errors import PathError
 from ..geodesic.fields import GaussianSmoother, face_gradients
@@ -32,6 +37,9 @@ CLOSING_WEIGHT_MIN = 0.5
 # A face whose |grad d| is below this fraction of its neighbours' largest lies on a ridge of the
 # distance field (see _ridge_corrected_norm).
 RIDGE_RATIO = 0.97
+# A neighbour line gives the path interval only where its distance is within this fraction of the
+# gradient interval (see neighbour_intervals): farther off, the neighbour level ends or turns a corner.
+NEIGHBOUR_TOLERANCE = 0.05
 
 
 @dataclass
@@ -234,13 +242,17 @@ def contour_parallel(surface, spacing_mm: float, *, spiral: bool = False, first_
     passes_of = {}
     for line in outside:
         passes_of.setdefault(id(line.source), []).append(line)
-    spirals, weights = [], []
+    loops = outside + lines
+    interval_of = dict(zip(map(id, loops), neighbour_intervals(loops, spacing_mm,
+                                                               gradient_intervals(surface, dist, loops, spacing_mm))))
+    spirals, weights, intervals = [], [], []
     for stack in loop_stacks(lines):
         lead = sorted(passes_of.get(id(stack[0]), []), key=lambda line: -abs(line.value - stack[0].value))
-        line, weight = _spiral(surface, lead + stack)
+        line, weight, interval = _spiral(surface, lead + stack, [interval_of[id(loop)] for loop in lead + stack])
         spirals.append(line)
         weights.append(weight)
-    return _join_segments(surface, dist, spirals, spacing_mm, weights)
+        intervals.append(interval)
+    return _join_segments(surface, dist, spirals, spacing_mm, weights, intervals)
 
 
 def _smoothed_tangents(points: np.ndarray, closed: bool, window_mm: float) -> np.ndarray:
@@ -295,32 +307,38 @@ def loop_stacks(lines: list[Isoline]) -> list[list[Isoline]]:
     return stacks
 
 
-def _spiral(surface, stack: list[Isoline]) -> Isoline:
+def _spiral(surface, stack: list[Isoline], intervals: list[np.ndarray]):
     """One open line that turns once per loop of the stack, from the outer loop inwards (Fig. 3.10).
 
     Loops are aligned (each starts at its point nearest to the start of the loop before) and parametrised
     by normalised arc length s; the k-th turn runs from loop k to loop k + 1 through
     (1 - s) loop_k(s) + s loop_(k+1)(s), projected back onto the surface. The innermost loop closes it.
 
-    Returns the line and its spray weight per point (k,). The last turn covers the innermost loop's band
+    intervals: the path interval per point (k_i,) of each loop of the stack; a turn's points take the
+    same blend of the two loops' intervals.
+
+    Returns the line, its spray weight per point (k,) and its path interval per point (k,). The last turn covers the innermost loop's band
     only in part: at arc length s it lies s spacings inwards from the loop before, so a fraction 1 - s
     of that band is still bare. The closing loop therefore sprays with weight 1 - s (the gun speeds up
     as 1 / (1 - s)) and stops where the weight falls below CLOSING_WEIGHT_MIN. Spraying it in full, as
     a concentric loop would, doubles the coating at the centre.
     """
     if len(stack) == 1:
-        return stack[0], np.ones(len(stack[0]))
-    aligned = [stack[0].points]
-    for loop in stack[1:]:
+        return stack[0], np.ones(len(stack[0])), intervals[0]
+    aligned, widths = [stack[0].points], [intervals[0]]
+    for loop, interval in zip(stack[1:], intervals[1:]):
         start = int(np.argmin(np.linalg.norm(loop.points - aligned[-1][0], axis=1)))
         aligned.append(np.roll(loop.points, -start, axis=0))
-    turns = []
-    for outer, inner in zip(aligned[:-1], aligned[1:]):
+        widths.append(np.roll(interval, -start))
+    turns, turn_widths = [], []
+    for outer, inner, outer_width, inner_width in zip(aligned[:-1], aligned[1:], widths[:-1], widths[1:]):
         s = _arc_parameter(outer)
         turns.append((1.0 - s)[:, None] * outer + s[:, None] * _at_parameter(inner, s))
+        turn_widths.append((1.0 - s) * outer_width + s * _values_at_parameter(inner, inner_width, s))
     closing_s = _arc_parameter(aligned[-1])
     closing = closing_s <= 1.0 - CLOSING_WEIGHT_MIN
     turns.append(aligned[-1][closing])
+    turn_widths.append(widths[-1][closing])
     weight = np.concatenate([np.ones(sum(len(turn) for turn in turns[:-1])), 1.0 - closing_s[closing]])
     points = np.vstack(turns)
     # Points over the part go back onto the surface; points beside it (from passes outside the part) stay
@@ -332,7 +350,7 @@ def _spiral(surface, stack: list[Isoline]) -> Isoline:
     normals = np.einsum("kc,kcd->kd", bary, surface.vertex_normals[surface.faces[face]])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     return Isoline(value=stack[0].value, points=points, face=face, bary=bary, normals=normals, closed=False,
-                   on_surface=on_surface), weight
+                   on_surface=on_surface), weight, np.concatenate(turn_widths)
 
 
 def _arc_parameter(loop: np.ndarray) -> np.ndarray:
@@ -348,18 +366,127 @@ def _at_parameter(loop: np.ndarray, s: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(s, knots, closed[:, axis]) for axis in range(3)])
 
 
+def _values_at_parameter(loop: np.ndarray, values: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Values (k,) given at the points of a closed loop (k, 3), interpolated at normalised arc lengths s (q,)."""
+    knots = np.concatenate([_arc_parameter(loop), [1.0]])
+    return np.interp(s, knots, np.append(values, values[0]))
+
+
+def gradient_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float) -> list[np.ndarray]:
+    """spacing / |grad dist| on each point's face (ridge-corrected), (k_i,) mm per line: the fallback
+    path interval where a line has no neighbour line."""
+    norm = _ridge_corrected_norm(surface.faces,
+                                 np.linalg.norm(face_gradients(surface.vertices, surface.faces, dist), axis=1))
+    return [spacing_mm / np.maximum(norm[line.face], 1e-12) for line in lines]
+
+
+def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[np.ndarray]) -> list[np.ndarray]:
+    """The path interval (k_i,) mm at each point of each line: the mean of its distances to the nearest
+    line one iso-level below (value - spacing_mm) and one above (value + spacing_mm), i.e. the width of
+    the strip between the midlines to its neighbours.
+
+    fallback (k_i,) per line: an estimate of the interval (spacing / |grad d|), median-filtered along the
+    line over one spacing into a reference. A side whose distance is off the reference by more than
+    NEIGHBOUR_TOLERANCE is left out: there the neighbour level ends, or the lines turn a corner (at the
+    corner of a square loop the nearest point of the next loop is its corner, sqrt(2) spacings away,
+    while the loops are one spacing apart); with both sides left out the point keeps the reference.
+    Parallel lines w apart give w, concentric circles w apart give w, a fan of lines through a point
+    gives r sin(angle step) to first order.
+    """
+    if not np.isfinite(spacing_mm) or spacing_mm <= 0:
+        raise PathError(f"the path spacing must be a positive number of mm, got {spacing_mm}")
+    if not lines:
+        return []
+    lowest = min(line.value for line in lines)
+    level = [int(round((line.value - lowest) / spacing_mm)) for line in lines]
+    by_level = {}
+    for line, key in zip(lines, level):
+        by_level.setdefault(key, []).append(line)
+    searches = {key: PolylineDistance([line.points for line in group], [line.closed for line in group],
+                                      spacing_mm / 4.0) for key, group in by_level.items()}
+    result = []
+    for line, key, estimate in zip(lines, level, fallback):
+        reference = running_median(line.points, estimate, line.closed, spacing_mm)
+        sides = []
+        for other in (key - 1, key + 1):
+            gap = searches[other].distance(line.points) if other in searches else np.full(len(line), np.inf)
+            sides.append(np.where(np.abs(gap - reference) <= NEIGHBOUR_TOLERANCE * reference, gap, np.nan))
+        sides = np.column_stack(sides)
+        found = np.isfinite(sides).sum(axis=1)
+        total = np.nansum(sides, axis=1)
+        result.append(np.where(found > 0, total / np.maximum(found, 1), reference))
+    return result
+
+
+def running_median(points: np.ndarray, values: np.ndarray, closed: bool, window_mm: float) -> np.ndarray:
+    """The median (k,) of values (k,) given along a polyline (k, 3) over about window_mm of its length
+    around each point (the window shrinks at the ends of an open line)."""
+    if len(values) < 3:
+        return values.copy()
+    step = np.median(np.linalg.norm(np.diff(points, axis=0), axis=1))
+    half = int(min(max(1, round(0.5 * window_mm / max(step, 1e-12))), (len(values) - 1) // 2))
+    if closed:
+        padded = np.concatenate([values[-half:], values, values[:half]])
+    else:
+        padded = np.concatenate([np.full(half, np.nan), values, np.full(half, np.nan)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 2 * half + 1)
+    return np.nanmedian(windows, axis=1)
+
+
+class PolylineDistance:
+    """Distance from points to the nearest of some polylines (exact point-to-segment distances).
+
+    The polylines' segments are cut into pieces of at most step_mm; a KD-tree of the piece midpoints
+    gives the NEAREST_PIECES candidates per query, whose exact distances are compared.
+    """
+
+    NEAREST_PIECES = 6
+
+    def __init__(self, polylines: list[np.ndarray], closed: list[bool], step_mm: float):
+        starts, ends = [], []
+        for points, is_closed in zip(polylines, closed):
+            if len(points) < 2:
+                starts.append(points)
+                ends.append(points)
+                continue
+            chain = np.vstack([points, points[:1]]) if is_closed else points
+            a, b = chain[:-1], chain[1:]
+            pieces = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / step_mm).astype(np.int64), 1)
+            edge = np.repeat(np.arange(len(a)), pieces)
+            within = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+            t0, t1 = (within / pieces[edge])[:, None], ((within + 1) / pieces[edge])[:, None]
+            direction = b[edge] - a[edge]
+            starts.append(a[edge] + t0 * direction)
+            ends.append(a[edge] + t1 * direction)
+        self.start, self.end = np.vstack(starts), np.vstack(ends)
+        self.tree = cKDTree(0.5 * (self.start + self.end))
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """(k,) mm from each of points (k, 3) to the nearest polyline."""
+        k = min(self.NEAREST_PIECES, len(self.start))
+        _, near = self.tree.query(points, k=k)
+        near = near.reshape(len(points), k)
+        a, b = self.start[near], self.end[near]  # (k_points, k, 3)
+        ab = b - a
+        t = np.einsum("pkd,pkd->pk", points[:, None] - a, ab) / np.maximum(np.einsum("pkd,pkd->pk", ab, ab), 1e-300)
+        foot = a + np.clip(t, 0.0, 1.0)[..., None] * ab
+        return np.linalg.norm(points[:, None] - foot, axis=2).min(axis=1)
+
+
 def _join_segments(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float,
-                   weights: list[np.ndarray] | None = None) -> SurfacePath:
-    """The lines in tour order as one SurfacePath; weights: the spray weight per point of each line (or 1)."""
+                   weights: list[np.ndarray] | None = None,
+                   intervals: list[np.ndarray] | None = None) -> SurfacePath:
+    """The lines in tour order as one SurfacePath; weights: the spray weight per point of each line (or
+    1); intervals: the path interval per point of each line (default: `neighbour_intervals`)."""
     if not lines:
         raise PathError("the distance field has no isolines at the requested spacing")
     segments = [line.points for line in lines]
     closed = [line.closed for line in lines]
     steps = order_segments(segments, closed)
-    gradient_norm = _ridge_corrected_norm(surface.faces,
-                                          np.linalg.norm(face_gradients(surface.vertices, surface.faces, dist), axis=1))
+    if intervals is None:
+        intervals = neighbour_intervals(lines, spacing_mm, gradient_intervals(surface, dist, lines, spacing_mm))
     parts = {key: [] for key in ("points", "face", "bary", "normals", "segment", "iso_value", "on_surface",
-                                 "spray_weight")}
+                                 "spray_weight", "interval")}
     for number, step in enumerate(steps):
         line = lines[step.segment]
         order = _visit_order(len(line), line.closed, step)
@@ -369,11 +496,11 @@ def _join_segments(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: 
         parts["normals"].append(line.normals[order])
         parts["on_surface"].append(line.on_surface[order])
         parts["spray_weight"].append(weights[step.segment][order] if weights else np.ones(len(order)))
+        parts["interval"].append(intervals[step.segment][order])
         parts["segment"].append(np.full(len(order), number, dtype=np.int64))
         parts["iso_value"].append(np.full(len(order), line.value))
     joined = {key: np.concatenate(value) for key, value in parts.items()}
-    norm = np.maximum(gradient_norm[joined["face"]], 1e-12)
-    return SurfacePath(interval=spacing_mm / norm, **joined)
+    return SurfacePath(**joined)
 
 
 def _ridge_corrected_norm(faces: np.ndarray, values: np.ndarray) -> np.ndarray:
