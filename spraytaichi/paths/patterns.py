@@ -40,6 +40,8 @@ RIDGE_RATIO = 0.97
 # A neighbour line gives the path interval only where its distance is within this fraction of the
 # gradient interval (see neighbour_intervals): farther off, the neighbour level ends or turns a corner.
 NEIGHBOUR_TOLERANCE = 0.05
+# A copied pass point lies beside the part when it is this fraction of the spacing past the rim (see off_part).
+OFF_PART_FRACTION = 0.05
 
 
 @dataclass
@@ -184,16 +186,92 @@ def direction_parallel(surface, seed, spacing_mm: float, *, first_offset: float 
                        metric=None, smoothing_radius_mm: float | None = None) -> SurfacePath:
     """A zigzag of isolines of the distance to the seed (see module docstring).
 
-    edge_passes: extra lines beside the part before the first and after the last isoline, copies of
-    those isolines moved by multiples of the spacing along the distance gradient (off the surface; they
-    take the poses of the points they were moved from), so the rim gets the overlap of neighbouring
-    passes like the inside.
+    edge_passes: extra lines beside the part wherever a line has no neighbour on one side (before the
+    first and after the last isoline, and along an edge the isolines meet at an angle), copies of those
+    lines moved by multiples of the spacing along the distance gradient and kept where they leave the
+    part (off the surface; they take the poses of the points they were moved from), so the rim gets the
+    overlap of neighbouring passes like the inside (`open_side_passes`).
     """
     dist = distance_field(surface, seed_sources(surface, seed), metric=metric, smoothing_radius_mm=smoothing_radius_mm)
     lines = isolines(surface.vertices, surface.faces, dist, iso_levels(dist, spacing_mm, first_offset),
                      vertex_normals=surface.vertex_normals)
-    lines += outer_passes(surface, dist, lines, spacing_mm, edge_passes)
+    lines += open_side_passes(surface, dist, lines, spacing_mm, edge_passes)
     return _join_segments(surface, dist, lines, spacing_mm)
+
+
+def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float, count: int) -> list[Isoline]:
+    """Passes beside the part wherever a line has no neighbour line on one side (k = 1..count).
+
+    A point whose nearest line one level below (above) is more than (1 + NEIGHBOUR_TOLERANCE) gradient
+    intervals away is the last line on that side: the part ends there, or the line runs into an edge
+    that the isolines meet at an angle (the far edge of a part whose distance varies along that edge).
+    Such points are copied k * spacing against (along) the distance gradient, and of the copies only the
+    points that leave the part are kept (a copy over the part would spray it twice; a point whose k-th
+    copy is over the part has no further copies, as where the lines merely spread), each kept run of
+    points a line of its own at iso-value value -+ k * spacing. For isolines parallel to the part's
+    edges this gives the copies of the first and the last line of `outer_passes`.
+    """
+    if count <= 0 or not lines:
+        return []
+    lowest = min(line.value for line in lines)
+    level = [int(round((line.value - lowest) / spacing_mm)) for line in lines]
+    by_level = {}
+    for line, key in zip(lines, level):
+        by_level.setdefault(key, []).append(line)
+    searches = {key: PolylineDistance([line.points for line in group], [line.closed for line in group],
+                                      spacing_mm / 4.0) for key, group in by_level.items()}
+    estimates = gradient_intervals(surface, dist, lines, spacing_mm)
+    passes = []
+    for line, key, estimate in zip(lines, level, estimates):
+        if len(line) < 2:
+            continue
+        reference = running_median(line.points, estimate, line.closed, spacing_mm)
+        # n x tangent points up the gradient (the function grows to the line's left); the line's own
+        # smoothed tangents keep it smooth up to the line's ends
+        g = np.cross(line.normals, _smoothed_tangents(line.points, line.closed, spacing_mm))
+        g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
+        for sign in (-1, 1):
+            other = key + sign
+            gap = searches[other].distance(line.points) if other in searches else np.full(len(line), np.inf)
+            alone = gap > (1.0 + NEIGHBOUR_TOLERANCE) * reference
+            if not alone.any():
+                continue
+            keep = alone
+            for k in range(1, count + 1):
+                moved = line.points + sign * k * spacing_mm * g
+                keep = keep & off_part(surface, moved, spacing_mm)  # a point whose copy is over the part stops
+                for run in _runs(keep, line.closed and keep.all()):
+                    if len(run) < 2:
+                        continue
+                    copy = Isoline(value=line.value + sign * k * spacing_mm, points=moved[run], face=line.face[run],
+                                   bary=line.bary[run], normals=line.normals[run],
+                                   closed=line.closed and len(run) == len(line), on_surface=np.zeros(len(run), dtype=bool))
+                    copy.source = line
+                    passes.append(copy)
+    return passes
+
+
+def off_part(surface, points: np.ndarray, spacing_mm: float) -> np.ndarray:
+    """(k,) bool: the points (k, 3) lie beside the part, not over it: the offset from their nearest surface
+    point has a tangential part of more than OFF_PART_FRACTION * spacing_mm (a point over the part is
+    offset along the normal; a point past the rim is offset along the surface)."""
+    face, bary, _ = locate_points(surface, points)
+    nearest = np.einsum("kc,kcd->kd", bary, surface.vertices[surface.faces[face]])
+    corners = surface.vertices[surface.faces[face]]
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    offset = points - nearest
+    tangential = offset - np.einsum("kd,kd->k", offset, normal)[:, None] * normal
+    return np.linalg.norm(tangential, axis=1) > OFF_PART_FRACTION * spacing_mm
+
+
+def _runs(mask: np.ndarray, whole_loop: bool) -> list[np.ndarray]:
+    """Index arrays of the runs of consecutive True entries of mask (k,) (the whole range for a loop
+    that is all True)."""
+    if whole_loop:
+        return [np.arange(len(mask))]
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return [np.arange(start, end) for start, end in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))]
 
 
 def outer_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float, count: int,

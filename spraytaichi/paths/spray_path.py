@@ -95,9 +95,14 @@ class SprayPath:
 def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
     """Continue the open segments past their ends at the boundary by overrun_mm along the end tangents.
 
-    Only ends that leave the part get an overrun: ends off the surface, or on the boundary of `surface`
-    (a Surface). An end inside the part, such as the inner end of a spiral, stops where it is: a run
-    past it would spray the part a second time.
+    Only ends that leave the part get an overrun: ends whose mesh location (their own point, or for a
+    point off the surface the surface point it was copied from) lies on the boundary of `surface` (a
+    Surface). An end inside the part, such as the inner end of a spiral, stops where it is: a run past
+    it would spray the part a second time. So does the end of a pass beside the part that was cut where
+    the pass would come back over the part (`patterns.open_side_passes`): its source point is inside,
+    and a run past it would spray over the passes of the next levels along the same edge. An end with
+    another segment of the same iso-value within overrun_mm (a pass beside the part that continues the
+    line past an edge the isolines meet at a shallow angle) runs on only up to that segment.
 
     The new points are off the surface (on_surface False) and keep the face, barycentric coordinates,
     normal, interval and iso-value of the end point they continue, so they take that point's gun pose.
@@ -108,8 +113,10 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
     change = np.diff(path.segment, prepend=-1, append=-1) != 0  # (k + 1,): a segment starts or ends here
     ends = np.union1d(np.flatnonzero(change[:-1]), np.flatnonzero(change[1:]))  # first and last rows of segments
     leaves_part = np.zeros(len(path), dtype=bool)
-    leaves_part[ends] = ~path.on_surface[ends] | (
-        _distance_to_boundary(surface, path.points[ends]) <= 1e-3 * surface.mean_edge_length)
+    source = np.einsum("kc,kcd->kd", path.bary[ends], surface.vertices[surface.faces[path.face[ends]]])
+    leaves_part[ends] = _distance_to_boundary(surface, source) <= 1e-3 * surface.mean_edge_length
+    reach = np.full(len(path), float(overrun_mm))
+    reach[ends] = np.minimum(overrun_mm, _gap_to_same_level(path, ends, overrun_mm))
     rows, points = [], []
     for segment in np.unique(path.segment):
         index = np.flatnonzero(path.segment == segment)
@@ -118,9 +125,10 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
             rows.append(index)
             points.append(line)
             continue
-        first, last = int(leaves_part[index[0]]), int(leaves_part[index[-1]])
-        before = [line[:1] + overrun_mm * _unit(line[0] - line[1])] if first else []
-        after = [line[-1:] + overrun_mm * _unit(line[-1] - line[-2])] if last else []
+        first = int(leaves_part[index[0]] and reach[index[0]] > 0)
+        last = int(leaves_part[index[-1]] and reach[index[-1]] > 0)
+        before = [line[:1] + reach[index[0]] * _unit(line[0] - line[1])] if first else []
+        after = [line[-1:] + reach[index[-1]] * _unit(line[-1] - line[-2])] if last else []
         rows.append(np.concatenate([index[:1]] * first + [index] + [index[-1:]] * last))
         points.append(np.vstack(before + [line] + after))
     rows = np.concatenate(rows)
@@ -128,6 +136,25 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
     result.points = np.vstack(points)
     moved = np.linalg.norm(result.points - path.points[rows], axis=1) > 0
     result.on_surface = result.on_surface & ~moved
+    return result
+
+
+def _gap_to_same_level(path: SurfacePath, ends: np.ndarray, reach_mm: float) -> np.ndarray:
+    """(e,) mm for the end rows `ends` of path segments: the distance to the nearest point of another
+    segment with the same iso-value, if within reach_mm, else inf."""
+    result = np.full(len(ends), np.inf)
+    for value in np.unique(path.iso_value[ends]):
+        rows = np.flatnonzero(path.iso_value == value)
+        if len(np.unique(path.segment[rows])) < 2:
+            continue
+        tree = cKDTree(path.points[rows])
+        for number, end in enumerate(ends):
+            if path.iso_value[end] != value:
+                continue
+            near = rows[tree.query_ball_point(path.points[end], reach_mm)]
+            near = near[path.segment[near] != path.segment[end]]
+            if len(near):
+                result[number] = np.linalg.norm(path.points[near] - path.points[end], axis=1).min()
     return result
 
 
