@@ -119,3 +119,36 @@ def test_wavy_panel_and_cad_panel_are_deterministic_height_fields():
     assert (edges.max(axis=1) / edges.min(axis=1)).max() > 8  # CAD-style slivers
     seed = lower_edge_polyline(seed=5)
     assert np.allclose(seed[:, 1], -90.0) and np.allclose(seed[:, 2], wavy_height(seed[:, 0], seed[:, 1], 5))
+
+
+@pytest.mark.slow
+def test_isolines_meeting_the_far_edge_at_an_angle_get_passes_along_it(taichi_cpu):
+    """Half circles around a point seed in the middle of a 200 mm plate's lower edge meet the upper edge
+    at angles up to 63 deg; passes copied from the last level only left the upper edge 47 % short
+    (measured 2026-12-18). With passes wherever a line has no neighbour on the far side, the constant-speed
+    path lays the planned height along the far edge and into its corners."""
+    from spraytaichi.compute.bvh import TriangleBVH
+    from spraytaichi.deposition.coating import coating_heights, influence_pairs, sample_points_at_vertices
+    from spraytaichi.deposition.gun import GunModel
+    from spraytaichi.paths.patterns import direction_parallel
+    from spraytaichi.paths.spray_path import add_overruns, constant_speed_path, path_guns, speed_for_height
+    from spraytaichi.surface.mesh import Surface
+    from spraytaichi.surface.shapes import make_shape
+
+    shape = make_shape("plane", edge_mm=4.0)
+    plate = Surface(shape.vertices, shape.faces, given_normals=shape.normals, boundary_sides=shape.boundary_sides)
+    gun = GunModel()
+    radius = gun.footprint_radius(100.0)
+    path = direction_parallel(plate, {"point": [0.0, -100.0, 0.0]}, 10.0, edge_passes=int(np.ceil(radius / 10.0)))
+    spray = constant_speed_path(add_overruns(path, radius, plate), standoff_mm=100.0,
+                                speed_mm_s=speed_for_height(gun, 0.02, 10.0))
+    guns = path_guns(spray, 1.0)
+    samples = sample_points_at_vertices(plate)
+    heights = coating_heights(gun, guns, samples, influence_pairs(TriangleBVH(plate.vertices, plate.faces), gun, guns,
+                                                                   samples))
+    error = heights / 0.02 - 1.0
+    xy = plate.vertices[:, :2]
+    away_from_seed = np.linalg.norm(xy - [0.0, -100.0], axis=1) > 60.0  # the seed point is on the rim: left out
+    assert np.abs(error[away_from_seed]).max() < 0.01
+    upper = xy[:, 1] > 99.9
+    assert np.abs(error[upper]).max() < 0.01
