@@ -57,16 +57,22 @@ def test_interval_method_with_constant_speed_and_time_density_gives_the_constant
 
 def test_interval_follows_a_time_density_that_varies_across_the_lines(plate):
     """t_M growing along y: omega(y) = 1 / (v t_M(y)); the anisotropic distance is the integral of 1 / omega
-    and the isolines' interval follows omega(y) (measured 2026-12-17: within 0.37 %)."""
+    and the isolines follow omega(y). A path point's interval is the mean gap to the lines on both sides
+    (paths.patterns.neighbour_intervals), which on the lines with two neighbours is omega(y) to second
+    order (measured 2026-12-18: within 0.03 %); the first and last lines have one neighbour, and their
+    interval is the gap to it."""
     y = plate.vertices[:, 1]
     t_m = 1e-4 * (1.0 + 0.5 * (y + 100.0) / 200.0)
     omega = planner.interval_from_speed(np.full(plate.n_vertices, 1000.0), t_m)
     path = planner.interval_path(plate, omega, 10.0)
     expected = 1.0 / (1000.0 * 1e-4 * (1.0 + 0.5 * (path.points[:, 1] + 100.0) / 200.0))
-    assert np.abs(path.interval / expected - 1.0).max() < 0.01
-    # the isoline of value 10 (k + 1/2) lies where the integral of 10 / omega from the lower side reaches it
     levels = np.unique(path.iso_value)
     heights = [np.median(path.points[path.iso_value == level, 1]) for level in levels]
+    inner = (path.iso_value > levels[0]) & (path.iso_value < levels[-1])
+    assert np.abs(path.interval[inner] / expected[inner] - 1.0).max() < 0.002
+    for end, gap in ((levels[0], heights[1] - heights[0]), (levels[-1], heights[-1] - heights[-2])):
+        np.testing.assert_allclose(path.interval[path.iso_value == end], gap, rtol=0.002)
+    # the isoline of value 10 (k + 1/2) lies where the integral of 10 / omega from the lower side reaches it
     grid = np.linspace(-100.0, 100.0, 20001)
     integral = np.concatenate([[0.0], np.cumsum(np.diff(grid) * 10.0 * 1000.0 * 1e-4 *
                                                   (1.0 + 0.5 * (grid[:-1] + grid[1:] + 200.0) / 400.0))])
