@@ -17,9 +17,12 @@ Surazhsky et al. 2005), with at most three windows kept on each half-edge:
 - Every vertex whose distance d_v is settled is a pseudo-source (sigma = d_v, S = v) for the edges
   opposite it: shortest paths bend only at vertices, and this is where a saddle or boundary vertex
   starts the windows that go round it.
+- A window is dropped, when it arrives and again when it is taken from the queue, where bending at an end
+  vertex of its edge is at least as short on all of its interval (Xin and Wang 2009: the test at the
+  interval's two ends decides it, since |S P| - |A P| is monotone along the edge).
 - Windows arriving on a half-edge with the same source position and offset (within `MERGE` edge
-  lengths) are merged into one interval; otherwise the half-edge keeps the three windows whose
-  pointwise minimum, sampled at five points of the edge, is smallest.
+  lengths) are merged into one interval; otherwise the half-edge keeps the `SLOTS` windows whose
+  pointwise minimum, sampled at `SAMPLES` points of the edge, is smallest.
 - Windows and vertices are processed in the order of their smallest distance (a binary heap in one
   serial Taichi kernel; Dijkstra order keeps late corrections rare).
 
@@ -59,7 +62,7 @@ MERGE = 1e-6       # point-source windows whose sources agree within this many e
 COLLINEAR = 1e-6   # segment sources merge when on one line within this many edge lengths
 WINDOW_WIDTH = 8   # sigma, source segment s0x, s0y, s1x, s1y, interval t0, t1, seeded (1) or not (0)
 INF = math.inf
-COUNTERS = 4       # heap size, overflow flag, windows processed, vertices processed
+COUNTERS = 7       # heap size, overflow flag, windows processed, vertices processed, windows offered, stored, dropped at pop
 
 
 @ti.func
@@ -337,10 +340,11 @@ def _merge_sources(win: A, s: ti.i32, c: ti.i32, gap: ti.f64, line_gap: ti.f64) 
 
 @ti.func
 def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, win_ver: A, samples: A, lay: A,
-           elen: A, heap_key: A, heap_item: A, heap_ver: A, counters: A, max_distance: ti.f64, tol: ti.f64,
-           eps: ti.f64):
-    """A window arrives on half-edge h: merge it, store it in a free slot, or let it replace the slot whose
-    loss costs least (compared on SAMPLES points of the edge); then queue it."""
+           elen: A, dist: A, corner_vertex: A, heap_key: A, heap_item: A, heap_ver: A, counters: A,
+           max_distance: ti.f64, tol: ti.f64, eps: ti.f64):
+    """A window arrives on half-edge h: drop it where an end vertex of the edge already does at least as well
+    on all of it, merge it, store it in a free slot, or let it replace the slot whose loss costs least
+    (compared on SAMPLES points of the edge); then queue it."""
     length = elen[h]
     base = h * SLOTS
     done = 0
@@ -351,7 +355,11 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
     sig = pending[row, 0]
     t0 = pending[row, 5]
     t1 = pending[row, 6]
-    if _window_key(h, win, scratch, lay, elen) > max_distance:
+    counters[4] += 1
+    key = _window_key(h, win, scratch, lay, elen)
+    if key > max_distance:
+        done = 1
+    elif pending[row, 7] == 0.0 and _dominated_by_ends(h, win, scratch, dist, lay, elen, corner_vertex, tol) != 0:
         done = 1
     for q in range(SLOTS):
         s = base + q
@@ -369,7 +377,7 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
         for q in range(SLOTS):
             if target < 0 and win[base + q, 0] == INF:
                 target = base + q
-        if target < 0 and _window_key(h, win, scratch, lay, elen) >= _ceiling(samples, base) - tol:
+        if target < 0 and key >= _ceiling(samples, base) - tol:
             done = 1  # the candidate is nowhere below the largest sampled value of the edge: it cannot win
     if done == 0:
         _store_samples(h, win, scratch, samples, lay, elen, eps)
@@ -386,60 +394,92 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
             for k in range(SAMPLES):
                 samples[target, k] = samples[scratch, k]
             win_id[target] = sid
-    elif target >= 0:
+    elif target >= 0:  # a slot grown by merging: its samples and key anew
         _store_samples(h, win, target, samples, lay, elen, eps)
+        key = _window_key(h, win, target, lay, elen)
     if target >= 0:
+        counters[5] += 1
         win_ver[target] += 1
-        _heap_push(_window_key(h, win, target, lay, elen), target, win_ver[target], heap_key, heap_item, heap_ver,
-                   counters)
+        _heap_push(key, target, win_ver[target], heap_key, heap_item, heap_ver, counters)
 
 
 @ti.func
-def _cone_on_edge(h: ti.i32, win: A, s: ti.i32, e: ti.i32, shared: ti.i32, lay: A, elen: A, eps: ti.f64):
-    """Part [lo, hi] of half-edge e (same face as h) seen through window slot s of h; lo > hi when none.
-    Its ends are the edge's ends where they are seen straight, and where the rays from the source's
-    nearest points to the interval's ends, continued past them, cross the edge. shared: which end of e
-    (0 its first, 1 its second) is also an end of h; that one is seen straight exactly when it lies in
-    the interval."""
+def _dominated_by_ends(h: ti.i32, win: A, s: ti.i32, dist: A, lay: A, elen: A, corner_vertex: A, tol: ti.f64) -> ti.i32:
+    """Is every point of the window's interval reached at least as short by bending at one end vertex of its
+    edge (Xin and Wang 2009)? Along the edge A -> B, |S P(t)| - t never grows and |S P(t)| - (L - t) never
+    falls, so it is enough to compare the interval's far end from A with A, and its far end from B with B.
+    The vertex values are lengths of real paths, so what passes through the window is no shorter than a
+    path through that vertex; shortest paths bend at a vertex only where it is a saddle or boundary vertex,
+    which starts windows of its own, and go round it on one side otherwise."""
     ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
-    ex, ey, vx, vy, le = _edge_frame(e, lay, elen)
-    lo = INF
-    hi = -INF
-    for k in range(2):  # the edge's ends, where they are seen straight
-        t = 0.0 if k == 0 else le
-        seen = 0
-        if k == shared:  # h's last vertex (e after h) or h's first vertex (e before h)
-            if shared == 0:
-                seen = win[s, 6] >= length * (1.0 - eps)
-            else:
-                seen = win[s, 5] <= eps * length
-        else:
-            qx = ex + t * vx
-            qy = ey + t * vy
-            nx, ny = _nearest_on_source(win, s, qx, qy)
-            seen = _window_distance(h, win, s, qx, qy, lay, elen, eps) <= \
-                win[s, 0] + ti.sqrt((qx - nx) ** 2 + (qy - ny) ** 2) * (1.0 + 1e-12)
-        if seen != 0:
-            lo = ti.min(lo, t)
-            hi = ti.max(hi, t)
+    g = h // 3
+    j = h - 3 * g
+    va = corner_vertex[h]
+    vb = corner_vertex[3 * g + (j + 1) % 3]
+    sig = win[s, 0]
+    t0 = win[s, 5]
+    t1 = win[s, 6]
+    result = 0
+    px = ax + t1 * ux
+    py = ay + t1 * uy
+    mx, my = _nearest_on_source(win, s, px, py)
+    if sig + ti.sqrt((px - mx) ** 2 + (py - my) ** 2) > dist[va] + t1 + tol:
+        result = 1
+    px = ax + t0 * ux
+    py = ay + t0 * uy
+    mx, my = _nearest_on_source(win, s, px, py)
+    if sig + ti.sqrt((px - mx) ** 2 + (py - my) ** 2) > dist[vb] + (length - t0) + tol:
+        result = 1
+    return result
+
+
+@ti.func
+def _cones(h: ti.i32, win: A, s: ti.i32, cx: ti.f64, cy: ti.f64, value_c: ti.f64, lay: A, elen: A, eps: ti.f64):
+    """Parts [lo, hi] of the two other edges of h's face (B -> C, then C -> A, for h = A -> B) seen through
+    window slot s, as a vector (lo1, hi1, lo2, hi2); lo > hi where none. value_c: the window's distance at
+    the third vertex C = (cx, cy). A part's ends are the edge's ends where they are seen straight (B and A,
+    shared with h, exactly when they lie in the interval; C when value_c is its straight distance), and
+    where the rays from the source's nearest points to the interval's ends, continued past them, cross
+    the edge."""
+    ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
+    g = h // 3
+    j = h - 3 * g
+    nx, ny = _nearest_on_source(win, s, cx, cy)
+    c_seen = value_c <= win[s, 0] + ti.sqrt((cx - nx) ** 2 + (cy - ny) ** 2) * (1.0 + 1e-12)
+    out = ti.Vector([INF, -INF, INF, -INF])
+    le1 = elen[3 * g + (j + 1) % 3]
+    le2 = elen[3 * g + (j + 2) % 3]
+    if win[s, 6] >= length * (1.0 - eps):  # B, the first end of B -> C
+        out[0] = 0.0
+        out[1] = 0.0
+    if c_seen:
+        out[0] = ti.min(out[0], le1)
+        out[1] = ti.max(out[1], le1)
+        out[2] = 0.0
+        out[3] = 0.0
+    if win[s, 5] <= eps * length:  # A, the second end of C -> A
+        out[2] = ti.min(out[2], le2)
+        out[3] = ti.max(out[3], le2)
     for k in range(2):  # the cone's two rays N(P) -> P at the interval's ends P = P(t0), P(t1)
         t = win[s, 5 + k]
         px = ax + t * ux
         py = ay + t * uy
-        nx, ny = _nearest_on_source(win, s, px, py)
-        dx = px - nx
-        dy = py - ny
-        den = dx * vy - dy * vx
-        if ti.abs(den) > 1e-300:
-            bx = ex - nx
-            by = ey - ny
-            tau = (bx * dy - by * dx) / den
-            frac = (bx * vy - by * vx) / den
-            if frac >= 1.0 - eps and tau >= -eps * le and tau <= le * (1.0 + eps):
-                tau = ti.min(ti.max(tau, 0.0), le)
-                lo = ti.min(lo, tau)
-                hi = ti.max(hi, tau)
-    return lo, hi
+        mx, my = _nearest_on_source(win, s, px, py)
+        dx = px - mx
+        dy = py - my
+        for q in ti.static(range(2)):
+            ex, ey, vx, vy, le = _edge_frame(3 * g + (j + 1 + q) % 3, lay, elen)
+            den = dx * vy - dy * vx
+            if ti.abs(den) > 1e-300:
+                bx = ex - mx
+                by = ey - my
+                tau = (bx * dy - by * dx) / den
+                frac = (bx * vy - by * vx) / den
+                if frac >= 1.0 - eps and tau >= -eps * le and tau <= le * (1.0 + eps):
+                    tau = ti.min(ti.max(tau, 0.0), le)
+                    out[2 * q] = ti.min(out[2 * q], tau)
+                    out[2 * q + 1] = ti.max(out[2 * q + 1], tau)
+    return out
 
 
 @ti.kernel
@@ -460,7 +500,8 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
             if n_pending > 0:
                 for i in range(n_pending):
                     _offer(state.pending_edge[i], i, state.pending, state.pending_id[i], state.win, state.win_id,
-                           state.win_ver, state.samples, mesh.lay, mesh.elen, state.heap_key, state.heap_item,
+                           state.win_ver, state.samples, mesh.lay, mesh.elen, state.dist, mesh.corner_vertex,
+                           state.heap_key, state.heap_item,
                            state.heap_ver, state.counters, max_distance, tol, eps)
                 n_pending = 0
             else:
@@ -496,6 +537,10 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                                 state.pending[n_pending, 6] = mesh.elen[across]
                                 state.pending[n_pending, 7] = 0.0
                                 n_pending += 1
+                elif version == state.win_ver[item] and state.win[item, 7] == 0.0 and _dominated_by_ends(item // SLOTS, state.win, item, state.dist,
+                                                                             mesh.lay, mesh.elen, mesh.corner_vertex,
+                                                                             tol) != 0:
+                    state.counters[6] += 1
                 elif version == state.win_ver[item]:
                     state.counters[2] += 1
                     s = item
@@ -503,14 +548,17 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                     g = h // 3
                     j = h - 3 * g
                     sid = state.win_id[s]
+                    c = 3 * g + (j + 2) % 3  # the face's third vertex
+                    cx = mesh.lay[c, 0]
+                    cy = mesh.lay[c, 1]
+                    value_c = _window_distance(h, state.win, s, cx, cy, mesh.lay, mesh.elen, eps)
                     for q in range(3):  # the face's vertices: the edge's two ends are its first and last samples
                         k = 3 * g + (j + q) % 3
                         value = state.samples[s, 0]
                         if q == 1:
                             value = state.samples[s, SAMPLES - 1]
                         elif q == 2:
-                            value = _window_distance(h, state.win, s, mesh.lay[k, 0], mesh.lay[k, 1], mesh.lay,
-                                                     mesh.elen, eps)
+                            value = value_c
                         _set_vertex(mesh.corner_vertex[k], value, sid, state.dist, state.dist_id, state.heap_key,
                                     state.heap_item, state.heap_ver, state.counters, max_distance, tol)
                     ax, ay, ux, uy, length = _edge_frame(h, mesh.lay, mesh.elen)
@@ -518,28 +566,28 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                     side = ti.min(ux * (state.win[s, 2] - ay) - uy * (state.win[s, 1] - ax),
                                   ux * (state.win[s, 4] - ay) - uy * (state.win[s, 3] - ax))
                     if side <= eps * length:
+                        cones = _cones(h, state.win, s, cx, cy, value_c, mesh.lay, mesh.elen, eps)
                         for q in range(1, 3):  # the cone on to the two other edges
                             e = 3 * g + (j + q) % 3
                             across = mesh.twin[e]
-                            if across >= 0:
-                                lo, hi = _cone_on_edge(h, state.win, s, e, q - 1, mesh.lay, mesh.elen, eps)
-                                if hi - lo > eps * mesh.elen[e]:
-                                    le = mesh.elen[e]
-                                    state.pending_edge[n_pending] = across
-                                    state.pending_id[n_pending] = sid
-                                    state.pending[n_pending, 0] = state.win[s, 0]
-                                    for r in range(2):
-                                        x = state.win[s, 1 + 2 * r]
-                                        y = state.win[s, 2 + 2 * r]
-                                        state.pending[n_pending, 1 + 2 * r] = mesh.unfold[e, 0] * x \
-                                            - mesh.unfold[e, 1] * y + mesh.unfold[e, 2]
-                                        state.pending[n_pending, 2 + 2 * r] = mesh.unfold[e, 1] * x \
-                                            + mesh.unfold[e, 0] * y + mesh.unfold[e, 3]
-                                    state.pending[n_pending, 5] = le - hi
-                                    state.pending[n_pending, 6] = le - lo
-                                    state.pending[n_pending, 7] = 0.0
-                                    n_pending += 1
-
+                            lo = cones[2 * q - 2]
+                            hi = cones[2 * q - 1]
+                            if across >= 0 and hi - lo > eps * mesh.elen[e]:
+                                le = mesh.elen[e]
+                                state.pending_edge[n_pending] = across
+                                state.pending_id[n_pending] = sid
+                                state.pending[n_pending, 0] = state.win[s, 0]
+                                for r in range(2):
+                                    x = state.win[s, 1 + 2 * r]
+                                    y = state.win[s, 2 + 2 * r]
+                                    state.pending[n_pending, 1 + 2 * r] = mesh.unfold[e, 0] * x \
+                                        - mesh.unfold[e, 1] * y + mesh.unfold[e, 2]
+                                    state.pending[n_pending, 2 + 2 * r] = mesh.unfold[e, 1] * x \
+                                        + mesh.unfold[e, 0] * y + mesh.unfold[e, 3]
+                                state.pending[n_pending, 5] = le - hi
+                                state.pending[n_pending, 6] = le - lo
+                                state.pending[n_pending, 7] = 0.0
+                                n_pending += 1
 
 @ti.kernel
 def _reset(win: F64_2D, dist: F64_1D, dist_id: I32_1D, counters: I32_1D):
