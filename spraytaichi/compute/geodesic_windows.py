@@ -50,9 +50,10 @@ SeedPack = ti.types.argpack(n_vertex=ti.i32, vertex=I32_1D, vertex_value=F64_1D,
 # (3m, 4), corner vertices (3m,), and the corners around every vertex as CSR: vc_start (n + 1,), vc_corner (3m,)),
 MeshPack = ti.types.argpack(lay=F64_2D, elen=F64_1D, twin=I32_1D, unfold=F64_2D, corner_vertex=I32_1D,
                             vc_start=I32_1D, vc_corner=I32_1D)
-# and the solve's state: window slots, their ids, versions and edge samples, vertex distances and ids,
+# and the solve's state: window slots, their ids, versions, edge samples (and whether computed), vertex distances and ids,
 # the pending windows of one step, the heap, the counters.
-StatePack = ti.types.argpack(win=F64_2D, win_id=I32_1D, win_ver=I32_1D, samples=F64_2D, dist=F64_1D, dist_id=I32_1D,
+StatePack = ti.types.argpack(win=F64_2D, win_id=I32_1D, win_ver=I32_1D, samples=F64_2D, sampled=I32_1D, dist=F64_1D,
+                             dist_id=I32_1D,
                              pending=F64_2D, pending_edge=I32_1D, pending_id=I32_1D, heap_key=F64_1D,
                              heap_item=I32_1D, heap_ver=I32_1D, counters=I32_1D)
 
@@ -103,10 +104,11 @@ def _inside_face(g: ti.i32, px: ti.f64, py: ti.f64, lay: A, elen: A, eps: ti.f64
 
 
 @ti.func
-def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, lay: A, elen: A, eps: ti.f64) -> ti.f64:
+def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, d0: ti.f64, d1: ti.f64, lay: A, elen: A,
+                     eps: ti.f64) -> ti.f64:
     """Length of the path from window slot s on half-edge h to the point (qx, qy) of the face's layout:
     straight where the segment to the nearest source point crosses the window's interval, else bent at
-    its nearer end."""
+    its nearer end (d0, d1: the window's distances at its interval's ends)."""
     ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
     sig = win[s, 0]
     t0 = win[s, 5]
@@ -133,61 +135,78 @@ def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, lay: 
             t = t0 if e == 0 else t1
             px = ax + t * ux
             py = ay + t * uy
-            mx, my = _nearest_on_source(win, s, px, py)
-            value = ti.min(value, sig + ti.sqrt((px - mx) ** 2 + (py - my) ** 2)
-                           + ti.sqrt((qx - px) ** 2 + (qy - py) ** 2))
+            value = ti.min(value, (d0 if e == 0 else d1) + ti.sqrt((qx - px) ** 2 + (qy - py) ** 2))
     return value
 
 
 @ti.func
-def _window_key(h: ti.i32, win: A, s: ti.i32, lay: A, elen: A) -> ti.f64:
+def _window_key(h: ti.i32, win: A, s: ti.i32, d0: ti.f64, d1: ti.f64, lay: A, elen: A) -> ti.f64:
     """Smallest distance on the window's interval: sigma + distance between the source and the interval
-    (two segments in the plane that do not cross: the smallest of the four end-to-segment distances)."""
+    (two segments in the plane that do not cross: the smallest of the four end-to-segment distances).
+    d0, d1: the window's distances at its interval's ends (_interval_end_values)."""
     ax, ay, ux, uy, _length = _edge_frame(h, lay, elen)
-    best = INF
-    for e in range(2):  # the interval's ends to the source
-        t = win[s, 5 + e]
-        px = ax + t * ux
-        py = ay + t * uy
-        mx, my = _nearest_on_source(win, s, px, py)
-        best = ti.min(best, ti.sqrt((px - mx) ** 2 + (py - my) ** 2))
+    best = ti.min(d0, d1)
     for e in range(2):  # the source's ends to the interval
         sx = win[s, 1 + 2 * e]
         sy = win[s, 2 + 2 * e]
         t = ti.min(ti.max((sx - ax) * ux + (sy - ay) * uy, win[s, 5]), win[s, 6])
-        best = ti.min(best, ti.sqrt((ax + t * ux - sx) ** 2 + (ay + t * uy - sy) ** 2))
-    return win[s, 0] + best
+        best = ti.min(best, win[s, 0] + ti.sqrt((ax + t * ux - sx) ** 2 + (ay + t * uy - sy) ** 2))
+    return best
 
 
 @ti.func
-def _store_samples(h: ti.i32, win: A, s: ti.i32, samples: A, lay: A, elen: A, eps: ti.f64):
-    """Distances of window slot s at SAMPLES evenly spaced points of its own edge, kept in samples[s, :].
-    A point of the edge is seen straight where it lies inside the interval; elsewhere the path bends at
-    the nearer interval end (whose distances are computed once)."""
-    ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
+def _interval_end_values(h: ti.i32, win: A, s: ti.i32, lay: A, elen: A):
+    """Distances (d0, d1) of window slot s at the ends P(t0), P(t1) of its interval."""
+    ax, ay, ux, uy, _length = _edge_frame(h, lay, elen)
     sig = win[s, 0]
-    t0 = win[s, 5]
-    t1 = win[s, 6]
     ends = ti.Vector([0.0, 0.0])
     for e in ti.static(range(2)):
-        t = t0 if e == 0 else t1
+        t = win[s, 5 + e]
         px = ax + t * ux
         py = ay + t * uy
         mx, my = _nearest_on_source(win, s, px, py)
         ends[e] = sig + ti.sqrt((px - mx) ** 2 + (py - my) ** 2)
+    return ends[0], ends[1]
+
+
+@ti.func
+def _edge_value(h: ti.i32, win: A, s: ti.i32, t: ti.f64, d0: ti.f64, d1: ti.f64, lay: A, elen: A,
+                eps: ti.f64) -> ti.f64:
+    """Distance of window slot s at the point t of its own edge: straight where t lies inside the interval,
+    elsewhere bent at the nearer interval end (d0, d1: the distances there)."""
+    ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
+    t0 = win[s, 5]
+    t1 = win[s, 6]
+    value = 0.0
+    if t < t0 - eps * length:
+        value = d0 + (t0 - t)
+    elif t > t1 + eps * length:
+        value = d1 + (t - t1)
+    else:
+        qx = ax + t * ux
+        qy = ay + t * uy
+        nx, ny = _nearest_on_source(win, s, qx, qy)
+        value = win[s, 0] + ti.sqrt((qx - nx) ** 2 + (qy - ny) ** 2)
+    return value
+
+
+@ti.func
+def _store_samples(h: ti.i32, win: A, s: ti.i32, samples: A, lay: A, elen: A, eps: ti.f64):
+    """Distances of window slot s at SAMPLES evenly spaced points of its own edge, kept in samples[s, :]."""
+    length = elen[h]
+    d0, d1 = _interval_end_values(h, win, s, lay, elen)
     for k in range(SAMPLES):
-        t = length * k / (SAMPLES - 1)
-        value = 0.0
-        if t < t0 - eps * length:
-            value = ends[0] + (t0 - t)
-        elif t > t1 + eps * length:
-            value = ends[1] + (t - t1)
-        else:
-            qx = ax + t * ux
-            qy = ay + t * uy
-            nx, ny = _nearest_on_source(win, s, qx, qy)
-            value = sig + ti.sqrt((qx - nx) ** 2 + (qy - ny) ** 2)
-        samples[s, k] = value
+        samples[s, k] = _edge_value(h, win, s, length * k / (SAMPLES - 1), d0, d1, lay, elen, eps)
+
+
+@ti.func
+def _sample_slots(h: ti.i32, win: A, samples: A, sampled: A, lay: A, elen: A, eps: ti.f64):
+    """Make sure the edge samples of every slot of half-edge h are computed (they are computed only when
+    slots must be compared: most windows land in a free slot)."""
+    for r in range(SLOTS):
+        if sampled[h * SLOTS + r] == 0:
+            _store_samples(h, win, h * SLOTS + r, samples, lay, elen, eps)
+            sampled[h * SLOTS + r] = 1
 
 
 @ti.func
@@ -339,7 +358,8 @@ def _merge_sources(win: A, s: ti.i32, c: ti.i32, gap: ti.f64, line_gap: ti.f64) 
 
 
 @ti.func
-def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, win_ver: A, samples: A, lay: A,
+def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, win_ver: A, samples: A, sampled: A,
+           lay: A,
            elen: A, dist: A, corner_vertex: A, heap_key: A, heap_item: A, heap_ver: A, counters: A,
            max_distance: ti.f64, tol: ti.f64, eps: ti.f64):
     """A window arrives on half-edge h: drop it where an end vertex of the edge already does at least as well
@@ -356,10 +376,11 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
     t0 = pending[row, 5]
     t1 = pending[row, 6]
     counters[4] += 1
-    key = _window_key(h, win, scratch, lay, elen)
+    d0, d1 = _interval_end_values(h, win, scratch, lay, elen)
+    key = _window_key(h, win, scratch, d0, d1, lay, elen)
     if key > max_distance:
         done = 1
-    elif pending[row, 7] == 0.0 and _dominated_by_ends(h, win, scratch, dist, lay, elen, corner_vertex, tol) != 0:
+    elif pending[row, 7] == 0.0 and _dominated_by_ends(h, win, scratch, d0, d1, dist, elen, corner_vertex, tol) != 0:
         done = 1
     for q in range(SLOTS):
         s = base + q
@@ -377,26 +398,33 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
         for q in range(SLOTS):
             if target < 0 and win[base + q, 0] == INF:
                 target = base + q
-        if target < 0 and key >= _ceiling(samples, base) - tol:
-            done = 1  # the candidate is nowhere below the largest sampled value of the edge: it cannot win
-    if done == 0:
-        _store_samples(h, win, scratch, samples, lay, elen, eps)
         if target < 0:
+            _sample_slots(h, win, samples, sampled, lay, elen, eps)
+            if key >= _ceiling(samples, base) - tol:
+                done = 1  # the candidate is nowhere below the largest sampled value of the edge: it cannot win
+    if done == 0:
+        if target < 0:  # every slot taken: the candidate replaces the one whose loss costs least, if any
+            _store_samples(h, win, scratch, samples, lay, elen, eps)
             best = _replaced_sample_sum(samples, base, -1, scratch) - tol
             for q in range(SLOTS):
                 total = _replaced_sample_sum(samples, base, q, scratch)
                 if total < best:
                     best = total
                     target = base + q
+            if target >= 0:
+                for k in range(SAMPLES):
+                    samples[target, k] = samples[scratch, k]
+                sampled[target] = 1
+        else:
+            sampled[target] = 0
         if target >= 0:
             for k in ti.static(range(WINDOW_WIDTH)):
                 win[target, k] = win[scratch, k]
-            for k in range(SAMPLES):
-                samples[target, k] = samples[scratch, k]
             win_id[target] = sid
     elif target >= 0:  # a slot grown by merging: its samples and key anew
-        _store_samples(h, win, target, samples, lay, elen, eps)
-        key = _window_key(h, win, target, lay, elen)
+        sampled[target] = 0
+        e0, e1 = _interval_end_values(h, win, target, lay, elen)
+        key = _window_key(h, win, target, e0, e1, lay, elen)
     if target >= 0:
         counters[5] += 1
         win_ver[target] += 1
@@ -404,31 +432,20 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
 
 
 @ti.func
-def _dominated_by_ends(h: ti.i32, win: A, s: ti.i32, dist: A, lay: A, elen: A, corner_vertex: A, tol: ti.f64) -> ti.i32:
+def _dominated_by_ends(h: ti.i32, win: A, s: ti.i32, d0: ti.f64, d1: ti.f64, dist: A, elen: A, corner_vertex: A,
+                       tol: ti.f64) -> ti.i32:
     """Is every point of the window's interval reached at least as short by bending at one end vertex of its
     edge (Xin and Wang 2009)? Along the edge A -> B, |S P(t)| - t never grows and |S P(t)| - (L - t) never
-    falls, so it is enough to compare the interval's far end from A with A, and its far end from B with B.
-    The vertex values are lengths of real paths, so what passes through the window is no shorter than a
-    path through that vertex; shortest paths bend at a vertex only where it is a saddle or boundary vertex,
-    which starts windows of its own, and go round it on one side otherwise."""
-    ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
+    falls, so it is enough to compare the interval's far end from A with A, and its far end from B with B
+    (d0, d1: the window's distances at P(t0), P(t1)). The vertex values are lengths of real paths, so what
+    passes through the window is no shorter than a path through that vertex; shortest paths bend at a
+    vertex only where it is a saddle or boundary vertex, which starts windows of its own, and go round it
+    on one side otherwise."""
     g = h // 3
-    j = h - 3 * g
     va = corner_vertex[h]
-    vb = corner_vertex[3 * g + (j + 1) % 3]
-    sig = win[s, 0]
-    t0 = win[s, 5]
-    t1 = win[s, 6]
+    vb = corner_vertex[3 * g + (h - 3 * g + 1) % 3]
     result = 0
-    px = ax + t1 * ux
-    py = ay + t1 * uy
-    mx, my = _nearest_on_source(win, s, px, py)
-    if sig + ti.sqrt((px - mx) ** 2 + (py - my) ** 2) > dist[va] + t1 + tol:
-        result = 1
-    px = ax + t0 * ux
-    py = ay + t0 * uy
-    mx, my = _nearest_on_source(win, s, px, py)
-    if sig + ti.sqrt((px - mx) ** 2 + (py - my) ** 2) > dist[vb] + (length - t0) + tol:
+    if d1 > dist[va] + win[s, 6] + tol or d0 > dist[vb] + (elen[h] - win[s, 5]) + tol:
         result = 1
     return result
 
@@ -500,7 +517,7 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
             if n_pending > 0:
                 for i in range(n_pending):
                     _offer(state.pending_edge[i], i, state.pending, state.pending_id[i], state.win, state.win_id,
-                           state.win_ver, state.samples, mesh.lay, mesh.elen, state.dist, mesh.corner_vertex,
+                           state.win_ver, state.samples, state.sampled, mesh.lay, mesh.elen, state.dist, mesh.corner_vertex,
                            state.heap_key, state.heap_item,
                            state.heap_ver, state.counters, max_distance, tol, eps)
                 n_pending = 0
@@ -537,57 +554,58 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                                 state.pending[n_pending, 6] = mesh.elen[across]
                                 state.pending[n_pending, 7] = 0.0
                                 n_pending += 1
-                elif version == state.win_ver[item] and state.win[item, 7] == 0.0 and _dominated_by_ends(item // SLOTS, state.win, item, state.dist,
-                                                                             mesh.lay, mesh.elen, mesh.corner_vertex,
-                                                                             tol) != 0:
-                    state.counters[6] += 1
                 elif version == state.win_ver[item]:
-                    state.counters[2] += 1
                     s = item
                     h = s // SLOTS
-                    g = h // 3
-                    j = h - 3 * g
-                    sid = state.win_id[s]
-                    c = 3 * g + (j + 2) % 3  # the face's third vertex
-                    cx = mesh.lay[c, 0]
-                    cy = mesh.lay[c, 1]
-                    value_c = _window_distance(h, state.win, s, cx, cy, mesh.lay, mesh.elen, eps)
-                    for q in range(3):  # the face's vertices: the edge's two ends are its first and last samples
-                        k = 3 * g + (j + q) % 3
-                        value = state.samples[s, 0]
-                        if q == 1:
-                            value = state.samples[s, SAMPLES - 1]
-                        elif q == 2:
+                    d0, d1 = _interval_end_values(h, state.win, s, mesh.lay, mesh.elen)
+                    if state.win[s, 7] == 0.0 and _dominated_by_ends(h, state.win, s, d0, d1, state.dist, mesh.elen,
+                                                                     mesh.corner_vertex, tol) != 0:
+                        state.counters[6] += 1  # an end vertex of the edge now does at least as well
+                    else:
+                        state.counters[2] += 1
+                        g = h // 3
+                        j = h - 3 * g
+                        sid = state.win_id[s]
+                        c = 3 * g + (j + 2) % 3  # the face's third vertex
+                        cx = mesh.lay[c, 0]
+                        cy = mesh.lay[c, 1]
+                        value_c = _window_distance(h, state.win, s, cx, cy, d0, d1, mesh.lay, mesh.elen, eps)
+                        for q in range(3):  # the face's vertices
+                            k = 3 * g + (j + q) % 3
                             value = value_c
-                        _set_vertex(mesh.corner_vertex[k], value, sid, state.dist, state.dist_id, state.heap_key,
-                                    state.heap_item, state.heap_ver, state.counters, max_distance, tol)
-                    ax, ay, ux, uy, length = _edge_frame(h, mesh.lay, mesh.elen)
-                    # the cone goes on only where some of the source lies beyond the edge (not on this face's side)
-                    side = ti.min(ux * (state.win[s, 2] - ay) - uy * (state.win[s, 1] - ax),
-                                  ux * (state.win[s, 4] - ay) - uy * (state.win[s, 3] - ax))
-                    if side <= eps * length:
-                        cones = _cones(h, state.win, s, cx, cy, value_c, mesh.lay, mesh.elen, eps)
-                        for q in range(1, 3):  # the cone on to the two other edges
-                            e = 3 * g + (j + q) % 3
-                            across = mesh.twin[e]
-                            lo = cones[2 * q - 2]
-                            hi = cones[2 * q - 1]
-                            if across >= 0 and hi - lo > eps * mesh.elen[e]:
-                                le = mesh.elen[e]
-                                state.pending_edge[n_pending] = across
-                                state.pending_id[n_pending] = sid
-                                state.pending[n_pending, 0] = state.win[s, 0]
-                                for r in range(2):
-                                    x = state.win[s, 1 + 2 * r]
-                                    y = state.win[s, 2 + 2 * r]
-                                    state.pending[n_pending, 1 + 2 * r] = mesh.unfold[e, 0] * x \
-                                        - mesh.unfold[e, 1] * y + mesh.unfold[e, 2]
-                                    state.pending[n_pending, 2 + 2 * r] = mesh.unfold[e, 1] * x \
-                                        + mesh.unfold[e, 0] * y + mesh.unfold[e, 3]
-                                state.pending[n_pending, 5] = le - hi
-                                state.pending[n_pending, 6] = le - lo
-                                state.pending[n_pending, 7] = 0.0
-                                n_pending += 1
+                            if q == 0:
+                                value = _edge_value(h, state.win, s, 0.0, d0, d1, mesh.lay, mesh.elen, eps)
+                            elif q == 1:
+                                value = _edge_value(h, state.win, s, mesh.elen[h], d0, d1, mesh.lay, mesh.elen, eps)
+                            _set_vertex(mesh.corner_vertex[k], value, sid, state.dist, state.dist_id, state.heap_key,
+                                        state.heap_item, state.heap_ver, state.counters, max_distance, tol)
+                        ax, ay, ux, uy, length = _edge_frame(h, mesh.lay, mesh.elen)
+                        # the cone goes on only where some of the source lies beyond the edge (not on this face's side)
+                        side = ti.min(ux * (state.win[s, 2] - ay) - uy * (state.win[s, 1] - ax),
+                                      ux * (state.win[s, 4] - ay) - uy * (state.win[s, 3] - ax))
+                        if side <= eps * length:
+                            cones = _cones(h, state.win, s, cx, cy, value_c, mesh.lay, mesh.elen, eps)
+                            for q in range(1, 3):  # the cone on to the two other edges
+                                e = 3 * g + (j + q) % 3
+                                across = mesh.twin[e]
+                                lo = cones[2 * q - 2]
+                                hi = cones[2 * q - 1]
+                                if across >= 0 and hi - lo > eps * mesh.elen[e]:
+                                    le = mesh.elen[e]
+                                    state.pending_edge[n_pending] = across
+                                    state.pending_id[n_pending] = sid
+                                    state.pending[n_pending, 0] = state.win[s, 0]
+                                    for r in range(2):
+                                        x = state.win[s, 1 + 2 * r]
+                                        y = state.win[s, 2 + 2 * r]
+                                        state.pending[n_pending, 1 + 2 * r] = mesh.unfold[e, 0] * x \
+                                            - mesh.unfold[e, 1] * y + mesh.unfold[e, 2]
+                                        state.pending[n_pending, 2 + 2 * r] = mesh.unfold[e, 1] * x \
+                                            + mesh.unfold[e, 0] * y + mesh.unfold[e, 3]
+                                    state.pending[n_pending, 5] = le - hi
+                                    state.pending[n_pending, 6] = le - lo
+                                    state.pending[n_pending, 7] = 0.0
+                                    n_pending += 1
 
 @ti.kernel
 def _reset(win: F64_2D, dist: F64_1D, dist_id: I32_1D, counters: I32_1D):
@@ -646,6 +664,7 @@ class WindowMesh:
         self.win_id = ti.ndarray(ti.i32, shape=n_slots)
         self.win_ver = ti.ndarray(ti.i32, shape=n_slots)
         self.samples = ti.ndarray(ti.f64, shape=(n_slots, SAMPLES))
+        self.sampled = ti.ndarray(ti.i32, shape=n_slots)  # are a slot's samples computed?
         self.dist = ti.ndarray(ti.f64, shape=max(self.n, 1))
         self.dist_id = ti.ndarray(ti.i32, shape=max(self.n, 1))
         self.counters = ti.ndarray(ti.i32, shape=COUNTERS)
@@ -693,6 +712,7 @@ class WindowMesh:
             _reset(self.win, self.dist, self.dist_id, self.counters)
             heap_key, heap_item, heap_ver = self._heap_arrays()
             state = StatePack(win=self.win, win_id=self.win_id, win_ver=self.win_ver, samples=self.samples,
+                              sampled=self.sampled,
                               dist=self.dist, dist_id=self.dist_id, pending=pending, pending_edge=pending_edge,
                               pending_id=pending_id, heap_key=heap_key, heap_item=heap_item, heap_ver=heap_ver,
                               counters=self.counters)
