@@ -15,17 +15,21 @@ Rows (the solver is set up once per mesh and not timed; each row times one `solv
 - the thesis-sized saddle, about 360,000 triangles: isotropic (bar < 1.5 s) and anisotropic with a
   varying tensor field (bar < 3 s), with potpourri3d on the isotropic case.
 The mean relative difference to potpourri3d is printed next to each row as a sanity check (it is
-not an error: potpourri3d's fast marching is itself about 1 % off).
+not an error: potpourri3d's fast marching is itself about 1 % off). Next to the wall times, each row
+gives the smallest process CPU time of its runs (cpu_min_s) and, for this solver, its ratio to fast
+marching's (cpu_ratio_to_fmm): both run on one thread, and on a shared machine the CPU time is the
+steadier measure (wall times there vary by +-40 % and more).
 
     python kernels/bench_geodesic.py [--arch cpu] [--repeats N] [--json F]
 """
 
 from __future__ import annotations
 
+import statistics
 import time
 
 import numpy as np
-from common import bench_arguments, print_table, time_call, write_results
+from common import bench_arguments, print_table, write_results
 
 
 def full_sphere(n: int = 20000, radius: float = 100.0, jitter: float = 0.3, seed: int = 0):
@@ -53,9 +57,29 @@ def varying_tensors(vertices: np.ndarray) -> np.ndarray:
             + w[None, :, None] * w[None, None, :])
 
 
+def time_call(function, repeats: int) -> dict:
+    """common.time_call's figures (median and min wall time after one warm-up call, first call, all runs)
+    and the smallest process CPU time of the runs, cpu_min_s."""
+    start = time.perf_counter()
+    function()
+    first = time.perf_counter() - start
+    runs, cpu = [], []
+    for _ in range(repeats):
+        cpu_start = time.process_time()
+        start = time.perf_counter()
+        function()
+        runs.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - cpu_start)
+    return {"median_s": statistics.median(runs), "min_s": min(runs), "first_call_s": first, "runs_s": runs,
+            "cpu_min_s": min(cpu)}
+
+
 def _row(kernel, size, taichi, reference=None, reference_name="-", **extra):
     row = {"kernel": kernel, "size": size, "taichi": taichi, "reference_name": reference_name,
-           "reference": reference, "ratio": taichi["median_s"] / reference["median_s"] if reference else None}
+           "reference": reference, "ratio": taichi["median_s"] / reference["median_s"] if reference else None,
+           "cpu_min_s": taichi["cpu_min_s"]}
+    if reference:
+        row["cpu_ratio_to_fmm"] = taichi["cpu_min_s"] / reference["cpu_min_s"]
     row.update(extra)
     return row
 
@@ -103,9 +127,11 @@ def saddle_rich_rows(repeats: int) -> list[dict]:
         none = np.array([], dtype=np.int64)
         exact_call = lambda: igl.exact_geodesic(vertices, faces.astype(np.int64), np.array([source]), none,  # noqa: E731
                                                 np.arange(len(vertices)), none)
+        cpu_start = time.process_time()
         start = time.perf_counter()
         exact = exact_call()
         exact_s = time.perf_counter() - start
+        exact_cpu = time.process_time() - cpu_start
         solver = GeodesicSolver(vertices, faces)
         fmm = pp3d.MeshFastMarchingDistanceSolver(vertices, faces)
         heat = pp3d.MeshHeatMethodDistanceSolver(vertices, faces)
@@ -123,8 +149,10 @@ def saddle_rich_rows(repeats: int) -> list[dict]:
         rows[-3]["reference_name"] = "potpourri3d fast marching"
         rows[-3]["reference"] = fmm_time
         rows[-3]["ratio"] = rows[-3]["taichi"]["median_s"] / fmm_time["median_s"]
+        rows[-3]["cpu_ratio_to_fmm"] = rows[-3]["cpu_min_s"] / fmm_time["cpu_min_s"]
         rows.append(_row(f"saddle-rich: {name}, libigl exact (MMP)", size,
-                         {"median_s": exact_s, "min_s": exact_s, "first_call_s": exact_s, "runs_s": [exact_s]}))
+                         {"median_s": exact_s, "min_s": exact_s, "first_call_s": exact_s, "runs_s": [exact_s],
+                          "cpu_min_s": exact_cpu}))
     return rows
 
 
@@ -172,7 +200,8 @@ if __name__ == "__main__":
         row["arch"] = arch
     print_table(rows)
     for row in rows:
-        extras = {k: v for k, v in row.items() if k in ("setup_s", "windows_per_face", "mean_rel_difference_to_reference",
+        extras = {k: v for k, v in row.items() if k in ("cpu_min_s", "cpu_ratio_to_fmm", "setup_s", "windows_per_face",
+                                                         "mean_rel_difference_to_reference",
                                                          "split_rounds", "work_vertices", "mean_rel_error",
                                                          "p99_rel_error", "max_rel_error", "below_chord")}
         if extras:

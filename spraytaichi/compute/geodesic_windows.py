@@ -26,6 +26,11 @@ Surazhsky et al. 2005), with at most three windows kept on each half-edge:
 - Windows and vertices are processed in the order of their smallest distance (a binary heap in one
   serial Taichi kernel; Dijkstra order keeps late corrections rare).
 
+The error left (about 0.03 % mean on saddle-rich meshes, too long, never too short) comes from the
+windows a half-edge cannot keep, not from the edge length: it stays flat under refinement at SLOTS = 3
+and falls about 5-fold with SLOTS = 5 and 20-fold with SLOTS = 8 (1.7x and 2.6x the windows processed);
+SAMPLES = 17 lowers it by a fifth, MERGE has no effect.
+
 The mesh is given intrinsically (face layouts from edge lengths), so an edge-scaled anisotropic metric
 (Sec. 3.4.2) runs through the same code. Measured error against exact MMP distances on saddle-rich
 meshes: see kernels/bench_geodesic.py and the README.
