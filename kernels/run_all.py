@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_cover  # noqa: E402
 import bench_deposition  # noqa: E402
+import bench_error_iteration  # noqa: E402
 import bench_geodesic  # noqa: E402
 import bench_ik  # noqa: E402
 import bench_milling  # noqa: E402
@@ -38,7 +39,8 @@ def main() -> None:
     rows = (bench_occlusion.run(problem, args.repeats) + bench_deposition.run(problem, args.repeats)
             + bench_cover.run(problem, args.repeats) + bench_geodesic.run(problem, args.repeats)
             + bench_smoothing.run(args.repeats) + bench_ik.run(args.repeats) + bench_ik.run_joint_path(args.repeats)
-            + bench_placement.run(args.repeats) + bench_shapes.run(args.repeats) + bench_milling.run(args.repeats))
+            + bench_placement.run(args.repeats) + bench_shapes.run(args.repeats) + bench_milling.run(args.repeats)
+            + bench_error_iteration.run(args.repeats))
     for row in rows:
         row["arch"] = arch
     print_table(rows)
