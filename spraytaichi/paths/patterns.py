@@ -202,6 +202,19 @@ def direction_parallel(surface, seed, spacing_mm: float, *, first_offset: float 
     return _join_segments(surface, dist, lines, spacing_mm)
 
 
+def level_searches(lines: list[Isoline], spacing_mm: float) -> tuple[list[int], dict]:
+    """Each line's level index (the number of spacings above the lowest line) and, per level, a
+    PolylineDistance over that level's lines (their nearest points, for the neighbour searches)."""
+    lowest = min(line.value for line in lines)
+    level = [int(round((line.value - lowest) / spacing_mm)) for line in lines]
+    by_level = {}
+    for line, key in zip(lines, level):
+        by_level.setdefault(key, []).append(line)
+    searches = {key: PolylineDistance([line.points for line in group], [line.closed for line in group],
+                                      spacing_mm / 4.0) for key, group in by_level.items()}
+    return level, searches
+
+
 def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float, count: int) -> list[Isoline]:
     """Passes beside the part wherever a line has no neighbour line on one side (k = 1..count).
 
@@ -216,13 +229,7 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
     """
     if count <= 0 or not lines:
         return []
-    lowest = min(line.value for line in lines)
-    level = [int(round((line.value - lowest) / spacing_mm)) for line in lines]
-    by_level = {}
-    for line, key in zip(lines, level):
-        by_level.setdefault(key, []).append(line)
-    searches = {key: PolylineDistance([line.points for line in group], [line.closed for line in group],
-                                      spacing_mm / 4.0) for key, group in by_level.items()}
+    level, searches = level_searches(lines, spacing_mm)
     estimates = gradient_intervals(surface, dist, lines, spacing_mm)
     passes = []
     for line, key, estimate in zip(lines, level, estimates):
@@ -502,13 +509,7 @@ def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[
         raise PathError(f"the path spacing must be a positive number of mm, got {spacing_mm}")
     if not lines:
         return []
-    lowest = min(line.value for line in lines)
-    level = [int(round((line.value - lowest) / spacing_mm)) for line in lines]
-    by_level = {}
-    for line, key in zip(lines, level):
-        by_level.setdefault(key, []).append(line)
-    searches = {key: PolylineDistance([line.points for line in group], [line.closed for line in group],
-                                      spacing_mm / 4.0) for key, group in by_level.items()}
+    level, searches = level_searches(lines, spacing_mm)
     result = []
     for line, key, estimate in zip(lines, level, fallback):
         reference = running_median(line.points, estimate, line.closed, spacing_mm)
