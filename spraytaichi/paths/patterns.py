@@ -42,6 +42,10 @@ RIDGE_RATIO = 0.97
 NEIGHBOUR_TOLERANCE = 0.05
 # A copied pass point lies beside the part when it is this fraction of the spacing past the rim (see off_part).
 OFF_PART_FRACTION = 0.05
+# An edge pass keeps only its points at least this many spacings from every isoline and from every
+# pass placed before it: where the isolines meet an edge in a V, the passes of the two arms would cross.
+PASS_CLEARANCE = 0.75
+CROSSING_COS = 0.866  # passes whose offset directions differ by more than 30 degrees cross
 
 
 @dataclass
@@ -225,13 +229,16 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
     points that leave the part are kept (a copy over the part would spray it twice; a point whose k-th
     copy is over the part has no further copies, as where the lines merely spread), each kept run of
     points a line of its own at iso-value value -+ k * spacing. For isolines parallel to the part's
-    edges this gives the copies of the first and the last line of `outer_passes`.
+    edges this gives the copies of the first and the last line of `outer_passes`. A copy keeps only its
+    points at least PASS_CLEARANCE spacings from every isoline and every pass placed before it, so that
+    the passes of two lines that meet an edge in a V do not cross beside it.
     """
     if count <= 0 or not lines:
         return []
     level, searches = level_searches(lines, spacing_mm)
     estimates = gradient_intervals(surface, dist, lines, spacing_mm)
-    passes = []
+    # the sides of the lines that have no neighbour there: (line, sign, points alone on that side, g)
+    sides = []
     for line, key, estimate in zip(lines, level, estimates):
         if len(line) < 2:
             continue
@@ -244,20 +251,33 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
             other = key + sign
             gap = searches[other].distance(line.points) if other in searches else np.full(len(line), np.inf)
             alone = gap > (1.0 + NEIGHBOUR_TOLERANCE) * reference
-            if not alone.any():
-                continue
-            keep = alone
-            for k in range(1, count + 1):
-                moved = line.points + sign * k * spacing_mm * g
-                keep = keep & off_part(surface, moved, spacing_mm)  # a point whose copy is over the part stops
-                for run in _runs(keep, line.closed and keep.all()):
-                    if len(run) < 2:
-                        continue
-                    copy = Isoline(value=line.value + sign * k * spacing_mm, points=moved[run], face=line.face[run],
-                                   bary=line.bary[run], normals=line.normals[run],
-                                   closed=line.closed and len(run) == len(line), on_surface=np.zeros(len(run), dtype=bool))
-                    copy.source = line
-                    passes.append(copy)
+            if alone.any():
+                sides.append([line, sign, alone, g])
+    # the k-th copies of every side before the (k + 1)-th ones: a pass nearer the part has precedence
+    placed = []
+    passes = []
+    for k in range(1, count + 1):
+        for side in sides:
+            line, sign, keep, g = side
+            moved = line.points + sign * k * spacing_mm * g
+            keep = keep & off_part(surface, moved, spacing_mm)  # a point whose copy is over the part stops ...
+            # ... and so does one whose copy comes too close to a pass placed before it that runs off in
+            # another direction (the two arms of a V; passes that continue neighbouring lines are parallel)
+            for tree, directions in placed:
+                gap, nearest = tree.query(moved)
+                crossing = np.einsum("kd,kd->k", sign * g, directions[nearest]) < CROSSING_COS
+                keep = keep & ~((gap < PASS_CLEARANCE * spacing_mm) & crossing)
+            side[2] = keep
+            runs = [run for run in _runs(keep, line.closed and keep.all()) if len(run) >= 2]
+            if runs:
+                kept = np.concatenate(runs)
+                placed.append((cKDTree(moved[kept]), sign * g[kept]))
+            for run in runs:
+                copy = Isoline(value=line.value + sign * k * spacing_mm, points=moved[run], face=line.face[run],
+                               bary=line.bary[run], normals=line.normals[run],
+                               closed=line.closed and len(run) == len(line), on_surface=np.zeros(len(run), dtype=bool))
+                copy.source = line
+                passes.append(copy)
     return passes
 
 
