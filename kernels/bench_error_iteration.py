@@ -18,7 +18,7 @@ import statistics
 import time
 
 import numpy as np
-from common import bench_arguments, print_table, write_results
+from common import standalone_main
 
 STAGES = ("update", "path", "gun samples", "cone pairs", "visibility", "deposition")
 
@@ -122,16 +122,12 @@ def run(repeats: int = 5) -> list[dict]:
     return rows
 
 
-if __name__ == "__main__":
-    from spraytaichi.compute import device
-
-    args = bench_arguments(__doc__)
-    arch = device.init(args.arch)
-    rows = run(args.repeats)
-    for row in rows:
-        row["arch"] = arch
-    print_table(rows)
+def report(rows: list[dict]) -> None:
+    """The stage times of each row."""
     for row in rows:
         print(f"  {row['kernel']}: " + ", ".join(f"{name} {1e3 * seconds:.0f} ms"
                                                  for name, seconds in row["stages_s"].items()))
-    write_results(args.json, rows)
+
+
+if __name__ == "__main__":
+    standalone_main(run, __doc__, report)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from common import bench_arguments, print_table, time_call, write_results
+from common import standalone_main, time_call
 
 
 def run(repeats: int = 5, edge_mm: float = 1.25) -> list[dict]:
@@ -52,17 +52,5 @@ def run(repeats: int = 5, edge_mm: float = 1.25) -> list[dict]:
              "max_abs_difference_mm": difference}]
 
 
-def main() -> None:
-    args = bench_arguments(__doc__)
-    from spraytaichi.compute import device
-
-    arch = device.init(args.arch)
-    rows = run(args.repeats)
-    for row in rows:
-        row["arch"] = arch
-    print_table(rows)
-    write_results(args.json, rows)
-
-
 if __name__ == "__main__":
-    main()
+    standalone_main(run, __doc__)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from common import bench_arguments, print_table, time_call, write_results
+from common import standalone_main, time_call
 
 
 def run(repeats: int = 7, edge_mm: float = 1.45, radius_mm: float = 10.0) -> list[dict]:
@@ -35,18 +35,10 @@ def run(repeats: int = 7, edge_mm: float = 1.45, radius_mm: float = 10.0) -> lis
              "ratio": taichi["median_s"] / reference["median_s"], "setup_s": setup, "max_abs_difference": difference}]
 
 
-def main() -> None:
-    args = bench_arguments(__doc__)
-    from spraytaichi.compute import device
-
-    arch = device.init(args.arch)
-    rows = run(args.repeats)
-    for row in rows:
-        row["arch"] = arch
-    print_table(rows)
+def report(rows: list[dict]) -> None:
+    """The set-up time and the largest difference to scipy."""
     print(f"neighbourhood set-up {rows[0]['setup_s']:.2f} s; max |taichi - scipy| {rows[0]['max_abs_difference']:.2e}")
-    write_results(args.json, rows)
 
 
 if __name__ == "__main__":
-    main()
+    standalone_main(run, __doc__, report)

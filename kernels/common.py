@@ -94,6 +94,22 @@ def bench_arguments(doc: str):
     return parser.parse_args()
 
 
+def standalone_main(run, doc: str, report=None) -> None:
+    """Entry point of a kernel speed test with its own input: run(repeats) -> rows; report(rows) prints
+    extra lines after the table (optional)."""
+    from spraytaichi.compute import device
+
+    args = bench_arguments(doc)
+    arch = device.init(args.arch)
+    rows = run(args.repeats)
+    for row in rows:
+        row["arch"] = arch
+    print_table(rows)
+    if report is not None:
+        report(rows)
+    write_results(args.json, rows)
+
+
 def bench_main(run, doc: str) -> None:
     """Entry point of one kernel speed test file: run(problem, repeats) -> rows on the die problem."""
     from spraytaichi.compute import device
