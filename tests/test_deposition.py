@@ -107,6 +107,31 @@ def test_pair_list_matches_dense_numpy_cone_test(fine_plane):
     assert np.array_equal(np.diff(pairs.sample_ptr), in_cone.sum(axis=1))
 
 
+@pytest.mark.parametrize("opening_deg", [18.33, 60.0, 100.0])
+def test_cell_prefilter_keeps_every_cone_pair_on_a_closed_part(taichi_cpu, opening_deg):
+    # the grid-cell pre-filter of cone_pairs must give exactly the pairs of the test of every gun against
+    # every sample, also for guns among the samples (inside a cell's ball), guns far away, cones wider than
+    # a half-space, and samples on every side of a closed part
+    from spraytaichi.compute import deposition_kernels as kernels
+    from spraytaichi.surface.shapes import whole_sphere_mesh
+
+    vertices, faces = whole_sphere_mesh(3000, 80.0, 0.3, 2)
+    normals = Surface(vertices, faces).vertex_normals
+    rng = np.random.default_rng(7)
+    positions = np.concatenate([rng.normal(0.0, 60.0, (120, 3)), rng.normal(0.0, 400.0, (80, 3))])
+    directions = rng.normal(0.0, 1.0, (200, 3))
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    cos_gamma = math.cos(math.radians(opening_deg))
+    sample_ptr, pair_gun = kernels.cone_pairs(positions, directions, vertices, normals, cos_gamma)
+    ray = vertices[:, None, :] - positions[None, :, :]
+    inside = ((np.einsum("sgk,gk->sg", ray, directions) >= cos_gamma * np.linalg.norm(ray, axis=2))
+              & (np.einsum("sgk,sk->sg", ray, normals) < 0.0))
+    expected_sample, expected_gun = np.nonzero(inside)
+    assert np.array_equal(np.diff(sample_ptr), inside.sum(axis=1))
+    assert np.array_equal(pair_gun, expected_gun.astype(np.int32))
+    assert len(expected_sample) > 1000
+
+
 def test_occluder_blocks_deposition(taichi_cpu):
     """A plate between gun and plane casts a shadow: blocked samples get nothing, others as without it."""
     vertices, faces = grid_plane(size_mm=200.0, edge_mm=2.0)

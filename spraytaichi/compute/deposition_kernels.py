@@ -21,6 +21,7 @@ from .bvh import F64_ARRAY, I32_ARRAY, VEC3_ARRAY, BVHPack, TriangleBVH, closest
 from .device import ensure_init
 
 I8_ARRAY = ti.types.ndarray(dtype=ti.i8, ndim=1)
+CELL_SAMPLES = 32  # samples per grid cell of the cone-pair pre-filter (a sheet-like part)
 
 
 @ti.func
@@ -73,12 +74,56 @@ def in_cone(gun_pos, spray_dir, point, normal, cos_gamma):
     return ray.dot(spray_dir) >= cos_gamma * r and ray.dot(normal) < 0.0
 
 
+@ti.func
+def cone_meets_ball(gun_pos, spray_dir, centre, radius, cos_gamma):
+    """True when the spray cone may meet the ball (centre, radius): the angle between the axis and the
+    direction to the centre is at most gamma plus the ball's angular radius asin(radius / distance).
+    Conservative (a small slack), so that no sample inside the ball and the cone is ever left out."""
+    w = centre - gun_pos
+    dist = w.norm()
+    meets = True
+    if dist > radius:
+        cos_phi = ti.min(ti.max(w.dot(spray_dir) / dist, -1.0), 1.0)
+        sin_phi = ti.sqrt(ti.max(1.0 - cos_phi * cos_phi, 0.0))
+        sin_beta = radius / dist
+        cos_beta = ti.sqrt(ti.max(1.0 - sin_beta * sin_beta, 0.0))
+        # phi <= beta: the axis itself passes through the ball; else compare cos(phi - beta) with cos(gamma)
+        if not (cos_phi >= cos_beta or cos_phi * cos_beta + sin_phi * sin_beta >= cos_gamma - 1e-9):
+            meets = False
+    return meets
+
+
 @ti.kernel
-def _cone_pair_counts(gun_pos: VEC3_ARRAY, spray_dir: VEC3_ARRAY, sample_pos: VEC3_ARRAY, sample_normal: VEC3_ARRAY,
-                      cos_gamma: ti.f64, counts: I32_ARRAY):
-    for i in range(sample_pos.shape[0]):
+def _cell_gun_counts(gun_pos: VEC3_ARRAY, spray_dir: VEC3_ARRAY, cell_centre: VEC3_ARRAY, cell_radius: F64_ARRAY,
+                     cos_gamma: ti.f64, counts: I32_ARRAY):
+    for c in range(cell_centre.shape[0]):
         count = 0
         for j in range(gun_pos.shape[0]):
+            if cone_meets_ball(gun_pos[j], spray_dir[j], cell_centre[c], cell_radius[c], cos_gamma):
+                count += 1
+        counts[c] = count
+
+
+@ti.kernel
+def _cell_gun_fill(gun_pos: VEC3_ARRAY, spray_dir: VEC3_ARRAY, cell_centre: VEC3_ARRAY, cell_radius: F64_ARRAY,
+                   cos_gamma: ti.f64, cell_ptr: I32_ARRAY, cell_gun: I32_ARRAY):
+    for c in range(cell_centre.shape[0]):
+        k = cell_ptr[c]
+        for j in range(gun_pos.shape[0]):
+            if cone_meets_ball(gun_pos[j], spray_dir[j], cell_centre[c], cell_radius[c], cos_gamma):
+                cell_gun[k] = j
+                k += 1
+
+
+@ti.kernel
+def _cone_pair_counts(gun_pos: VEC3_ARRAY, spray_dir: VEC3_ARRAY, sample_pos: VEC3_ARRAY, sample_normal: VEC3_ARRAY,
+                      sample_cell: I32_ARRAY, cell_ptr: I32_ARRAY, cell_gun: I32_ARRAY, cos_gamma: ti.f64,
+                      counts: I32_ARRAY):
+    for i in range(sample_pos.shape[0]):
+        count = 0
+        c = sample_cell[i]
+        for k in range(cell_ptr[c], cell_ptr[c + 1]):
+            j = cell_gun[k]
             if in_cone(gun_pos[j], spray_dir[j], sample_pos[i], sample_normal[i], cos_gamma):
                 count += 1
         counts[i] = count
@@ -86,13 +131,16 @@ def _cone_pair_counts(gun_pos: VEC3_ARRAY, spray_dir: VEC3_ARRAY, sample_pos: VE
 
 @ti.kernel
 def _cone_pair_fill(gun_pos: VEC3_ARRAY, spray_dir: VEC3_ARRAY, sample_pos: VEC3_ARRAY, sample_normal: VEC3_ARRAY,
-                    cos_gamma: ti.f64, sample_ptr: I32_ARRAY, pair_gun: I32_ARRAY):
+                    sample_cell: I32_ARRAY, cell_ptr: I32_ARRAY, cell_gun: I32_ARRAY, cos_gamma: ti.f64,
+                    sample_ptr: I32_ARRAY, pair_gun: I32_ARRAY):
     for i in range(sample_pos.shape[0]):
-        k = sample_ptr[i]
-        for j in range(gun_pos.shape[0]):
+        m = sample_ptr[i]
+        c = sample_cell[i]
+        for k in range(cell_ptr[c], cell_ptr[c + 1]):
+            j = cell_gun[k]
             if in_cone(gun_pos[j], spray_dir[j], sample_pos[i], sample_normal[i], cos_gamma):
-                pair_gun[k] = j
-                k += 1
+                pair_gun[m] = j
+                m += 1
 
 
 @ti.kernel
@@ -138,28 +186,79 @@ def _i32(values: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(values, dtype=np.int32)
 
 
+def sample_cells(sample_pos: np.ndarray, samples_per_cell: int = CELL_SAMPLES):
+    """Samples grouped into cubic grid cells, each with a bounding ball (the pre-filter of `cone_pairs`).
+
+    sample_pos (S, 3). The cell edge is chosen so that a cell of a sheet-like part holds about
+    samples_per_cell samples: h = sqrt(A * samples_per_cell / S), with A the area of the bounding box's
+    largest face (a closed part gets smaller cells, which is only slower). Returns sample_cell (S,) int32,
+    cell_centre (C, 3) and cell_radius (C,): the centre of the cell's samples' bounding box and the
+    largest distance of a sample from it.
+    """
+    low = sample_pos.min(axis=0)
+    extent = np.sort(sample_pos.max(axis=0) - low)
+    area = max(extent[2] * extent[1], 1e-12)
+    h = max(np.sqrt(area * samples_per_cell / len(sample_pos)), 1e-9)
+    index = np.floor((sample_pos - low) / h).astype(np.int64)
+    _, sample_cell = np.unique(index, axis=0, return_inverse=True)
+    sample_cell = sample_cell.ravel()
+    n_cells = int(sample_cell.max()) + 1
+    box_low = np.full((n_cells, 3), np.inf)
+    box_high = np.full((n_cells, 3), -np.inf)
+    np.minimum.at(box_low, sample_cell, sample_pos)
+    np.maximum.at(box_high, sample_cell, sample_pos)
+    centre = 0.5 * (box_low + box_high)
+    radius = np.zeros(n_cells)
+    np.maximum.at(radius, sample_cell, np.linalg.norm(sample_pos - centre[sample_cell], axis=1))
+    # a little room for round-off: the exact test runs on the samples, the ball only has to contain them
+    radius = radius * (1.0 + 1e-9) + 1e-9 * max(extent[2], 1.0)
+    return sample_cell.astype(np.int32), centre, radius
+
+
 def cone_pairs(gun_pos: np.ndarray, spray_dir: np.ndarray, sample_pos: np.ndarray, sample_normal: np.ndarray,
                cos_gamma: float) -> tuple[np.ndarray, np.ndarray]:
     """All (sample, gun) pairs with the sample inside the gun's cone and facing it (no visibility yet).
 
     gun_pos, spray_dir (G, 3); sample_pos, sample_normal (S, 3); cos_gamma = cos(opening half-angle).
     Returns (sample_ptr (S+1,) int32, pair_gun (P,) int32), the CSR lists of guns per sample.
-    Cost O(G * S) cheap tests, e.g. 23 million for 3,000 guns and 7,500 samples.
+    The samples are grouped into grid cells (`sample_cells`); a gun is tested against a cell's bounding
+    ball first and against its samples only where its cone may meet the ball, so the cost is
+    G * C ball tests plus about the pairs themselves, instead of G * S sample tests. The result is the
+    same as testing every pair.
     """
     ensure_init()
     gun_pos, spray_dir, sample_pos, sample_normal = map(_vec3, (gun_pos, spray_dir, sample_pos, sample_normal))
     counts = np.zeros(len(sample_pos), dtype=np.int32)
     if len(sample_pos) == 0 or len(gun_pos) == 0:
         return np.zeros(len(sample_pos) + 1, dtype=np.int32), np.zeros(0, dtype=np.int32)
-    _cone_pair_counts(gun_pos, spray_dir, sample_pos, sample_normal, float(cos_gamma), counts)
-    sample_ptr = np.zeros(len(sample_pos) + 1, dtype=np.int64)
-    np.cumsum(counts, out=sample_ptr[1:])
-    if sample_ptr[-1] >= 2**31:
-        raise MemoryError(f"{sample_ptr[-1]} gun-sample pairs exceed the int32 pair index; use fewer guns or samples")
-    sample_ptr = sample_ptr.astype(np.int32)
+    sample_cell, centre, radius = sample_cells(sample_pos)
+    cos_gamma = float(cos_gamma)
+    cell_counts = np.zeros(len(centre), dtype=np.int32)
+    _cell_gun_counts(gun_pos, spray_dir, _vec3(centre), _f64(radius), cos_gamma, cell_counts)
+    cell_ptr = _csr_pointer(cell_counts, "cell-gun candidates")
+    cell_gun = np.empty(max(int(cell_ptr[-1]), 1), dtype=np.int32)
+    _cell_gun_fill(gun_pos, spray_dir, _vec3(centre), _f64(radius), cos_gamma, cell_ptr, cell_gun)
+    _cone_pair_counts(gun_pos, spray_dir, sample_pos, sample_normal, sample_cell, cell_ptr, cell_gun, cos_gamma,
+                      counts)
+    sample_ptr = _csr_pointer(counts, "gun-sample pairs")
     pair_gun = np.empty(int(sample_ptr[-1]), dtype=np.int32)
-    _cone_pair_fill(gun_pos, spray_dir, sample_pos, sample_normal, float(cos_gamma), sample_ptr, pair_gun)
+    if len(pair_gun):
+        _cone_pair_fill(gun_pos, spray_dir, sample_pos, sample_normal, sample_cell, cell_ptr, cell_gun, cos_gamma,
+                        sample_ptr, pair_gun)
     return sample_ptr, pair_gun
+
+
+def _csr_pointer(counts: np.ndarray, what: str) -> np.ndarray:
+    """CSR row pointer (len(counts) + 1,) int32 from the row counts; too many entries for int32 is an error."""
+    pointer = np.zeros(len(counts) + 1, dtype=np.int64)
+    np.cumsum(counts, out=pointer[1:])
+    if pointer[-1] >= 2**31:
+        raise MemoryError(f"{pointer[-1]} {what} exceed the int32 pair index; use fewer guns or samples")
+    return pointer.astype(np.int32)
+
+
+def _f64(values: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=np.float64)
 
 
 def pairs_blocked(bvh: TriangleBVH, sample_ptr: np.ndarray, pair_gun: np.ndarray, gun_pos: np.ndarray,

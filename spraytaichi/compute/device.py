@@ -59,9 +59,12 @@ def init(arch: str | None = None) -> str:
     options = {}
     if os.environ.get("SPRAYTAICHI_CPU_THREADS"):  # worker processes that share the cores ask for one each
         options["cpu_max_num_threads"] = int(os.environ["SPRAYTAICHI_CPU_THREADS"])
+    # SPRAYTAICHI_OFFLINE_CACHE=0 compiles every kernel afresh: the cache can hand back a kernel built with
+    # an earlier value of a module-level constant it reads (for developers changing such constants)
+    offline_cache = os.environ.get("SPRAYTAICHI_OFFLINE_CACHE", "1").strip() not in ("0", "false", "no")
     with contextlib.redirect_stdout(io.StringIO()):  # ti.init prints "[Taichi] Starting on arch=..." to stdout
         ti.init(arch=ti.cuda if name == "cuda" else ti.cpu, default_fp=ti.f64, default_ip=ti.i32,
-                offline_cache=True, log_level=ti.WARN, **options)
+                offline_cache=offline_cache, log_level=ti.WARN, **options)
     _state["arch"] = name
     return name
 
