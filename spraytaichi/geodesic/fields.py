@@ -56,7 +56,7 @@ def vertex_gradients(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray
     values = np.asarray(values, dtype=np.float64)
     normals = operators.vertex_normals(vertices, faces) if vertex_normals is None else np.asarray(vertex_normals, float)
     half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    directed = np.unique(np.concatenate([half, half[:, ::-1]]), axis=0)  # every edge both ways, once
+    directed = operators.unique_index_pairs(np.concatenate([half, half[:, ::-1]]))  # every edge both ways, once
     i, j = directed[:, 0], directed[:, 1]
     edge = vertices[j] - vertices[i]
     n = normals[i]
@@ -165,6 +165,6 @@ def _neighbour_pairs(vertices: np.ndarray, faces: np.ndarray, radius: float):
 
 def _edge_graph(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
     half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    edges = np.unique(np.sort(half, axis=1), axis=0)
+    edges = operators.unique_index_pairs(np.sort(half, axis=1))
     length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
     return sp.csr_matrix((length, (edges[:, 0], edges[:, 1])), shape=(len(vertices), len(vertices)))

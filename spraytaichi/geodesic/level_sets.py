@@ -64,7 +64,7 @@ def edge_table(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     face_edges[f, k] is the edge from corner k to corner (k + 1) % 3 of face f.
     """
     half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    edges, inverse = np.unique(np.sort(half, axis=1), axis=0, return_inverse=True)
+    edges, inverse = operators.unique_index_pairs(np.sort(half, axis=1), return_inverse=True)
     face_edges = inverse.ravel().reshape(3, len(faces)).T
     return edges.astype(np.int64), face_edges.astype(np.int64)
 

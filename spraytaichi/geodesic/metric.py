@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GeodesicError
+from ..surface.operators import unique_index_pairs
 
 SYMMETRY_TOLERANCE = 1e-9  # relative to the largest entry of the tensor
 
@@ -64,7 +65,7 @@ def unique_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Undirected edges (E, 2) sorted per row, and for each face corner i the edge (v_i, v_i+1): (m, 3)."""
     faces = np.asarray(faces, dtype=np.int64)
     pairs = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
-    edges, inverse = np.unique(np.sort(pairs, axis=1), axis=0, return_inverse=True)
+    edges, inverse = unique_index_pairs(np.sort(pairs, axis=1), return_inverse=True)
     return edges, inverse.reshape(len(faces), 3)
 
 

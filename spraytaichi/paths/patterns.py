@@ -257,16 +257,21 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
     placed = []
     passes = []
     for k in range(1, count + 1):
-        for side in sides:
+        moved_all = [side[0].points + side[1] * k * spacing_mm * side[3] for side in sides]
+        beside = off_part_where(surface, moved_all, [side[2] for side in sides], spacing_mm)
+        for side, moved, off in zip(sides, moved_all, beside):
             line, sign, keep, g = side
-            moved = line.points + sign * k * spacing_mm * g
-            keep = keep & off_part(surface, moved, spacing_mm)  # a point whose copy is over the part stops ...
+            keep = keep & off  # a point whose copy is over the part stops ...
             # ... and so does one whose copy comes too close to a pass placed before it that runs off in
             # another direction (the two arms of a V; passes that continue neighbouring lines are parallel)
             for tree, directions in placed:
-                gap, nearest = tree.query(moved)
-                crossing = np.einsum("kd,kd->k", sign * g, directions[nearest]) < CROSSING_COS
-                keep = keep & ~((gap < PASS_CLEARANCE * spacing_mm) & crossing)
+                candidates = np.flatnonzero(keep)
+                if not len(candidates):
+                    break
+                gap, nearest = tree.query(moved[candidates], distance_upper_bound=PASS_CLEARANCE * spacing_mm)
+                near = gap < PASS_CLEARANCE * spacing_mm  # beyond the bound the query gives inf (and no index)
+                crossing = np.einsum("kd,kd->k", sign * g[candidates[near]], directions[nearest[near]]) < CROSSING_COS
+                keep[candidates[near][crossing]] = False
             side[2] = keep
             runs = [run for run in _runs(keep, line.closed and keep.all()) if len(run) >= 2]
             if runs:
@@ -279,6 +284,20 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
                 copy.source = line
                 passes.append(copy)
     return passes
+
+
+def off_part_where(surface, points: list[np.ndarray], masks: list[np.ndarray], spacing_mm: float) -> list[np.ndarray]:
+    """`off_part` of the points (k_i, 3) of every list entry where its mask (k_i,) is True (False elsewhere),
+    found in one search over all of them."""
+    chosen = np.concatenate([p[m] for p, m in zip(points, masks)]) if points else np.zeros((0, 3))
+    off = off_part(surface, chosen, spacing_mm) if len(chosen) else np.zeros(0, dtype=bool)
+    result, start = [], 0
+    for mask in masks:
+        part = np.zeros(len(mask), dtype=bool)
+        part[mask] = off[start:start + int(mask.sum())]
+        start += int(mask.sum())
+        result.append(part)
+    return result
 
 
 def off_part(surface, points: np.ndarray, spacing_mm: float) -> np.ndarray:

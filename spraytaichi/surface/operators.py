@@ -20,6 +20,17 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 
+def unique_index_pairs(pairs: np.ndarray, return_inverse: bool = False):
+    """The distinct rows of pairs (k, 2) of non-negative ints, sorted as np.unique(pairs, axis=0) sorts them
+    (and, with return_inverse, the row of the result for each input row, (k,)). One integer key per row
+    instead of np.unique's row comparison, which is several times slower on edge lists."""
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    base = int(pairs.max()) + 1 if len(pairs) else 1
+    keys, inverse = np.unique(pairs[:, 0] * base + pairs[:, 1], return_inverse=True)
+    unique = np.column_stack([keys // base, keys % base])
+    return (unique, inverse.ravel()) if return_inverse else unique
+
+
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Triangle areas, (m,) mm^2."""
     v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
