@@ -82,37 +82,45 @@ def travel_length(segments: list[np.ndarray], closed: list[bool], steps: list[To
 
 
 def _two_opt(segments, closed, steps, passes) -> list[TourStep]:
-    """Reverse runs steps[i..j] while that shortens the tour (first improvement, up to `passes` sweeps)."""
+    """Reverse runs steps[i..j] while that shortens the tour (first improvement, up to `passes` sweeps).
+
+    For each i the gains of all j are computed at once (`_reversal_gains`); the first j that gains is
+    reversed and the scan goes on after it, as a loop over j one at a time would."""
     steps = list(steps)
     count = len(steps)
     if count < 3:
         return steps
+    entries = np.array([entry_point(segments[s.segment], closed[s.segment], s) for s in steps], dtype=np.float64)
+    exits = np.array([exit_point(segments[s.segment], closed[s.segment], s) for s in steps], dtype=np.float64)
     for _ in range(passes):
         improved = False
         for i in range(1, count - 1):
-            for j in range(i + 1, count):
-                if _reversal_gain(segments, closed, steps, i, j) > 1e-9:
-                    steps[i:j + 1] = [TourStep(s.segment, not s.reverse, s.entry) for s in reversed(steps[i:j + 1])]
-                    improved = True
+            j_from = i + 1
+            while j_from < count:
+                gains = _reversal_gains(entries, exits, i, j_from)
+                better = np.flatnonzero(gains > 1e-9)
+                if not len(better):
+                    break
+                j = j_from + int(better[0])
+                steps[i:j + 1] = [TourStep(s.segment, not s.reverse, s.entry) for s in reversed(steps[i:j + 1])]
+                # a reversed run is entered where it was left, and each segment in it runs the other way
+                entries[i:j + 1], exits[i:j + 1] = exits[i:j + 1][::-1].copy(), entries[i:j + 1][::-1].copy()
+                improved = True
+                j_from = j + 1
         if not improved:
             break
     return steps
 
 
-def _reversal_gain(segments, closed, steps, i, j) -> float:
-    """Travel saved by reversing steps[i..j] (the jumps inside the run keep their lengths)."""
-
-    def ends(step):
-        points, is_closed = segments[step.segment], closed[step.segment]
-        return entry_point(points, is_closed, step), exit_point(points, is_closed, step)
-
-    before_exit = ends(steps[i - 1])[1]
-    first_entry, _ = ends(steps[i])
-    _, last_exit = ends(steps[j])
-    old = np.linalg.norm(first_entry - before_exit)
-    new = np.linalg.norm(last_exit - before_exit)  # after reversal the run is entered at its old last exit
-    if j + 1 < len(steps):
-        after_entry = ends(steps[j + 1])[0]
-        old += np.linalg.norm(after_entry - last_exit)
-        new += np.linalg.norm(after_entry - first_entry)
-    return float(old - new)
+def _reversal_gains(entries: np.ndarray, exits: np.ndarray, i: int, j_from: int) -> np.ndarray:
+    """Travel saved by reversing steps[i..j] for every j >= j_from, (count - j_from,) mm (the jumps inside
+    the run keep their lengths). entries, exits (count, 3): where each step is entered and left."""
+    j = np.arange(j_from, len(entries))
+    before_exit = exits[i - 1]
+    old = np.full(len(j), np.sqrt(np.sum((entries[i] - before_exit) ** 2)))
+    new = np.sqrt(np.sum((exits[j] - before_exit) ** 2, axis=1))  # the reversed run is entered at its old last exit
+    inner = j + 1 < len(entries)
+    after_entry = entries[j[inner] + 1]
+    old[inner] += np.sqrt(np.sum((after_entry - exits[j[inner]]) ** 2, axis=1))
+    new[inner] += np.sqrt(np.sum((after_entry - entries[i]) ** 2, axis=1))
+    return old - new
