@@ -6,13 +6,18 @@
 - `isolines(vertices, faces, values, iso_values)`: marching-triangles isolines as ordered polylines.
 - `face_gradients`, `vertex_gradients`: discrete gradients of a vertex function (App. A).
 - `gaussian_convolution`: smoothing of a vertex function by geodesic Gaussian convolution (Sec. 3.4.4).
+- `medial_axis(surface, sources="boundary", *, weights=None, pruning=None)` -> `MedialAxis`: weighted,
+  pruned medial axes of boundaries, polylines or points (Sec. 4.3); `medial_axis_distance` the weighted
+  distance function of an axis (Eq. 4.1).
 """
 
 from __future__ import annotations
 
 # Imported eagerly (it does not load Taichi): the function `distance` shares its name with its module,
-# and a lazy lookup would hand out the module once anything imported spraytaichi.geodesic.distance.
+# and a lazy lookup would hand out the module once anything imported spraytaichi.geodesic.distance
+# (medial_axis likewise).
 from .distance import GeodesicSolver, distance
+from .medial_axis import MedialAxis, MedialAxisPruning, medial_axis, medial_axis_distance
 
 _EXPORTS = {
     "isolines": "level_sets",
@@ -22,7 +27,8 @@ _EXPORTS = {
     "gaussian_convolution": "fields",
 }
 
-__all__ = sorted(_EXPORTS) + ["GeodesicSolver", "distance"]
+__all__ = sorted(_EXPORTS) + ["GeodesicSolver", "MedialAxis", "MedialAxisPruning", "distance", "medial_axis",
+                              "medial_axis_distance"]
 
 
 def __getattr__(name: str):
