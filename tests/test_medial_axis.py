@@ -230,8 +230,8 @@ def notched_rectangle(a: float, b: float, notches: list) -> np.ndarray:
 
 @pytest.mark.parametrize("jitter", MESHES)
 def test_slope_pruning_removes_corner_and_notch_branches_and_keeps_the_main_axis(jitter):
-    a, b, depth = 120.0, 60.0, 3.0
-    notches = [(-20.0, 6.0, depth, -1), (25.0, 6.0, depth, 1)]
+    a, b, depth = 160.0, 60.0, 4.0
+    notches = [(-20.0, 6.0, depth, -1), (20.0, 6.0, depth, 1)]
     surface = polygon_plate(notched_rectangle(a, b, notches), EDGE, jitter, seed=7)
     full = medial_axis(surface)
     near_notch = [np.linalg.norm(full.points[:, :2] - [x, side * b / 2], axis=1) < 10.0 for x, _, _, side in notches]
@@ -240,8 +240,11 @@ def test_slope_pruning_removes_corner_and_notch_branches_and_keeps_the_main_axis
     c = 0.5 * (a - b)
     main = [((-c, 0.0), (c, 0.0))]
     kept = pruned.points[:, :2]
-    # the main axis: y = 0, moved by half the depth towards a notch where it passes one
-    away = np.all([np.abs(kept[:, 0] - x) > 20.0 for x, _, _, _ in notches], axis=0)
+    # the main axis: y = 0, moved by up to half the depth towards a notch where the notch's far corners
+    # are nearer than the side, |x - corner| < sqrt(depth (b - depth))
+    reach = 3.0 + np.sqrt(depth * (b - depth))
+    away = np.all([np.abs(kept[:, 0] - x) > reach for x, _, _, _ in notches], axis=0)
+    assert away.sum() > 10
     assert np.abs(kept[away, 1]).max() <= 0.25 * EDGE
     assert np.abs(kept[:, 1]).max() <= 0.5 * depth + 0.25 * EDGE
     assert np.abs(kept[:, 0]).max() <= c + 1.0 * EDGE

@@ -16,28 +16,39 @@ without the Voronoi edges between neighbouring samples):
    contour neighbours, where d is smooth) points away from the source, which sits at w - D g_w with D
    the unweighted distance at w. Its distance at a point x near w is
    sqrt(|x - w|^2 + 2 D g_w . (x - w) + D^2): exact for a point source in the plane, off by about
-   |x - w|^2 / (2 D) for a straight source, i.e. O(h^2 / D) on an edge of length h.
-4. On every mesh edge whose two vertices have nearest pieces a, b that are not contour neighbours (their
-   gap along the contour is above `neighbour_gap`, default 1.5 piece lengths; pieces of different loops,
-   polylines or points are never neighbours), the axis point is where the two modelled weighted
-   distances are equal (bisection along the edge). In a face two such edge points are joined by a
-   straight segment; a face with three different nearest pieces gets a branching point where the three
-   interpolated distances are equal, joined to its edge points.
+   |x - w|^2 / (2 D) for a straight source, i.e. O(h^2 / D) on an edge of length h. Close to the source
+   (D below 3 edge lengths, blending up to 10) the model is D + |x - s| - |w - s| with straight-line
+   distances to the piece and its neighbours, exact on a plane (see piece_distance).
+4. On every mesh edge whose two vertices have nearest pieces a, b that are not contour neighbours, the
+   axis point is where the two modelled weighted distances are equal (bisection along the edge). Pieces
+   are neighbours when their gap along the contour is at most `neighbour_gap` (default 1.5 piece
+   lengths), or when they belong to one loop and their sources are seen from the edge under less than
+   `min_source_angle_deg` (default 60; the angle between the source directions at the edge's two ends):
+   where Voronoi cells get thinner than an edge (towards a focal point, a disc's centre) a vertex can be
+   owned by a piece two or three cells beyond its neighbour's. Pieces of different loops, polylines or
+   points are never neighbours. In a face two such edge points are joined by a straight segment; a face
+   with three crossing edges (three pieces, no two of them neighbours) gets a branching point where the
+   three interpolated distances are equal, joined to its edge points. An edge point with no segment is
+   dropped.
 Voronoi edges between neighbouring pieces are dropped, and so are those that reach the contour, since
-they are edges between neighbours (Fig. 4.3 (b)-(c)); so is an edge point with no segment. An axis of a boundary therefore ends a little
-before a convex corner (about neighbour_gap / sin(half the corner angle) away from it).
+they are edges between neighbours (Fig. 4.3 (b)-(c)). An axis of a boundary therefore ends a little
+before a convex corner (about neighbour_gap / sin(half the corner angle) away from it), and branches
+whose sources are seen under less than min_source_angle_deg are left out: on a plane their slope (see
+pruning) is above cos(30 deg) = 0.87, so slope pruning with any threshold below that removes them anyway.
 
 Weights (Sec. 4.3.1): one additive weight per boundary loop, per polyline or per source point; the
 distance is min_s (d(p, s) - w_s), so a larger weight moves the axis away from its source.
 
 Pruning (Sec. 4.4.2): `MedialAxisPruning(rule="slope", threshold=t)` removes leaf branches (the chain of
 axis segments from a degree-1 point to the next point of another degree than 2) whose quotient
-(max distance - min distance) / branch length is above t, repeated until no leaf branch qualifies; the
-last branch of a component is never removed. On a plane a branch whose two nearest source points are
-seen from the axis under an angle phi has the slope cos(phi / 2): the main axis of a strip has slope 0,
-the 45-degree branch into a right-angled corner 0.71, the branch between the two edges of a narrow notch
-about 1, the axis of an ellipse b / (a + b) on average. The default t = 0.5 keeps branches whose sources
-are seen under more than 120 degrees.
+(max distance - min distance) / branch length is above t (the thesis's criterion), repeated until no
+leaf branch qualifies; a branch that is a whole component goes too, except in the component holding the
+point farthest from the sources. On a plane a branch whose two nearest source points are seen from it
+under the angle phi has the slope cos(phi / 2): the main axis of a strip has slope 0, the 45-degree
+branch into a right-angled corner 0.71, the branches of a small notch (45 degrees from its mouth's
+corners, then the parabola between its inner corner and the side) 0.71 rising towards 1, the axis of an
+ellipse b / (a + b) on average. The default t = 0.5 keeps branches whose sources are seen under more
+than 120 degrees.
 """
 
 from __future__ import annotations
@@ -49,7 +60,6 @@ from functools import cached_property
 import numpy as np
 
 from ..errors import GeodesicError
-from . import metric as metric_module
 
 PRUNING_RULES = ("slope",)
 BISECTION_STEPS = 40
@@ -57,7 +67,7 @@ BISECTION_STEPS = 40
 # distances to the piece, above BLEND_END by the virtual point source (see piece_distance)
 BLEND_START, BLEND_END = 3.0, 10.0
 NEIGHBOUR_REACH = 2  # pieces each side whose union is modelled together (the field is smooth across them)
-NEIGHBOUR_RATIO = 1.0  # pieces closer along the contour than this times the distance are neighbours
+MIN_SOURCE_ANGLE_DEG = 60.0  # one loop's pieces seen under a smaller angle count as neighbours
 
 
 @dataclass(frozen=True)
@@ -256,7 +266,7 @@ class MedialAxis:
 
 def medial_axis(surface, sources="boundary", *, weights=None, pruning: MedialAxisPruning | None = None,
                 piece_length: float | None = None, neighbour_gap: float | None = None,
-                neighbour_ratio: float = NEIGHBOUR_RATIO) -> MedialAxis:
+                min_source_angle_deg: float = MIN_SOURCE_ANGLE_DEG) -> MedialAxis:
     """Medial axis of `sources` on `surface` (a spraytaichi Surface); method: see the module docstring.
 
     sources: "boundary" (every boundary loop), a list of (k, 3) polylines on the surface (closed when the
@@ -267,11 +277,13 @@ def medial_axis(surface, sources="boundary", *, weights=None, pruning: MedialAxi
     """
     spacing = surface.mean_edge_length if piece_length is None else _positive("piece_length", piece_length)
     gap = 1.5 * spacing if neighbour_gap is None else _non_negative("neighbour_gap", neighbour_gap)
-    ratio = _non_negative("neighbour_ratio", neighbour_ratio)
+    angle = _non_negative("min_source_angle_deg", min_source_angle_deg)
+    if angle >= 180.0:
+        raise GeodesicError(f"min_source_angle_deg must be below 180, got {min_source_angle_deg!r}")
     pieces = source_pieces(surface, sources, weights, spacing)
     dist, owner = surface.geodesic_solver.solve(pieces.sources, weights=pieces.weight)
     blend = (BLEND_START * surface.mean_edge_length, BLEND_END * surface.mean_edge_length)
-    axis = voronoi_axis(surface.vertices, surface.faces, dist, owner, pieces, gap, ratio, blend)
+    axis = voronoi_axis(surface.vertices, surface.faces, dist, owner, pieces, gap, angle, blend)
     if pruning is None:
         return axis
     if not isinstance(pruning, MedialAxisPruning):
@@ -346,7 +358,7 @@ def source_pieces(surface, sources, weights, spacing: float) -> SourcePieces:
 
 
 def voronoi_axis(vertices, faces, dist, owner, pieces: SourcePieces, neighbour_gap: float,
-                 neighbour_ratio: float, blend: tuple[float, float]) -> MedialAxis:
+                 min_source_angle_deg: float, blend: tuple[float, float]) -> MedialAxis:
     """Medial axis (unpruned) from the Voronoi partition of the pieces: steps 3-4 of the module docstring.
 
     vertices (n, 3), faces (m, 3), dist (n,) weighted distance, owner (n,) nearest piece (-1: none),
@@ -356,17 +368,20 @@ def voronoi_axis(vertices, faces, dist, owner, pieces: SourcePieces, neighbour_g
     faces = np.asarray(faces, dtype=np.int64)
     unweighted = dist + np.where(owner >= 0, pieces.weight[np.maximum(owner, 0)], 0.0)
     direction = source_directions(vertices, faces, unweighted, owner, pieces, neighbour_gap)
-    edges, face_edges = metric_module.unique_edges(faces)
+    edges, face_edges = edge_table(faces, len(vertices))
     u, v = edges[:, 0], edges[:, 1]
     a, b = owner[u], owner[v]
     valid = (a >= 0) & (b >= 0) & (a != b)
     gap = np.full(len(edges), np.inf)
     gap[valid] = pieces.contour_gap(a[valid], b[valid])
-    # pieces closer along the contour than neighbour_ratio times the distance count as neighbours too:
-    # where Voronoi cells get thinner than the edges (towards a focal point, a disc's centre) a vertex
-    # can be owned by a piece two or three cells beyond its neighbour's
-    near = np.minimum(unweighted[u], unweighted[v])
-    valid &= (gap > neighbour_gap) & (gap > neighbour_ratio * near)
+    # pieces of one loop whose sources are seen from the edge under less than min_source_angle_deg (the
+    # angle between the source directions at its two ends) count as neighbours too: where Voronoi cells
+    # get thinner than the edges (towards a focal point, a disc's centre) a vertex can be owned by a
+    # piece two or three cells beyond its neighbour's. Such a branch has the slope cos(angle / 2) > 0.87.
+    same_loop = np.zeros(len(edges), dtype=bool)
+    same_loop[valid] = pieces.loop[a[valid]] == pieces.loop[b[valid]]
+    narrow = same_loop & ((direction[u] * direction[v]).sum(axis=1) > math.cos(math.radians(min_source_angle_deg)))
+    valid &= (gap > neighbour_gap) & ~narrow
     crossing = np.flatnonzero(valid)
     t, value = _edge_crossings(vertices, u[crossing], v[crossing], unweighted, direction, pieces, owner, blend,
                                neighbour_gap)
@@ -682,6 +697,16 @@ def _weights(weights, count: int, what: str) -> np.ndarray:
 def _unit_or_zero(vectors: np.ndarray) -> np.ndarray:
     norm = np.linalg.norm(vectors, axis=1, keepdims=True)
     return np.divide(vectors, norm, out=np.zeros_like(vectors), where=norm > 1e-12)
+
+
+def edge_table(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Undirected edges (E, 2), sorted per row, and the edge of each face corner i, (v_i, v_i+1): (m, 3)
+    (what metric.unique_edges gives, through one integer key per edge, several times faster)."""
+    first = faces.ravel()
+    second = np.roll(faces, -1, axis=1).ravel()
+    key = np.minimum(first, second) * np.int64(n_vertices) + np.maximum(first, second)
+    unique, inverse = np.unique(key, return_inverse=True)
+    return np.column_stack([unique // n_vertices, unique % n_vertices]), inverse.reshape(faces.shape)
 
 
 def barycentric_in_faces(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
