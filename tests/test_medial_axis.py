@@ -10,6 +10,8 @@ corner branches and the branches into small notches and keeps the main axis; the
 the axis reproduces the boundary's distance (Eq. 4.2).
 """
 
+import time
+
 import numpy as np
 import pytest
 from matplotlib.path import Path as PolygonPath
@@ -325,3 +327,47 @@ def test_bad_input_is_one_clear_error():
     axis = medial_axis(surface)
     with pytest.raises(GeodesicError, match="one finite number per axis point"):
         medial_axis_distance(surface, axis, weights=np.zeros(axis.count + 1))
+
+
+# --------------------------------------------------------------------------------------------------
+# a thesis-size mesh and a part nobody tuned for
+
+
+@pytest.mark.slow
+def test_rectangle_axis_on_a_thesis_size_mesh():
+    # about the thesis's mesh size (16,641 vertices, 32,768 faces); irregular
+    a, b, edge = 240.0, 120.0, 1.42
+    mesh = make_shape("plane", edge_mm=edge, size_mm=(a, b), jitter=0.3, seed=11)
+    surface = Surface(mesh.vertices, mesh.faces)
+    assert 30_000 <= surface.n_faces <= 36_000
+    medial_axis(surface)  # set-up of the solver and compilation out of the timing
+    start = time.perf_counter()
+    axis = medial_axis(surface)
+    seconds = time.perf_counter() - start
+    check_rectangle(axis, axis.points[:, :2], a, b, surface.mean_edge_length)
+    assert seconds < 15.0  # measured 1.7 s for 32,768 faces on one core of the development machine
+
+
+@pytest.mark.slow
+def test_die_part_axis_runs_over_the_plateau_between_the_corner_branches():
+    # The flange edge is a rounded rectangle 340 x 140 mm; every shortest path from the plateau runs
+    # over the flange and the wall, the same length on every side, so on the plateau the axis is the
+    # plateau's: the segment |x| <= 170 - 70 along y = 0, and four branches into the rounded corners.
+    mesh = make_shape("die_part", edge_mm=3.0)
+    surface = Surface(mesh.vertices, mesh.faces)
+    axis = medial_axis(surface)
+    edge = surface.mean_edge_length
+    main = np.abs(axis.points[:, 0]) <= 100.0 - 2 * edge
+    assert np.abs(axis.points[main, 1]).max() <= 0.25 * edge
+    assert (axis.points[:, 2] > surface.vertices[:, 2].max() - 0.1).all()  # all on the plateau
+    assert (axis.degree >= 3).sum() == 2 and (axis.degree == 1).sum() == 4
+    junctions = axis.points[axis.degree >= 3]
+    assert np.abs(np.abs(junctions[:, 0]) - 100.0).max() <= edge and np.abs(junctions[:, 1]).max() <= edge
+    # distance on the axis: the solver's distance of the flange edge at the plateau's centre
+    loop = surface.boundary_loops[0]
+    boundary, _ = surface.geodesic_solver.solve([surface.vertices[np.append(loop, loop[0])]])
+    centre = np.argmin(np.linalg.norm(surface.vertices[:, :2], axis=1))
+    nearest = np.argmin(np.linalg.norm(axis.points - surface.vertices[centre], axis=1))
+    assert abs(axis.distance[nearest] - boundary[centre]) <= 0.05 * edge
+    pruned = medial_axis(surface, pruning=MedialAxisPruning())
+    assert (pruned.degree <= 2).all() and np.abs(pruned.points[:, 1]).max() <= 0.25 * edge
