@@ -15,12 +15,14 @@ import time
 import numpy as np
 import pytest
 from matplotlib.path import Path as PolygonPath
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay
 
 from spraytaichi.errors import GeodesicError
 from spraytaichi.geodesic import MedialAxisPruning, medial_axis, medial_axis_distance
 from spraytaichi.surface.mesh import Surface
-from spraytaichi.surface.shapes import make_shape
+from spraytaichi.surface.shapes import make_shape, whole_sphere_mesh
 
 EDGE = 2.0
 MESHES = [pytest.param(0.0, id="regular"), pytest.param(0.3, id="irregular")]
@@ -171,6 +173,38 @@ def test_plate_bent_on_a_cylinder_has_the_unrolled_rectangle_axis(jitter):
     unrolled = np.column_stack([radius * np.arctan2(x, z + radius), y])  # arc length across, length along
     check_rectangle(axis, unrolled, a, b, EDGE)
     assert np.ptp(z) > 10.0  # the axis is on the curved surface, not a flat projection
+
+
+def test_annulus_axis_is_the_middle_circle():
+    # two boundary loops: pieces of different loops are never neighbours, and the axis is a cycle
+    inner, outer = 20.0, 50.0
+    disc = polygon_plate(ellipse_outline(outer, outer, EDGE), EDGE, 0.3, seed=12)
+    xy = disc.vertices[:, :2]
+    keep = np.linalg.norm(xy, axis=1) > inner + 0.5 * EDGE
+    hole = ellipse_outline(inner, inner, EDGE)
+    points = np.vstack([xy[keep], hole])
+    faces = Delaunay(points).simplices
+    centre = np.linalg.norm(points[faces].mean(axis=1), axis=1)
+    faces = faces[(centre > inner) & (centre < outer)]
+    a, b, c = (points[faces[:, k]] for k in range(3))
+    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    faces[cross < 0] = faces[cross < 0][:, [0, 2, 1]]
+    used = np.unique(faces)
+    index = np.full(len(points), -1)
+    index[used] = np.arange(len(used))
+    surface = Surface(np.column_stack([points[used], np.zeros(len(used))]), index[faces])
+    assert len(surface.boundary_loops) == 2
+    axis = medial_axis(surface)
+    r = np.linalg.norm(axis.points[:, :2], axis=1)
+    assert np.abs(r - 0.5 * (inner + outer)).max() <= 0.25 * EDGE
+    assert np.abs(axis.distance - 0.5 * (outer - inner)).max() <= 0.1 * EDGE
+    assert (axis.degree == 2).all()  # a closed curve: no leaves, no branchings
+    graph = coo_matrix((np.ones(len(axis.edges)), tuple(axis.edges.T)), shape=(axis.count, axis.count))
+    assert connected_components(graph, directed=False)[0] == 1  # one closed curve
+    assert abs(axis.length / (np.pi * (inner + outer)) - 1.0) <= 0.02
+    assert np.isinf(axis.separation).all()
+    # pruning leaves a cycle alone
+    assert medial_axis(surface, pruning=MedialAxisPruning(threshold=0.0)).count == axis.count
 
 
 # --------------------------------------------------------------------------------------------------
@@ -325,6 +359,11 @@ def test_bad_input_is_one_clear_error():
     with pytest.raises(GeodesicError, match="piece_length"):
         medial_axis(surface, piece_length=0.0)
     axis = medial_axis(surface)
+    with pytest.raises(GeodesicError, match="one finite number per axis point"):
+        medial_axis_distance(surface, axis, weights=np.zeros(axis.count + 1))
+    vertices, faces = whole_sphere_mesh(n=500)
+    with pytest.raises(GeodesicError, match="no boundary"):
+        medial_axis(Surface(vertices, faces))
     with pytest.raises(GeodesicError, match="one finite number per axis point"):
         medial_axis_distance(surface, axis, weights=np.zeros(axis.count + 1))
 
