@@ -22,6 +22,7 @@ from scipy.spatial import Delaunay
 from spraytaichi.errors import GeodesicError
 from spraytaichi.geodesic import MedialAxisPruning, medial_axis, medial_axis_distance
 from spraytaichi.surface.mesh import Surface
+from spraytaichi.surface.panels import cad_panel, wavy_panel
 from spraytaichi.surface.shapes import make_shape, whole_sphere_mesh
 
 EDGE = 2.0
@@ -410,3 +411,33 @@ def test_die_part_axis_runs_over_the_plateau_between_the_corner_branches():
     assert abs(axis.distance[nearest] - boundary[centre]) <= 0.05 * edge
     pruned = medial_axis(surface, pruning=MedialAxisPruning())
     assert (pruned.degree <= 2).all() and np.abs(pruned.points[:, 1]).max() <= 0.25 * edge
+
+
+def polyline_distance(points: np.ndarray, axis) -> np.ndarray:
+    """Distance (k,) of points (k, 3) to the segments of an axis."""
+    a, b = axis.points[axis.edges[:, 0]], axis.points[axis.edges[:, 1]]
+    out = np.full(len(points), np.inf)
+    for start in range(0, len(a), 256):
+        p, step = a[start:start + 256], b[start:start + 256] - a[start:start + 256]
+        t = np.clip(np.einsum("kpj,pj->kp", points[:, None] - p[None], step) / np.maximum((step * step).sum(1), 1e-300),
+                    0.0, 1.0)
+        out = np.minimum(out, np.linalg.norm(points[:, None] - (p[None] + t[..., None] * step[None]), axis=2).min(axis=1))
+    return out
+
+
+@pytest.mark.slow
+def test_free_form_panel_axis_agrees_with_a_finer_mesh_and_a_cad_tessellation():
+    # no closed form on the wavy panel: the reference is the axis on a 2.4 times finer mesh
+    fine = medial_axis(Surface(*wavy_panel(n_vertices=60_000)))
+    panel = Surface(*wavy_panel())
+    axis = medial_axis(panel)
+    assert polyline_distance(axis.points, fine).max() <= 0.25 * panel.mean_edge_length
+    deep = fine.points[fine.distance > 3 * panel.mean_edge_length]
+    assert polyline_distance(deep, axis).max() <= 0.25 * panel.mean_edge_length
+    # the same surface tessellated as a CAD export (long thin triangles, density varying 8-fold): the
+    # same topology, most points close, none further than a CAD edge
+    cad = Surface(*cad_panel())
+    coarse = medial_axis(cad)
+    assert ((coarse.degree == 1).sum(), (coarse.degree >= 3).sum()) == ((fine.degree == 1).sum(), 2)
+    off = polyline_distance(coarse.points, fine)
+    assert np.median(off) <= 0.05 * cad.mean_edge_length and off.max() <= cad.mean_edge_length
