@@ -244,6 +244,40 @@ def test_weighted_points_give_the_hyperbola():
         assert np.isinf(axis.separation).all()
 
 
+def test_three_surface_points_branch_at_their_circumcentre():
+    mesh = make_shape("plane", edge_mm=EDGE, size_mm=(120.0, 120.0), jitter=0.3, seed=13)
+    surface = Surface(mesh.vertices, mesh.faces)
+    targets = np.array([[-30.0, -20.0], [25.0, -25.0], [5.0, 30.0]])
+    face = np.array([np.argmin(np.linalg.norm(surface.vertices[surface.faces].mean(axis=1)[:, :2] - t, axis=1))
+                     for t in targets])
+    bary = np.array([[0.2, 0.3, 0.5], [0.6, 0.2, 0.2], [1 / 3, 1 / 3, 1 / 3]])
+    sources = np.einsum("ki,kij->kj", bary, surface.vertices[surface.faces[face]])[:, :2]
+    axis = medial_axis(surface, (face, bary))
+    branching = axis.points[axis.degree >= 3, :2]
+    (ax, ay), (bx, by), (cx, cy) = sources
+    d = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+    centre = np.array([((ax * ax + ay * ay) * (by - cy) + (bx * bx + by * by) * (cy - ay) + (cx * cx + cy * cy) * (ay - by)),
+                       ((ax * ax + ay * ay) * (cx - bx) + (bx * bx + by * by) * (ax - cx) + (cx * cx + cy * cy) * (bx - ax))]) / d
+    assert len(branching) == 1 and np.linalg.norm(branching[0] - centre) <= 0.25 * EDGE
+    # every other point is on the bisector of its two points
+    p = axis.points[:, :2]
+    s1, s2 = sources[axis.pieces[:, 0]], sources[axis.pieces[:, 1]]
+    assert np.abs(np.linalg.norm(p - s1, axis=1) - np.linalg.norm(p - s2, axis=1)).max() <= 0.1 * EDGE
+
+
+def test_axis_of_a_closed_polyline_inside_a_plate_is_its_centre():
+    mesh = make_shape("plane", edge_mm=EDGE, size_mm=(120.0, 120.0), jitter=0.3, seed=14)
+    surface = Surface(mesh.vertices, mesh.faces)
+    t = np.linspace(0.0, 2 * np.pi, 90)
+    circle = np.column_stack([5.0 + 25.0 * np.cos(t), -4.0 + 25.0 * np.sin(t), np.zeros_like(t)])
+    circle[-1] = circle[0]  # closed
+    axis = medial_axis(surface, [circle])
+    assert axis.count >= 1
+    r = np.linalg.norm(axis.points[:, :2] - [5.0, -4.0], axis=1)
+    assert r.max() <= 1.5 * EDGE
+    assert np.abs(axis.distance - (25.0 - r)).max() <= 0.2 * EDGE  # the distance to the circle
+
+
 # --------------------------------------------------------------------------------------------------
 # pruning
 
