@@ -49,6 +49,11 @@ def task_summary(task: dict) -> str:
         return (f"path {metrics['path_length_mm']:.0f} mm in {metrics['n_segments']} segments; interior cusp max "
                 f"{metrics['cusp_max_mm']:.4g} mm, p95 {metrics['cusp_p95_mm']:.4g} mm, mean {metrics['cusp_mean_mm']:.4g} mm; "
                 f"maxima between segments {metrics['ridge_min_over_h0']:.2f}..{metrics['ridge_max_over_h0']:.2f} h_0")
+    if task["kind"] == "relaxation":
+        return (f"rigid feasible {metrics['rigid_feasible']}, collision free {metrics['collision_free']}, within limits "
+                f"{metrics['within_limits']}; deviation max {metrics['deviation_max_mm']:.2f} mm, rms "
+                f"{metrics['deviation_rms_mm']:.2f} mm, {metrics['deviation_max_deg']:.3f} deg; fitness "
+                f"{metrics['fitness']:.6g}; {metrics['evaluations']} evaluations")
     line = (f"rmse {metrics['rmse_percent']:.4f} %  max {metrics['max_percent']:.4f} %  "
             f"mean |error| {metrics['mean_percent']:.4f} %  deposited {metrics['deposited_volume_mm3']:.1f} mm^3")
     inside = metrics.get("interior")

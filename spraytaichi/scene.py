@@ -380,6 +380,75 @@ class PlacementTask(Strict):
     images: bool = True
 
 
+RELAXATION_MODES = ("workpiece", "path_following", "combined", "coating")
+RELAXATION_MODES_BUILT = ("workpiece", "path_following")
+
+
+class WorkpiecePose(Strict):
+    """A workpiece pose M_T_P in the robot base frame: translation (m) and roll, pitch, yaw (deg) about the
+    fixed x, y, z axes (R = Rz(yaw) Ry(pitch) Rx(roll))."""
+
+    xyz_m: tuple[float, float, float]
+    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class RelaxationWeightsSpec(Strict):
+    """lambda of Eq. 5.44 (thesis Sec. 5.8.3) and of the path-following terms (Sec. 5.9.1)."""
+
+    acceleration: NonNegativeFloat = 0.1
+    condition: NonNegativeFloat = 1e-3
+    collision: NonNegativeFloat = 0.1
+    joint_limits: NonNegativeFloat = 1.0
+    workpiece_rotation: NonNegativeFloat = 1e6
+    workpiece_translation: NonNegativeFloat = 0.01
+    path_rotation: NonNegativeFloat = 1000.0
+    path_translation: NonNegativeFloat = 0.01
+
+
+class RelaxationTask(Strict):
+    """Relaxed manipulator-path optimisation (thesis Sec. 5.8, 5.9.2): B-spline joint path, L-BFGS-B.
+
+    mode 'workpiece' (Sec. 5.8) or 'path_following' (Sec. 5.9.2, needs workpiece_pose); workpiece_pose:
+    an explicit pose, or 'placement' for the result of an earlier placement task in the scene (in mode
+    'workpiece' it gives the initial path: the rigid IK path there)."""
+
+    mode: Literal[RELAXATION_MODES] = "workpiece"
+    robot: Literal["irb4600"] = "irb4600"
+    tool: str | None = None
+    tool_path: PlacementToolPath = PlacementToolPath()
+    weights: RelaxationWeightsSpec = RelaxationWeightsSpec()
+    placement_weights: PlacementWeights = PlacementWeights()
+    control_points: Annotated[int, Field(ge=4, le=100000)] = 371
+    quadrature_points: Annotated[int, Field(ge=2, le=200000)] = 1238
+    collision_points: Annotated[int, Field(ge=2, le=200000)] = 371
+    wrist_grid: tuple[Annotated[int, Field(ge=1, le=100)], Annotated[int, Field(ge=1, le=100)],
+                      Annotated[int, Field(ge=1, le=100)]] = (5, 9, 5)
+    initial_configuration_deg: tuple[float, float, float, float, float, float] | None = None
+    max_evaluations: Annotated[int, Field(ge=1, le=1000000)] = 300
+    fallback: bool = True
+    fallback_max_evaluations: Annotated[int, Field(ge=1, le=1000000)] = 300
+    workpiece_pose: WorkpiecePose | Literal["placement"] | None = None
+    min_height_mm: float = 0.0
+    max_tilt_deg: Annotated[float, Field(ge=0, le=180)] = 90.0
+    clearance_margin_mm: NonNegativeFloat = 10.0
+    plots: bool = True
+    images: bool = True
+
+    @model_validator(mode="after")
+    def _built_modes(self):
+        if self.mode not in RELAXATION_MODES_BUILT:
+            raise ValueError(f"relaxation mode '{self.mode}' is not built yet (built: "
+                             + ", ".join(RELAXATION_MODES_BUILT) + "; not built yet: "
+                             + ", ".join(m for m in RELAXATION_MODES if m not in RELAXATION_MODES_BUILT) + ")")
+        if self.mode == "path_following" and self.workpiece_pose is None:
+            raise ValueError("relaxation mode 'path_following' needs a workpiece_pose ({xyz_m: [...], rpy_deg: "
+                             "[...]} or 'placement')")
+        if self.quadrature_points > self.tool_path.n_poses or self.collision_points > self.tool_path.n_poses:
+            raise ValueError(f"quadrature_points and collision_points must not exceed tool_path.n_poses "
+                             f"({self.tool_path.n_poses})")
+        return self
+
+
 class TaskEntry(Strict):
     """One task: a mapping with a single key naming the task kind."""
 
@@ -388,6 +457,7 @@ class TaskEntry(Strict):
     spray_path: SprayPathTask | None = None
     placement: PlacementTask | None = None
     milling: MillingTask | None = None
+    relaxation: RelaxationTask | None = None
 
     @model_validator(mode="before")
     @classmethod

@@ -1,0 +1,216 @@
+"""Scene task `relaxation`: relaxed manipulator-path optimisation (thesis Sec. 5.8, with Sec. 5.9.2).
+
+Builds the placement task's raster tool path, the rigid placement problem (sphere proxy, placement
+weights and constraints) and runs `robot.relaxation.solve_relaxation`:
+  mode 'workpiece'       the workpiece may move along the path (Sec. 5.8); its mean pose is checked
+                         against the rigid problem, with the Sec. 5.9.2 fit at that pose as fallback;
+  mode 'path_following'  the workpiece stays at workpiece_pose and the end-effector may leave the tool
+                         path (Sec. 5.9.2).
+workpiece_pose: {xyz_m, rpy_deg} or 'placement' (the placement task's best pose earlier in the scene).
+Outputs:
+  objective_history.csv     every evaluation: stage, combined objective, each sub-objective (unweighted
+                            and weighted)
+  initialisation.csv        the constant configurations sampled and their objective (Fig. 5.10)
+  trajectory.csv            the final joint path at the tool path's times, TCP pose in the base frame
+  SprayPath.mod             ABB RAPID module replaying it
+  *.png                     objective against evaluations, combined and per sub-objective (Fig. 5.11),
+                            the initial sampling (Fig. 5.10), the robot cell at three poses
+Metrics: rigid_feasible, collision_free, within_limits, deviation_max_mm, deviation_rms_mm,
+deviation_max_deg, fitness (the final path's, Eq. 5.34 with the placement weights), evaluations.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..paths.tool_path import raster_tool_path
+from .context import Image, Records, TaskContext, TaskResult, Text
+from .placement import trajectory_records
+
+if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
+    from ..scene import RelaxationTask
+
+KIND = "relaxation"
+THESIS = {"initialisation": {"evaluations": 225, "seconds": 145},
+          "optimisation": {"evaluations": 138, "seconds": 845},
+          "placement_cma_es_fitness_here": 4.281312}
+
+
+def pose_matrix(xyz_m, rpy_deg) -> np.ndarray:
+    """M_T_P (4, 4) from a translation (m) and roll, pitch, yaw (deg) about the fixed x, y, z axes."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", rpy_deg, degrees=True).as_matrix()
+    T[:3, 3] = xyz_m
+    return T
+
+
+def pose_facts(T: np.ndarray) -> dict:
+    """{xyz_m, rpy_deg} of a pose (4, 4) (the inverse of pose_matrix)."""
+    from scipy.spatial.transform import Rotation
+
+    return {"xyz_m": T[:3, 3].tolist(), "rpy_deg": Rotation.from_matrix(T[:3, :3]).as_euler("xyz", degrees=True).tolist()}
+
+
+def given_pose(spec: RelaxationTask, context: TaskContext) -> np.ndarray | None:
+    """The workpiece pose the spec names: explicit, the earlier placement task's best, or None."""
+    from ..errors import SceneError
+    from ..robot.placement_chart import workpiece_pose
+
+    if spec.workpiece_pose is None:
+        return None
+    if spec.workpiece_pose == "placement":
+        earlier = context.results.get("placement")
+        if earlier is None or earlier.handed_on is None:
+            raise SceneError("relaxation: workpiece_pose 'placement' needs an earlier placement task in the scene "
+                             "that found a feasible placement")
+        return workpiece_pose(earlier.handed_on.x_used)
+    return pose_matrix(spec.workpiece_pose.xyz_m, spec.workpiece_pose.rpy_deg)
+
+
+def history_records(name: str, history: list[dict]) -> Records:
+    """objective_history.csv: one row per evaluation, the union of the stages' columns (blank where a
+    stage has no such term)."""
+    fields = []
+    for row in history:
+        fields += [key for key in row if key not in fields]
+    rows = [{key: row.get(key, "") for key in fields} for row in history]
+    return Records(name, fields, rows)
+
+
+def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
+    """Run a relaxation task on the scene's workpiece."""
+    from ..robot import irb4600, rapid_module_text
+    from ..robot.objectives import ObjectiveWeights
+    from ..robot.placement_evaluation import PlacementProblem, PlacementWorker
+    from ..robot.relaxation import RelaxationSettings, RelaxationWeights, pose_to_placement, solve_relaxation
+
+    prefix, timer, say = context.prefix(KIND), context.timer, context.say
+    robot = irb4600(tool=None if spec.tool is None else context.resolve(spec.tool))
+    surface = context.surface
+    with timer.stage("relaxation tool path"):
+        tp = raster_tool_path(surface.vertices, n_poses=spec.tool_path.n_poses, standoff_mm=spec.tool_path.standoff_mm,
+                              pitch_mm=spec.tool_path.pitch_mm, speed_mm_s=spec.tool_path.speed_mm_s)
+    placement_weights = ObjectiveWeights(joint_limits=spec.placement_weights.joint_limits,
+                                         acceleration=spec.placement_weights.acceleration,
+                                         condition=spec.placement_weights.condition)
+    with timer.stage("relaxation problem", "sphere proxy and distance grid"):
+        placement = PlacementProblem(tp.poses, tp.times, surface, tool=robot.tool, weights=placement_weights,
+                                     min_height=spec.min_height_mm * 1e-3, max_tilt=math.radians(spec.max_tilt_deg),
+                                     collisions=True, clearance_margin=spec.clearance_margin_mm * 1e-3)
+    pose = given_pose(spec, context)
+    initial_path = None
+    if spec.mode == "workpiece" and pose is not None:  # start from the rigid IK path at that pose
+        worker = PlacementWorker(placement, robot)
+        start = worker.evaluate(pose_to_placement(pose)[None], keep_path=True)[0]
+        worker.close()
+        if start.feasible:
+            initial_path = start.q
+        else:
+            say(f"  the given workpiece pose is not rigid-feasible ({start.reason}); sampling constant configurations")
+    settings = RelaxationSettings(
+        mode=spec.mode, weights=RelaxationWeights(**spec.weights.model_dump()), n_control=spec.control_points,
+        n_quadrature=spec.quadrature_points, n_collision=spec.collision_points, wrist_counts=tuple(spec.wrist_grid),
+        initial_configuration=None if spec.initial_configuration_deg is None else np.radians(spec.initial_configuration_deg),
+        initial_path=initial_path, max_evaluations=spec.max_evaluations, fallback=spec.fallback,
+        fallback_max_evaluations=spec.fallback_max_evaluations)
+    with timer.stage(f"relaxation ({spec.mode})", f"{spec.control_points} control points"):
+        outcome = solve_relaxation(robot, placement, settings, workpiece_pose=pose, say=say)
+    rigid = outcome.rigid
+    metrics = {"rigid_feasible": bool(rigid.feasible), "collision_free": bool(outcome.collision_free),
+               "within_limits": bool(outcome.within_limits), **outcome.deviation, "fitness": float(outcome.fitness),
+               "evaluations": int(outcome.evaluations)}
+    init, opt = outcome.initialisation, outcome.optimisation
+    report = {"kind": KIND, "mode": spec.mode, "tool_path": tp.facts, "robot": robot.name, "metrics": metrics,
+              "source": outcome.source, "thesis": THESIS,
+              "sizes": {"tool_poses": len(tp.times), "control_points": spec.control_points,
+                        "quadrature_points": int(len(outcome.problem.index)),
+                        "collision_points": int(len(outcome.problem.collision_index))},
+              "initialisation": {"evaluations": len(init.objective), "seconds": init.seconds,
+                                 "configuration_deg": (np.degrees(init.configuration).tolist() if init.best >= 0
+                                                       else "given joint path"),
+                                 "objective": float(init.objective[max(init.best, 0)])},
+              "optimisation": {"evaluations": opt.evaluations, "iterations": opt.iterations, "seconds": opt.seconds,
+                               "message": opt.message, "objective": opt.objective, "sub_objectives": opt.terms},
+              "mean_pose": pose_facts(outcome.mean_pose), "placement_x": outcome.placement_x.tolist(),
+              "rigid": {"feasible": bool(rigid.feasible), "fitness": float(rigid.fitness), "reason": rigid.reason,
+                        "sub_objectives": rigid.sub.__dict__ if rigid.sub is not None else None},
+              "relaxed_deviation_at_mean_pose": outcome.relaxed_deviation,
+              "final_pose": pose_facts(outcome.final_pose), "final_sub_objectives": outcome.sub_objectives,
+              "timings_s": outcome.timings_s}
+    if outcome.fallback is not None:
+        fb = outcome.fallback
+        report["fallback"] = {"evaluations": fb.evaluations, "seconds": fb.seconds, "message": fb.message,
+                              "objective": fb.objective, "sub_objectives": fb.terms}
+    say(f"  {outcome.source}: deviation max {metrics['deviation_max_mm']:.2f} mm, fitness {metrics['fitness']:.6g}")
+    tcp = robot.tcp_fk(outcome.q)
+    outputs = [history_records(f"{prefix}/objective_history.csv", outcome.problem.history),
+               trajectory_records(f"{prefix}/trajectory.csv", tp.times, outcome.q, tcp)]
+    if len(init.candidates):
+        rows = [[*(f"{v:.3f}" for v in np.degrees(c)), f"{f:.9g}"] for c, f in zip(init.candidates, init.objective)]
+        outputs.append(Records(f"{prefix}/initialisation.csv", [f"q{i}_deg" for i in range(1, 7)] + ["objective"], rows))
+    if outcome.within_limits:
+        outputs.append(Text(f"{prefix}/SprayPath.mod", rapid_module_text(outcome.q, tp.times, robot=robot)))
+    if spec.plots:
+        outputs += history_images(outcome, prefix, context.scene.name)
+    if spec.images:
+        outputs += cell_images(robot, outcome.q, outcome.final_pose, surface.vertices, surface.faces, prefix,
+                               context.scene.name)
+    return TaskResult(report, handed_on=outcome, outputs=outputs)
+
+
+def history_images(outcome, prefix: str, scene_name: str) -> list[Image]:
+    """Fig. 5.10 (objective of the sampled constant configurations) and Fig. 5.11 (combined objective and
+    weighted sub-objectives against evaluations, log scale)."""
+    from ..render.plots import plot_xy
+
+    history = outcome.problem.history
+    names = [key for key in history[-1] if key.startswith("weighted_")]
+    for row in history:
+        names += [key for key in row if key.startswith("weighted_") and key not in names]
+    evaluations = np.array([row["evaluation"] for row in history], float)
+
+    def column(key):
+        return np.array([row.get(key, np.nan) for row in history], float)
+
+    def keep(x, y):
+        ok = np.isfinite(y)
+        return x[ok], y[ok]
+
+    series = {"combined objective": keep(evaluations, column("objective"))}
+    subs = {name.replace("weighted_", "lambda * F_"): keep(evaluations, column(name)) for name in names}
+    images = [Image(f"{prefix}/objective_history.png",
+                    lambda path: plot_xy(path, series, title=f"{scene_name}: objective against evaluations",
+                                         xlabel="evaluation", ylabel="objective", logy=True)),
+              Image(f"{prefix}/sub_objectives_history.png",
+                    lambda path: plot_xy(path, subs, title=f"{scene_name}: weighted sub-objectives against evaluations",
+                                         xlabel="evaluation", ylabel="lambda * F", logy=True))]
+    init = outcome.initialisation
+    if len(init.candidates) > 1:
+        samples = {"constant configurations": (np.arange(1, len(init.objective) + 1, dtype=float), init.objective),
+                   "chosen": (np.array([init.best + 1.0]), np.array([init.objective[init.best]]))}
+        images.append(Image(f"{prefix}/initialisation.png",
+                            lambda path: plot_xy(path, samples, title=f"{scene_name}: initial configuration sampling",
+                                                 xlabel="sample (joints 4, 5, 6 on a grid)", ylabel="objective",
+                                                 logy=True)))
+    return images
+
+
+def cell_images(robot, q: np.ndarray, pose: np.ndarray, vertices, faces, prefix: str, scene_name: str) -> list[Image]:
+    """The robot at three poses of the final path with the workpiece at pose (skipped if no renderer)."""
+    from ..render.robot_images import render_robot_cell
+    from ..robot.arm_meshes import arm_meshes
+
+    picks = np.unique(np.round(np.linspace(0, len(q) - 1, 3)).astype(int))
+    meshes = arm_meshes(robot, q[picks])
+
+    def draw(path):
+        return render_robot_cell(meshes, pose, vertices, faces, path,
+                                 title=f"{scene_name}: relaxed path, robot at poses {picks.tolist()}",
+                                 pose_labels=[f"arm at pose {pick}" for pick in picks])
+
+    return [Image(f"{prefix}/robot_cell.png", draw, optional=True)]
