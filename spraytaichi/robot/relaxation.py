@@ -264,7 +264,7 @@ def workpiece_tilt(problem: RelaxationProblem, q: np.ndarray) -> float:
 
 
 def initial_configuration(problem: RelaxationProblem, candidates: np.ndarray,
-                          max_tilt: float = math.pi / 2) -> Initialisation:
+                          max_tilt: float = math.pi / 2, stage: str = "initialisation") -> Initialisation:
     """Evaluate every constant path at candidates (k, 6) (clipped into the bounds) and pick the lowest among
     those whose induced workpiece faces the upper hemisphere (tilt <= max_tilt, Sec. 5.5's placement
     constraint; mode 'workpiece' only, and all candidates when none does)."""
@@ -273,7 +273,7 @@ def initial_configuration(problem: RelaxationProblem, candidates: np.ndarray,
     values, terms = [], []
     for q in candidates:
         total, _, sub = problem.evaluate(np.tile(q, (problem.n_control, 1)), gradient=False)
-        problem.record(total, sub, "initialisation")
+        problem.record(total, sub, stage)
         values.append(total)
         terms.append(sub)
     values = np.array(values)
@@ -435,6 +435,28 @@ def final_checks(robot, placement, q: np.ndarray, pose: np.ndarray) -> tuple[boo
     return free, within, sub.fitness(placement.weights), sub.__dict__
 
 
+def until_collision_free(problem: RelaxationProblem, result: Optimisation, placement, max_evaluations: int,
+                         say=print, rounds: int = 3, factor: float = 10.0) -> Optimisation:
+    """Penalty continuation for the soft collision constraint of a path-following fit: while the path
+    collides at some tool pose (sphere proxy at every pose of `placement`, which is stricter than the
+    collision quadrature points), multiply lambda_col by `factor` and continue L-BFGS-B from the last
+    result, at most `rounds` times. problem.weights keeps the last weights used; the returned
+    Optimisation sums evaluations and seconds."""
+    from dataclasses import replace
+
+    base_in_workpiece = np.linalg.inv(problem.workpiece_pose)
+    evaluations, seconds = result.evaluations, result.seconds
+    for _ in range(rounds):
+        q = JointSpline(problem.knots, result.control)(placement.times)
+        if placement.clearance.first_hit(problem.robot, q, base_in_workpiece) < 0:
+            break
+        problem.weights = replace(problem.weights, collision=problem.weights.collision * factor)
+        say(f"  the fit collides: lambda_col -> {problem.weights.collision:g}, continuing")
+        result = optimise(problem, result.control, max_evaluations, stage=f"collision x{problem.weights.collision:g}")
+        evaluations, seconds = evaluations + result.evaluations, seconds + result.seconds
+    return replace(result, evaluations=evaluations, seconds=seconds)
+
+
 def solve_relaxation(robot, placement, settings: RelaxationSettings, workpiece_pose: np.ndarray | None = None,
                      say=print) -> RelaxationOutcome:
     """Relax the manipulator path for the tool path of a PlacementProblem `placement` (its tool poses, times,
@@ -486,19 +508,27 @@ def solve_relaxation(robot, placement, settings: RelaxationSettings, workpiece_p
     if rigid.feasible:
         final_pose, q, source = chart_pose(rigid.x_used), rigid.q, "rigid IK path at the mean pose"
     elif settings.fallback or settings.mode == "path_following":
-        if settings.mode == "workpiece":  # Sec. 5.9.2 at the mean pose, from the relaxed path
+        if settings.mode == "workpiece":
+            # Sec. 5.9.2 at the mean pose projected onto the placement constraints (Sec. 5.5), as the rigid
+            # check used it (the relaxation itself does not see those constraints)
+            mean_pose = chart_pose(rigid.x_used)
             follow = RelaxationProblem(robot, placement.tool_poses, placement.times, clearance, mode="path_following",
                                        workpiece_pose=mean_pose, weights=settings.weights,
                                        n_control=settings.n_control, n_quadrature=settings.n_quadrature,
                                        n_collision=settings.n_collision, q3_range=q3_range)
             follow.history = problem.history
-            fallback = optimise(follow, result.control, settings.fallback_max_evaluations, stage="fallback")
+            # the thesis's start for Sec. 5.9.2: the path reset to the best constant configuration
+            reset = initial_configuration(follow, wrist_grid(settings.wrist_counts), stage="fallback initialisation")
+            C0 = np.tile(reset.configuration, (follow.n_control, 1))
+            fallback = optimise(follow, C0, settings.fallback_max_evaluations, stage="fallback")
+            fallback = until_collision_free(follow, fallback, placement, settings.fallback_max_evaluations, say)
             timings["fallback"] = fallback.seconds
             say(f"  fallback (Sec. 5.9.2): {fallback.evaluations} evaluations in {fallback.seconds:.1f} s")
             q = JointSpline(problem.knots, fallback.control)(placement.times)
-            source = "path-following fit (Sec. 5.9.2) at the mean pose"
+            source = "path-following fit (Sec. 5.9.2) at the projected mean pose"
         else:
-            q, source = relaxed_q, "path-following fit (Sec. 5.9.2)"
+            result = until_collision_free(problem, result, placement, settings.max_evaluations, say)
+            q, source = JointSpline(problem.knots, result.control)(placement.times), "path-following fit (Sec. 5.9.2)"
         final_pose = mean_pose
     else:
         final_pose, q, source = mean_pose, relaxed_q, "relaxed path at the mean pose"

@@ -1,0 +1,64 @@
+"""Slow reproductions of the relaxation (thesis Sec. 5.8.3 on the small hood) and a part beyond reach."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import pdist
+
+from spraytaichi.paths.tool_path import raster_tool_path
+from spraytaichi.robot.kinematics import irb4600
+from spraytaichi.robot.placement_evaluation import PlacementProblem
+from spraytaichi.robot.reduction import max_reach
+from spraytaichi.robot.relaxation import RelaxationSettings, solve_relaxation
+from spraytaichi.surface.mesh import Surface
+from spraytaichi.surface.shapes import make_shape
+
+
+@pytest.mark.slow
+def test_relaxation_of_the_small_hood_reproduces_section_5_8_3():
+    """3,714 tool poses, 371 control points, 1,238 / 371 quadrature points, the thesis's weights, 225
+    constant configurations, then L-BFGS-B for the thesis's 138 evaluations: each stage within 90 s, and
+    the mean workpiece pose solves the rigid placement problem (pybullet-confirmed)."""
+    shape = make_shape("hood_small", edge_mm=25)
+    surface = Surface(shape.vertices, shape.faces)
+    path = raster_tool_path(surface.vertices, n_poses=3714, standoff_mm=200, pitch_mm=50, speed_mm_s=500)
+    robot = irb4600()
+    placement = PlacementProblem(path.poses, path.times, surface, tool=robot.tool)
+    outcome = solve_relaxation(robot, placement, RelaxationSettings(max_evaluations=138), say=lambda text: None)
+    assert len(outcome.problem.index) == 1238 and len(outcome.problem.collision_index) == 371
+    assert len(outcome.initialisation.objective) == 225
+    assert outcome.timings_s["initialisation"] < 90.0 and outcome.timings_s["optimisation"] < 90.0
+    assert outcome.optimisation.evaluations <= 139
+    history = outcome.problem.history
+    start = next(row for row in history if row["stage"] == "optimisation")
+    end = history[-1]
+    assert end["objective"] < 0.01 * start["objective"]  # the workpiece motion is relaxed away ...
+    assert end["workpiece_translation"] < 0.01 * start["workpiece_translation"]
+    assert end["acceleration"] > start["acceleration"]  # ... at the cost of acceleration, as in Fig. 5.11
+    assert outcome.rigid.feasible and outcome.collision_free and outcome.within_limits
+    assert outcome.deviation["deviation_max_mm"] < 1e-6  # the rigid IK path follows the tool path exactly
+    assert outcome.relaxed_deviation["deviation_rms_mm"] < 20.0
+
+
+@pytest.mark.slow
+def test_relaxation_returns_a_collision_free_path_for_a_part_beyond_reach():
+    """A 6 m plate: two of its tool poses are farther apart than twice the robot's reach, so no placement
+    reaches the whole rigid path. The relaxation and its Sec. 5.9.2 fallback still return a collision-free
+    joint path inside the limits, and report how far it leaves the tool path."""
+    shape = make_shape("plane", edge_mm=100, size_mm=(6000.0, 600.0))
+    surface = Surface(shape.vertices, shape.faces)
+    path = raster_tool_path(surface.vertices, n_poses=200, standoff_mm=200, pitch_mm=200, speed_mm_s=500)
+    robot = irb4600()
+    assert pdist(path.poses[:, :3, 3]).max() > 2 * max_reach(robot.tool)
+    placement = PlacementProblem(path.poses, path.times, surface, tool=robot.tool)
+    settings = RelaxationSettings(n_control=30, n_quadrature=100, n_collision=100, wrist_counts=(3, 5, 3),
+                                  max_evaluations=80, fallback_max_evaluations=120)
+    outcome = solve_relaxation(robot, placement, settings, say=lambda text: None)
+    assert not outcome.rigid.feasible
+    assert outcome.fallback is not None
+    assert outcome.collision_free and outcome.within_limits
+    assert not robot.limits_violated(outcome.q).any()
+    deviation = outcome.deviation
+    assert np.isfinite(deviation["deviation_max_mm"]) and deviation["deviation_max_mm"] > 100.0
+    assert deviation["deviation_rms_mm"] <= deviation["deviation_max_mm"]
