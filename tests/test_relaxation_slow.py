@@ -62,3 +62,31 @@ def test_relaxation_returns_a_collision_free_path_for_a_part_beyond_reach():
     deviation = outcome.deviation
     assert np.isfinite(deviation["deviation_max_mm"]) and deviation["deviation_max_mm"] > 100.0
     assert deviation["deviation_rms_mm"] <= deviation["deviation_max_mm"]
+
+
+@pytest.mark.slow
+def test_relaxation_scene_task_path_following_writes_its_outputs(tmp_path):
+    """The scene task in mode path_following at an explicit pose (a 600 mm plate 1.3 m in front of the
+    robot, yawed 90 deg): every output and the metric names of the issue."""
+    import json
+
+    from scene_helpers import base_scene, run_cli, write_scene
+
+    scene = base_scene(workpiece={"shape": "plane", "size_mm": [600, 400], "edge_mm": 50}, tasks=[{"relaxation": {
+        "mode": "path_following", "workpiece_pose": {"xyz_m": [1.3, 0.0, 0.3], "rpy_deg": [0, 0, 90]},
+        "tool_path": {"n_poses": 150, "standoff_mm": 200, "pitch_mm": 100, "speed_mm_s": 500},
+        "control_points": 20, "quadrature_points": 75, "collision_points": 50, "wrist_grid": [3, 3, 3],
+        "max_evaluations": 60, "images": False}}])
+    out = tmp_path / "out"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    task = json.loads((out / "report.json").read_text())["tasks"][0]
+    assert set(task["metrics"]) == {"rigid_feasible", "collision_free", "within_limits", "deviation_max_mm",
+                                    "deviation_rms_mm", "deviation_max_deg", "fitness", "evaluations"}
+    assert task["metrics"]["within_limits"] is True
+    folder = out / "01_relaxation"
+    for name in ("objective_history.csv", "trajectory.csv", "initialisation.csv", "SprayPath.mod",
+                 "objective_history.png", "sub_objectives_history.png", "initialisation.png"):
+        assert (folder / name).is_file(), name
+    rows = (folder / "objective_history.csv").read_text().splitlines()
+    assert len(rows) == 1 + task["metrics"]["evaluations"]
+    assert "path_translation" in rows[0] and "weighted_collision" in rows[0]

@@ -178,7 +178,9 @@ def history_images(outcome, prefix: str, scene_name: str) -> list[Image]:
         return np.array([row.get(key, np.nan) for row in history], float)
 
     def keep(x, y):
-        ok = np.isfinite(y)
+        # a log axis cannot show zeros: values at round-off level (a constant path's acceleration, a
+        # constant orientation's spread) are left out, as in the thesis's Fig. 5.11
+        ok = np.isfinite(y) & (y > 1e-12 * max(np.nanmax(np.abs(y)), 1e-300))
         return x[ok], y[ok]
 
     series = {"combined objective": keep(evaluations, column("objective"))}
