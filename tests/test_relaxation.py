@@ -238,3 +238,20 @@ def test_pose_matrix_round_trip():
     assert np.allclose(facts["xyz_m"], [1.0, -0.5, 0.25]) and np.allclose(facts["rpy_deg"], [10.0, -20.0, 30.0])
     assert np.allclose(T[:3, :3] @ [1, 0, 0], pose_matrix([0, 0, 0], [0, 0, 30.0])[:3, :3] @
                        pose_matrix([0, 0, 0], [0, -20.0, 0])[:3, :3] @ [1, 0, 0])
+
+
+def test_bad_relaxation_input_names_the_problem():
+    from spraytaichi.errors import RobotError
+    from spraytaichi.robot.kinematics import spray_tcp_poses
+
+    robot = irb4600()
+    poses = spray_tcp_poses(np.zeros((10, 3)), np.tile([0.0, 0.0, -1.0], (10, 1)))
+    times = np.linspace(0.0, 1.0, 10)
+    with pytest.raises(RobotError, match="not built yet"):
+        RelaxationProblem(robot, poses, times, None, mode="coating", n_control=5, n_quadrature=5, n_collision=5)
+    with pytest.raises(RobotError, match="needs a workpiece pose"):
+        RelaxationProblem(robot, poses, times, None, mode="path_following", n_control=5, n_quadrature=5, n_collision=5)
+    with pytest.raises(RobotError, match="n_quadrature"):
+        RelaxationProblem(robot, poses, times, None, n_control=5, n_quadrature=20, n_collision=5)
+    with pytest.raises(RobotError, match="at least 4 control points"):
+        clamped_knots(3, 1.0)

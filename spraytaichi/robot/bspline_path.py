@@ -29,6 +29,7 @@ import scipy.sparse as sparse
 from scipy.interpolate import BSpline
 from scipy.sparse.linalg import spsolve
 
+from ..errors import RobotError
 from .objectives import time_weights
 
 DEGREE = 3
@@ -37,9 +38,9 @@ DEGREE = 3
 def clamped_knots(n_control: int, t_end: float, degree: int = DEGREE, t_start: float = 0.0) -> np.ndarray:
     """Clamped knot vector (n_control + degree + 1,) with uniform interior knots over [t_start, t_end]."""
     if n_control < degree + 1:
-        raise ValueError(f"a degree-{degree} B-spline needs at least {degree + 1} control points, got {n_control}")
+        raise RobotError(f"a degree-{degree} B-spline needs at least {degree + 1} control points, got {n_control}")
     if not t_end > t_start:
-        raise ValueError(f"the time interval must have t_end > t_start, got [{t_start}, {t_end}]")
+        raise RobotError(f"the time interval must have t_end > t_start, got [{t_start}, {t_end}]")
     interior = np.linspace(t_start, t_end, n_control - degree + 1)
     return np.r_[np.full(degree, t_start), interior, np.full(degree, t_end)]
 

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize
 
+from ..errors import RobotError
 from .bspline_path import JointSpline, SplineSamples, acceleration_term, clamped_knots, joint_limit_term
 from .objectives import EPS_MANIPULABILITY
 from .path_kernels import (
@@ -103,14 +104,14 @@ class RelaxationProblem:
 
     def __post_init__(self):
         if self.mode not in MODES:
-            raise ValueError(f"relaxation mode {self.mode!r} is not built yet (built: {', '.join(MODES)}; "
+            raise RobotError(f"relaxation mode {self.mode!r} is not built yet (built: {', '.join(MODES)}; "
                              f"not built yet: {', '.join(PLANNED_MODES)})")
         if self.mode == "path_following" and self.workpiece_pose is None:
-            raise ValueError("mode 'path_following' needs a workpiece pose")
+            raise RobotError("mode 'path_following' needs a workpiece pose")
         n = len(self.times)
         for name, count in (("n_quadrature", self.n_quadrature), ("n_collision", self.n_collision)):
             if not 2 <= count <= n:
-                raise ValueError(f"{name} must lie in [2, {n}] (the number of tool poses), got {count}")
+                raise RobotError(f"{name} must lie in [2, {n}] (the number of tool poses), got {count}")
         self.knots = clamped_knots(self.n_control, float(self.times[-1]), t_start=float(self.times[0]))
         self.index = np.unique(np.round(np.linspace(0, n - 1, self.n_quadrature)).astype(int))
         self.collision_index = np.unique(np.round(np.linspace(0, n - 1, self.n_collision)).astype(int))
