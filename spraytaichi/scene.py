@@ -321,13 +321,50 @@ PLACEMENT_METHODS = ("regular_sampling", "lhs", "mo_cma_es_rs", "mo_cma_es_lhs",
 
 
 class PlacementToolPath(Strict):
-    """Raster tool path over the workpiece, re-sampled to n_poses poses (thesis: 3,714)."""
+    """The tool path, re-sampled to about n_poses poses (thesis: 3,714). source raster: a zigzag raster
+    over the workpiece (standoff_mm, pitch_mm, speed_mm_s); from_spray_path: the gun poses and time
+    stamps of the latest earlier spray_path task (the switch points between impact and non-impact
+    moves are kept as poses, so there may be a few more). roll_deg: rotations of the gun about its spray
+    axis to search (Sec. 5.3.4, a symmetric cone): the placement search runs once per angle, the best
+    confirmed placement wins. `tool_path: from_spray_path` is short for {source: from_spray_path}."""
 
-    source: Literal["raster"] = "raster"
+    source: Literal["raster", "from_spray_path"] = "raster"
     n_poses: Annotated[int, Field(ge=2, le=200000)] = 3714
     standoff_mm: PositiveFloat = 200.0
     pitch_mm: PositiveFloat = 50.0
     speed_mm_s: PositiveFloat = 500.0
+    roll_deg: list[float] = Field(default_factory=lambda: [0.0], min_length=1, max_length=36)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _shorthand(cls, data):
+        if isinstance(data, str):
+            if data not in ("raster", "from_spray_path"):
+                raise ValueError(f"tool_path must be 'raster', 'from_spray_path' or a mapping, got {data!r}")
+            return {"source": data}
+        return data
+
+    @model_validator(mode="after")
+    def _raster_keys(self):
+        raster_only = sorted(set(self.model_fields_set) & {"standoff_mm", "pitch_mm", "speed_mm_s"})
+        if self.source == "from_spray_path" and raster_only:
+            raise ValueError(f"keys {raster_only} only apply to source 'raster'; from_spray_path takes the "
+                             "spray path's own stand-off and speeds")
+        return self
+
+
+class PlacementExecution(Strict):
+    """The executed-coating check of a placement on a from_spray_path tool path: the final joint
+    trajectory (joint speeds capped by the robot's limits) is sampled at `controller_rate_hz`, its
+    TCP path simulated with the deposition kernels and compared with the planned coating; the RAPID
+    module switches the gun through the digital output `gun_signal` and names `tool_name` / `wobj_name`."""
+
+    check: bool = True
+    controller_rate_hz: Annotated[float, Field(gt=0, le=10000)] = 250.0
+    gun_signal: str = Field(default="doSpray", pattern=r"^[A-Za-z][A-Za-z0-9_]{0,31}$")
+    tool_name: str = Field(default="tSprayGun", pattern=r"^[A-Za-z][A-Za-z0-9_]{0,31}$")
+    wobj_name: str = Field(default="wobjPart", pattern=r"^[A-Za-z][A-Za-z0-9_]{0,31}$")
+    zone: Literal["fine", "z0", "z1", "z5", "z10"] = "z1"
 
 
 class PlacementWeights(Strict):
@@ -362,6 +399,7 @@ class PlacementTask(Strict):
     robot: Literal["irb4600"] = "irb4600"
     tool: str | None = None
     tool_path: PlacementToolPath = PlacementToolPath()
+    execution: PlacementExecution = PlacementExecution()
     weights: PlacementWeights = PlacementWeights()
     reduction: Literal["distance_ball", "ball_intersection", "obstacle_aware"] = "obstacle_aware"
     grid: tuple[Annotated[int, Field(ge=2, le=200)], Annotated[int, Field(ge=2, le=200)],

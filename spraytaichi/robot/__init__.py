@@ -6,11 +6,11 @@ Writing the RAPID module to a file is `spraytaichi.io.rapid.write_rapid_module`.
 
 from spraytaichi.robot.joint_path import JointPath, solve_joint_path, van_der_corput_order
 from spraytaichi.robot.kinematics import RobotModel, check_poses, irb4600, spray_tcp_poses
-from spraytaichi.robot.rapid import rapid_module_text
+from spraytaichi.robot.rapid import rapid_module_text, spray_program_text
 from spraytaichi.robot.urdf import collision_solids, sphere_cover, sphere_cover_at_configuration, urdf_text, write_urdf
 
 __all__ = ["JointPath", "RobotModel", "RobotWorld", "check_poses", "collision_solids", "convex_parts", "irb4600",
-           "rapid_module_text", "solve_joint_path", "sphere_cover", "sphere_cover_at_configuration", "spray_tcp_poses",
+           "rapid_module_text", "solve_joint_path", "spray_program_text", "sphere_cover", "sphere_cover_at_configuration", "spray_tcp_poses",
            "urdf_text", "van_der_corput_order", "write_urdf"]
 
 

@@ -11,6 +11,14 @@ thesis's order and confirms the best placement with pybullet collision checks at
                       cells, robot + workpiece at a few poses
 A tool path no placement reaches ends with a "no feasible placement" report naming the closest candidate
 and what it violates (not an exception).
+
+With `tool_path: from_spray_path` the tool path is the gun path of the earlier spray_path task, the
+search runs once per gun roll angle of tool_path.roll_deg (the best confirmed placement wins), and the
+chain of spraytaichi.tasks.cell_chain follows: the joint speed limits stretch the time law where the
+planned speeds need more, SprayPath.mod is the spray program with tool, work object and gun switching,
+and the executed-coating check compares what that program sprays with what the path plans (metrics
+planned, executed, joint_speed_ratio_max, time_stretch_s, program_file; executed_coating_error.png,
+executed_minus_planned.png).
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..paths.tool_path import raster_tool_path
+from ..paths.tool_path import raster_tool_path, roll_about_spray_axis
 from ..robot.rotations import quaternion_wxyz
 from .context import Image, Records, TaskContext, TaskResult, Text
 
@@ -80,9 +88,15 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
     timings = {}
     robot = irb4600(tool=None if spec.tool is None else context.resolve(spec.tool))
     vertices, faces = context.surface.vertices, context.surface.faces
-    with timer.stage("placement tool path"):
-        tp = raster_tool_path(vertices, n_poses=spec.tool_path.n_poses, standoff_mm=spec.tool_path.standoff_mm,
-                              pitch_mm=spec.tool_path.pitch_mm, speed_mm_s=spec.tool_path.speed_mm_s)
+    chain = spec.tool_path.source == "from_spray_path"
+    with timer.stage("placement tool path", spec.tool_path.source):
+        if chain:
+            from .cell_chain import chain_tool_path
+
+            tp = chain_tool_path(spec, context)
+        else:
+            tp = raster_tool_path(vertices, n_poses=spec.tool_path.n_poses, standoff_mm=spec.tool_path.standoff_mm,
+                                  pitch_mm=spec.tool_path.pitch_mm, speed_mm_s=spec.tool_path.speed_mm_s)
     weights = ObjectiveWeights(joint_limits=spec.weights.joint_limits, acceleration=spec.weights.acceleration,
                                condition=spec.weights.condition)
     start = time.perf_counter()
@@ -104,19 +118,36 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
                   "reduction": {"method": spec.reduction, "grid": list(spec.grid), "feasible_nodes": reduction.counts()},
                   "methods": [], "timings_s": timings, "metrics": {}}
         return TaskResult(report, outputs=[methods_records(f"{prefix}/methods.csv", [])])
-    problem = PlacementProblem(tp.poses, tp.times, context.surface, tool=robot.tool, weights=weights,
-                               min_height=spec.min_height_mm * 1e-3, max_tilt=math.radians(spec.max_tilt_deg),
-                               collisions=spec.collisions, clearance_margin=spec.clearance_margin_mm * 1e-3)
-    with PlacementEvaluator(problem, workers=spec.workers, robot=robot) as evaluator:
-        start = time.perf_counter()
-        results = run_methods(spec, evaluator, reduction, directions, context.seed, say)
-        timings["methods"] = time.perf_counter() - start
-        start = time.perf_counter()
-        with timer.stage("placement confirmation", "pybullet collisions at every tool pose"):
-            best, best_key, tries = confirm_best(evaluator, results)
-        timings["confirmation"] = time.perf_counter() - start
-        closest = closest_infeasible(results, evaluator) if best is None else None
-    rows = methods_rows(results, context.scene.workpiece.shape)
+    searches = []  # one placement search per gun roll angle (Sec. 5.3.4: free for a symmetric cone)
+    timings["methods"] = timings["confirmation"] = 0.0
+    for roll in spec.tool_path.roll_deg:
+        if len(spec.tool_path.roll_deg) > 1:
+            say(f"  gun roll {roll:g} deg about the spray axis")
+        poses = roll_about_spray_axis(tp.poses, math.radians(roll))
+        problem = PlacementProblem(poses, tp.times, context.surface, tool=robot.tool, weights=weights,
+                                   min_height=spec.min_height_mm * 1e-3, max_tilt=math.radians(spec.max_tilt_deg),
+                                   collisions=spec.collisions, clearance_margin=spec.clearance_margin_mm * 1e-3)
+        with PlacementEvaluator(problem, workers=spec.workers, robot=robot) as evaluator:
+            start = time.perf_counter()
+            results = run_methods(spec, evaluator, reduction, directions, context.seed, say)
+            timings["methods"] += time.perf_counter() - start
+            start = time.perf_counter()
+            with timer.stage("placement confirmation", "pybullet collisions at every tool pose"):
+                best, best_key, tries = confirm_best(evaluator, results)
+            timings["confirmation"] += time.perf_counter() - start
+            closest = closest_infeasible(results, evaluator) if best is None else None
+        searches.append({"roll_deg": roll, "poses": poses, "results": results, "best": best, "key": best_key,
+                         "tries": tries, "closest": closest})
+    found = [search for search in searches if search["best"] is not None]
+    chosen = min(found, key=lambda search: search["best"].fitness) if found else searches[0]
+    results, best, best_key, tries, closest = (chosen[k] for k in ("results", "best", "key", "tries", "closest"))
+    rows = []
+    for search in searches:
+        search_rows = methods_rows(search["results"], context.scene.workpiece.shape)
+        if chain or len(searches) > 1:
+            for row in search_rows:
+                row["roll_deg"] = search["roll_deg"]
+        rows += search_rows
     outputs = [methods_records(f"{prefix}/methods.csv", rows)]
     report = {"kind": KIND, "tool_path": tp.facts, "robot": robot.name,
               "reduction": {"method": spec.reduction, "grid": list(spec.grid), "spacing_m": reduction.grid.spacing,
@@ -133,9 +164,18 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
         report["metrics"] = {"fitness": best.fitness, "method": best_key}
         report["best"] = {"method": best_key, "x": best.x_used.tolist(), "fitness": best.fitness,
                           "sub_objectives": best.sub.__dict__, "workpiece_pose": pose.tolist(),
-                          "confirmation_tries": tries}
-        outputs.append(trajectory_records(f"{prefix}/trajectory.csv", tp.times, best.q, pose @ tp.poses))
-        outputs.append(Text(f"{prefix}/SprayPath.mod", rapid_module_text(best.q, tp.times, robot=robot)))
+                          "confirmation_tries": tries, "roll_deg": chosen["roll_deg"]}
+        if chain:
+            from .cell_chain import execute
+
+            chain_metrics, chain_facts, chain_outputs, times = execute(spec, context, robot, tp, best, prefix)
+            report["metrics"].update({"roll_deg": chosen["roll_deg"], **chain_metrics})
+            report.update(chain_facts)
+            outputs.append(trajectory_records(f"{prefix}/trajectory.csv", times, best.q, pose @ chosen["poses"]))
+            outputs += chain_outputs
+        else:
+            outputs.append(trajectory_records(f"{prefix}/trajectory.csv", tp.times, best.q, pose @ tp.poses))
+            outputs.append(Text(f"{prefix}/SprayPath.mod", rapid_module_text(best.q, tp.times, robot=robot)))
     if spec.plots:
         outputs += plot_images(results, reduction, prefix, context.scene.name)
     if spec.images and best is not None:
