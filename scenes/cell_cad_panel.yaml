@@ -3,8 +3,8 @@
 # triangles, density varying by ~8), the gun a bent spray gun (scenes/data/bent_gun.txt: nozzle bent
 # 30 deg off the joint-6 axis); both written by scenes/data/make_cad_panel.py. Target 0.1 mm.
 # cover (guns every 10 mm) -> velocity-adapted direction-parallel spray path (8 mm isolines from the
-# lower edge, ~375 mm/s) -> placement of the part in front of the IRB 4600 for that gun path (about
-# 3,714 poses; four gun rolls about the spray axis, Sec. 5.3.4; LHS then CMA-ES with small budgets)
+# lower edge, ~375 mm/s) -> placement of the part in front of the IRB 4600 for that gun path (10,000
+# poses, 3.4 mm apart: 3,714 would be 9.7 mm and lose the gun swinging over the waves; four gun rolls about the spray axis, Sec. 5.3.4; LHS then CMA-ES with small budgets)
 # -> joint speed limits (time law stretched where needed) -> RAPID spray program switching doSpray
 # -> the coating that program sprays (TCP at 250 Hz) against the planned one.
 name: cell_cad_panel
@@ -24,12 +24,12 @@ tasks:
       method: velocity
   - placement:
       tool: data/bent_gun.txt
-      tool_path: {source: from_spray_path, n_poses: 3714, roll_deg: [0, 90, 180, 270]}
+      tool_path: {source: from_spray_path, n_poses: 10000, roll_deg: [0, 90, 180, 270]}
       execution: {controller_rate_hz: 250, gun_signal: doSpray, zone: z1}
       reduction: obstacle_aware
       grid: [16, 16, 12]
       healpix_nside: 1
       methods: [lhs, cma_es]
-      budgets: {lhs_samples: 200, cma_max_evaluations: 200, cma_design_samples: 0, cma_starts: 2, cma_first_round: 50}
+      budgets: {lhs_samples: 150, cma_max_evaluations: 150, cma_design_samples: 0, cma_starts: 2, cma_first_round: 50}
       max_tilt_deg: 30
 output: {images: [coating_error, path]}

@@ -3,6 +3,7 @@ the joint speed limits, the executed TCP path, the RAPID spray program (parsed b
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from spraytaichi.paths.tool_path import roll_about_spray_axis, spray_tool_path, 
 from spraytaichi.robot.execution import executed_path, gun_on_time
 from spraytaichi.robot.kinematics import irb4600
 from spraytaichi.robot.placement_chart import base_pose_in_workpiece, workpiece_pose
-from spraytaichi.robot.rapid import configuration_numbers, confdata, spray_program_text, switch_values
+from spraytaichi.robot.rapid import confdata, configuration_numbers, spray_program_text, switch_values
 from spraytaichi.robot.time_law import stretch_time_law, stretched_spans
 
 
@@ -238,10 +239,30 @@ def test_placement_tool_path_shorthand_and_its_checks():
 
 
 def test_from_spray_path_needs_an_earlier_spray_path_task(tmp_path):
-    from spraytaichi.runner import run_scene
     from scene_helpers import base_scene, write_scene
+
+    from spraytaichi.runner import run_scene
 
     scene = base_scene(tasks=[{"placement": {"tool_path": "from_spray_path", "methods": ["lhs"]}}])
     path = write_scene(tmp_path, scene)
     with pytest.raises(SceneError, match="put a 'spray_path' task before this one"):
         run_scene(path, tmp_path / "out", quiet=True)
+
+
+def test_with_the_straight_gun_a_roll_about_the_spray_axis_is_a_joint_6_turn():
+    """The default gun sprays along the joint-6 axis (TCP = flange + 0.25 m along flange x), so turning it
+    about its spray axis by gamma changes only q6, by gamma: for that gun the roll search cannot change
+    the placement fitness beyond joint 6's limit term, for a bent gun it can (see docs/robot_chain.md)."""
+    straight, bent = irb4600(), irb4600(tool=Path(__file__).parents[1] / "scenes" / "data" / "bent_gun.txt")
+    q = np.array([0.3, 0.2, -0.4, 0.6, 1.0, -0.5])
+    gamma = math.radians(90.0)
+    for robot, only_q6 in ((straight, True), (bent, False)):
+        rolled = roll_about_spray_axis(robot.tcp_fk(q)[None], gamma)[0]
+        solutions = robot.tcp_ik(rolled, q_ref=q)
+        gap = np.abs(solutions - q).sum(axis=1)
+        nearest = solutions[np.argmin(np.where(np.isfinite(gap), gap, np.inf))]
+        if only_q6:
+            np.testing.assert_allclose(nearest[:5], q[:5], atol=1e-9)
+            assert nearest[5] - q[5] == pytest.approx(gamma)
+        else:
+            assert np.abs(nearest[:5] - q[:5]).max() > 0.05

@@ -103,6 +103,9 @@ def execute(spec: PlacementTask, context: TaskContext, robot, tool_path, best, p
         metrics["executed"] = coating_summary(executed_metrics)
         difference = (executed_heights - planned_heights) / float(np.mean(context.target)) * 100.0
         metrics["executed_minus_planned_max_percent"] = float(np.abs(difference).max())
+        # the same inside the boundary band (relative to the planned coating's mean there)
+        inside = interior_metrics(context.surface, executed_heights, planned_heights, band) if band else {}
+        metrics["executed_minus_planned_interior_max_percent"] = inside.get("max_percent")
         facts["execution"] = {"controller_rate_hz": execution.controller_rate_hz, "slices": len(executed.times),
                               "spraying_slices": int((executed.on_time > 0).sum()),
                               "spray_time_s": float(executed.on_time.sum()),
