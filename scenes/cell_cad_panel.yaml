@@ -4,7 +4,8 @@
 # 30 deg off the joint-6 axis); both written by scenes/data/make_cad_panel.py. Target 0.1 mm.
 # cover (guns every 10 mm) -> velocity-adapted direction-parallel spray path (8 mm isolines from the
 # lower edge, ~375 mm/s) -> placement of the part in front of the IRB 4600 for that gun path (10,000
-# poses, 3.4 mm apart: 3,714 would be 9.7 mm and lose the gun swinging over the waves; four gun rolls about the spray axis, Sec. 5.3.4; LHS then CMA-ES with small budgets)
+# poses, 3.5 mm apart: 3,714 would be 9.7 mm and lose the gun swinging over the waves; four gun rolls
+# about the spray axis, Sec. 5.3.4; LHS then CMA-ES with small budgets)
 # -> joint speed limits (time law stretched where needed) -> RAPID spray program switching doSpray
 # -> the coating that program sprays (TCP at 250 Hz) against the planned one.
 name: cell_cad_panel
