@@ -12,8 +12,8 @@ gun's rotation about it fixed by the world z axis, so it does not turn between l
 gun's arc length to about n_poses poses, the switch points between impact and non-impact moves
 included as poses so that the gun can be switched exactly there; time stamps interpolated from the
 spray path's own (planned speeds), `impact_move` says which moves spray. The TCP frames follow the same
-convention; `roll_rad` turns every frame about its own spray (TCP x) axis, which a symmetric cone
-allows (thesis Sec. 5.3.4).
+convention. `roll_about_spray_axis` turns every frame about its own spray (TCP x) axis, which a
+symmetric cone allows (thesis Sec. 5.3.4).
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def switch_indices(impact_move: np.ndarray) -> np.ndarray:
     return np.unique(np.r_[0, changes, len(impact_move)])
 
 
-def spray_tool_path(spray, *, n_poses: int = 3714, roll_rad: float = 0.0, min_gap: float = 0.1) -> ToolPath:
+def spray_tool_path(spray, *, n_poses: int = 3714, min_gap: float = 0.1) -> ToolPath:
     """The tool path of a SprayPath `spray` (gun_position (k, 3) mm, gun_direction (k, 3), time_stamps
     (k,) s, impact_move (k - 1,)), re-sampled to n_poses points evenly spaced by gun arc length plus its
     switch points (even samples closer than min_gap spacings to a switch point are dropped, so no
@@ -119,9 +119,9 @@ def spray_tool_path(spray, *, n_poses: int = 3714, roll_rad: float = 0.0, min_ga
     sampled_times = np.interp(samples, arc, times)
     move = np.clip(np.searchsorted(arc, 0.5 * (samples[1:] + samples[:-1])) - 1, 0, len(impact) - 1)
     sampled_impact = impact[move]
-    poses = roll_about_spray_axis(spray_tcp_poses(positions * 1e-3, sampled_directions), roll_rad)
+    poses = spray_tcp_poses(positions * 1e-3, sampled_directions)
     facts = {"kind": "from_spray_path", "n_poses": len(samples), "n_poses_asked": n_poses,
-             "switch_points": len(switches), "roll_deg": float(np.degrees(roll_rad)), "length_mm": float(arc[-1]),
+             "switch_points": len(switches), "length_mm": float(arc[-1]),
              "pose_spacing_mm": float(spacing), "duration_s": float(sampled_times[-1] - sampled_times[0]),
              "impact_length_mm": float(np.diff(samples)[sampled_impact].sum())}
     return ToolPath(positions, sampled_directions, sampled_times, poses, facts, impact_move=sampled_impact,

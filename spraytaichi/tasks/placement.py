@@ -174,7 +174,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
             outputs.append(trajectory_records(f"{prefix}/trajectory.csv", times, best.q, pose @ chosen["poses"]))
             outputs += chain_outputs
         else:
-            outputs.append(trajectory_records(f"{prefix}/trajectory.csv", tp.times, best.q, pose @ tp.poses))
+            outputs.append(trajectory_records(f"{prefix}/trajectory.csv", tp.times, best.q, pose @ chosen["poses"]))
             outputs.append(Text(f"{prefix}/SprayPath.mod", rapid_module_text(best.q, tp.times, robot=robot)))
     if spec.plots:
         outputs += plot_images(results, reduction, prefix, context.scene.name)
