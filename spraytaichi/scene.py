@@ -228,8 +228,9 @@ class SprayPathTask(Strict):
     velocity: poses and spray time densities from the cover of the previous cover task, speeds by
     Eq. 3.8. Method interval (Sec. 3.6.1, Eq. 3.10): the cover's poses, a gun speed field (constant
     `speed_mm_s`, default the speed whose intervals average `spacing_mm`; or with `speed_limits_mm_s`
-    [min, max] the velocity-adapted speeds of the isotropic path clipped to that range) and isolines
-    whose interval is 1 / (v t_M). Method error_controlled (Sec. 3.6.2, Eq. 3.11): the constant path,
+    [min, max] the velocity-adapted speeds of the isotropic path clipped to that range; or with
+    `speed_field` (RobotSpeedField) clipped to the range and to the robot's joint-speed limits along
+    that path) and isolines whose interval is 1 / (v t_M). Method error_controlled (Sec. 3.6.2, Eq. 3.11): the constant path,
     then `error_control.iterations` updates of its interval by the coating error. The moving gun is
     simulated in steps of `sample_mm`. Metrics are reported for the whole part and for the vertices at
     least `error_band_mm` (default: the footprint radius) from the boundary.
@@ -258,6 +259,7 @@ class SprayPathTask(Strict):
     standoff_mm: PositiveFloat = 100.0
     speed_mm_s: PositiveFloat | None = None
     speed_limits_mm_s: tuple[PositiveFloat, PositiveFloat] | None = None
+    speed_field: RobotSpeedField | None = None
     error_control: ErrorControl | None = None
     sample_mm: PositiveFloat = 1.0
     smoothing_radius_mm: PositiveFloat | None = None
@@ -275,6 +277,11 @@ class SprayPathTask(Strict):
                 raise ValueError(f"speed_limits_mm_s must be [min, max] with min <= max, got {list(self.speed_limits_mm_s)}")
             if self.speed_mm_s is not None:
                 raise ValueError("give either speed_mm_s (a constant speed) or speed_limits_mm_s, not both")
+        if self.speed_field is not None:
+            if self.method != "interval":
+                raise ValueError(f"key 'speed_field' only applies to method 'interval', not {self.method!r}")
+            if self.speed_mm_s is not None or self.speed_limits_mm_s is not None:
+                raise ValueError("give one of speed_mm_s, speed_limits_mm_s and speed_field, not several")
         if self.method == "error_controlled" and self.error_control is None:
             self.error_control = SprayPathTask.ErrorControl()
         return self
@@ -428,6 +435,27 @@ class WorkpiecePose(Strict):
 
     xyz_m: tuple[float, float, float]
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class RobotSpeedField(Strict):
+    """spray_path method interval's gun speed field from the robot (end of thesis Sec. 3.6.1): the gun
+    poses of the first isotropic path (the cover's poses) as a tool path of about n_poses poses, turned
+    by roll_deg about the spray axis, carried into the robot's base frame by workpiece_pose; the speed
+    at each path point is its Eq. 3.8 speed clipped to [min, min(max, the robot's joint-speed limit
+    there)] of speed_range_mm_s. tool: a 4x4 flange->TCP file (m) or the robot's default gun."""
+
+    robot: Literal["irb4600"] = "irb4600"
+    workpiece_pose: WorkpiecePose
+    tool: str | None = None
+    roll_deg: float = 0.0
+    speed_range_mm_s: tuple[PositiveFloat, PositiveFloat]
+    n_poses: Annotated[int, Field(ge=2, le=200000)] = 3714
+
+    @model_validator(mode="after")
+    def _range(self):
+        if self.speed_range_mm_s[0] > self.speed_range_mm_s[1]:
+            raise ValueError(f"speed_range_mm_s must be [min, max] with min <= max, got {list(self.speed_range_mm_s)}")
+        return self
 
 
 class RelaxationWeightsSpec(Strict):
@@ -692,6 +720,8 @@ def check_files(scene: Scene, base: Path, source: str) -> None:
             referenced.append((f"tasks.{index}.simulate.guns_csv", task.simulate.guns_csv))
         if task.kind == "placement" and task.placement.tool is not None:
             referenced.append((f"tasks.{index}.placement.tool", task.placement.tool))
+        if task.kind == "spray_path" and task.spray_path.speed_field is not None and task.spray_path.speed_field.tool:
+            referenced.append((f"tasks.{index}.spray_path.speed_field.tool", task.spray_path.speed_field.tool))
     missing = [f"{key}: file not found: {resolve(base, name)}" for key, name in referenced if not resolve(base, name).is_file()]
     if missing:
         raise SceneError(f"{source}: invalid scene:\n  " + "\n  ".join(missing))

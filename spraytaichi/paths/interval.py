@@ -8,7 +8,9 @@ has metric length l / omega_v, so isolines at iso-value increment 1 lie omega_v 
   omega_v = 1 / (v_v t_M,v) (Eq. 3.9 solved for omega); the gun then runs at v along the isolines and
   lays the cover's time density. The speed field is a constant, or (`speed_field_from_limits`) the
   speeds that velocity adaptation would ask on a first isotropic path, clipped to the robot's range
-  and carried back to the vertices: where the robot can follow, the interval stays the isotropic one;
+  (a [min, max] and, per point, the robot's joint-speed limits along that path, `path_speed_limit`;
+  the task computes them with robot.speed_limits, this module does not import robot/) and carried
+  back to the vertices: where the robot can follow, the interval stays the isotropic one;
   where it cannot, the interval changes instead of the speed.
 - Coating-error control (Sec. 3.6.2): omega_v <- omega_v * smooth(h_v / h_target,v) (Eq. 3.11), where
   h is a simulated or measured coating of the path built from the current omega, the update being
@@ -57,23 +59,64 @@ def default_speed(time_density: np.ndarray, spacing_mm: float, areas: np.ndarray
 
 
 def speed_field_from_limits(path: SurfacePath, path_speed: np.ndarray, vertices: np.ndarray,
-                            limits_mm_s: tuple[float, float]) -> np.ndarray:
+                            limits_mm_s: tuple[float, float], upper_mm_s: np.ndarray | None = None) -> np.ndarray:
     """Per-vertex speed (n,) mm/s from the speeds along a first path (end of Sec. 3.6.1).
 
-    path_speed (k,) is clipped to the robot's range limits_mm_s = (min, max) and carried to the vertices
-    (n, 3) by inverse-distance weighting over the SPEED_NEIGHBOURS nearest points of the path that lie
-    on the surface.
+    path_speed (k,) is clipped to [min, min(max, upper_mm_s)] of the range limits_mm_s = (min, max)
+    (upper_mm_s (k,): per-point upper limits, e.g. the robot's joint-speed limits; where one lies below
+    min, it wins: the robot cannot run faster) and carried to the vertices (n, 3) by inverse-distance
+    weighting over the SPEED_NEIGHBOURS nearest points of the path that lie on the surface.
     """
     low, high = (float(value) for value in limits_mm_s)
     if not (0 < low <= high and np.isfinite(high)):
         raise PathError(f"the speed limits must be 0 < min <= max mm/s, got {list(limits_mm_s)}")
+    upper = np.full(len(path), high)
+    if upper_mm_s is not None:
+        given = np.asarray(upper_mm_s, dtype=np.float64)
+        if given.shape != (len(path),) or not (given > 0).all():
+            raise PathError(f"the per-point speed limits must be (k,) = ({len(path)},) positive values, "
+                            f"got shape {given.shape}")
+        upper = np.minimum(upper, given)
     on = path.on_surface
-    points, speed = path.points[on], np.clip(np.asarray(path_speed, dtype=np.float64)[on], low, high)
+    # np.minimum after np.maximum: an upper limit below min wins
+    speed = np.minimum(np.maximum(np.asarray(path_speed, dtype=np.float64)[on], low), upper[on])
+    points = path.points[on]
     k = min(SPEED_NEIGHBOURS, len(points))
     gap, near = cKDTree(points).query(vertices, k=k)
     gap, near = gap.reshape(len(vertices), k), near.reshape(len(vertices), k)
     weight = 1.0 / np.maximum(gap, 1e-9) ** 2
     return np.einsum("nk,nk->n", weight, speed[near]) / weight.sum(axis=1)
+
+
+def gun_arc_length(spray: SprayPath) -> np.ndarray:
+    """The gun's arc length (k,) mm at each point of a SprayPath (as spray_tool_path measures it)."""
+    step = np.linalg.norm(np.diff(spray.gun_position, axis=0), axis=1)
+    return np.r_[0.0, np.cumsum(step)]
+
+
+def path_speed_limit(path: SurfacePath, spray: SprayPath, pose_arc_mm: np.ndarray,
+                     pose_limit_mm_s: np.ndarray) -> np.ndarray:
+    """Gun speed limits known at tool-path poses (arc lengths pose_arc_mm (m,) mm along the gun path,
+    limits pose_limit_mm_s (m,) mm/s) as limits (k,) on the speed field at the points of the surface
+    path `path` run as `spray` (same points).
+
+    The speed field is the speed of the surface point times the spray weight (speed_field_path divides
+    by it), while the robot limits the gun's own speed: a surface point moving l while the gun moves g
+    (stand-off over a curved part) lets the field go l / g times the gun's limit. The ratio is taken per
+    point as the mean over its moves that move the gun; the limit is interpolated by gun arc length.
+    """
+    arc = gun_arc_length(spray)
+    gun_limit = np.interp(arc, np.asarray(pose_arc_mm, float), np.asarray(pose_limit_mm_s, float))
+    surface_step = np.linalg.norm(np.diff(spray.points, axis=0), axis=1)
+    gun_step = np.diff(arc)
+    moves = gun_step > 1e-9
+    ratio = np.where(moves, surface_step / np.where(moves, gun_step, 1.0), 0.0)
+    total = np.r_[ratio, 0.0] + np.r_[0.0, ratio]
+    count = np.r_[moves, False].astype(float) + np.r_[False, moves].astype(float)
+    per_point = np.where(count > 0, total / np.maximum(count, 1.0), 1.0)
+    # a point whose gun moves but whose surface point stands (a turn at an overrun's end) is not limited
+    per_point = np.where(per_point > 0, per_point, 1.0)
+    return gun_limit * per_point * path.spray_weight
 
 
 def interval_metric(interval_mm: np.ndarray, reference_mm: float) -> np.ndarray:

@@ -1,7 +1,8 @@
 """The spray_path methods that adapt the path interval (thesis Sec. 3.6.1 end and 3.6.2): wiring only.
 
 - `interval_plan`: method interval, a cover's poses and spray time densities with a gun speed field,
-  omega = 1 / (v t_M) and the isolines of Eq. 3.10 (planner: spraytaichi.paths.interval).
+  omega = 1 / (v t_M) and the isolines of Eq. 3.10 (planner: spraytaichi.paths.interval); the speed
+  field from the robot (`speed_field`) is wired in spraytaichi.tasks.speed_field.
 - `error_controlled_run`: method error_controlled, the constant path, then error_control.iterations
   updates by Eq. 3.11 from the simulated (or, for the first update, measured) coating. Each iteration
   is simulated; its metrics, error map and path go to `<task>/iteration_<k>/`, and the rmse / max per
@@ -66,12 +67,28 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
     timer, surface, gun = context.timer, context.surface, context.gun
     standoff = float(np.mean(cover.distance))
     vertex_guns = cover_at_vertices(cover, surface.vertices)
-    if spec.speed_limits_mm_s is not None:
+    robot_facts, outputs = None, []
+    if spec.speed_limits_mm_s is not None or spec.speed_field is not None:
         with timer.stage("first path", f"isotropic, spacing {spec.spacing_mm:g} mm"):
             first, _, _ = build_surface_path(spec, surface, gun, standoff)
-            wanted = velocity_adapted_path(first, surface, vertex_guns, cover).speed * first.spray_weight
+            first_spray = velocity_adapted_path(first, surface, vertex_guns, cover)
+            wanted = first_spray.speed * first.spray_weight
+    if spec.speed_limits_mm_s is not None:
         speed = planner.speed_field_from_limits(first, wanted, surface.vertices, spec.speed_limits_mm_s)
         source = f"Eq. 3.8 speeds of the isotropic path clipped to {list(spec.speed_limits_mm_s)} mm/s"
+    elif spec.speed_field is not None:
+        from .speed_field import robot_speed_field
+
+        field = spec.speed_field
+        with timer.stage("robot speed limits", f"{field.robot} along the first path, {field.n_poses} poses"):
+            speed, robot_facts, outputs = robot_speed_field(field, context, first, first_spray, wanted,
+                                                            context.prefix("spray_path"),
+                                                            f"tasks.{context.index}.spray_path.speed_field")
+        source = (f"Eq. 3.8 speeds of the isotropic path clipped to {list(field.speed_range_mm_s)} mm/s and to "
+                  f"the {field.robot}'s joint-speed limits along it")
+        timer.say(f"  robot limits the speed on {100 * robot_facts['robot_limited_fraction']:.1f} % of the impact "
+                  f"path; lowest limit {robot_facts['lowest_limit_mm_s']:.0f} mm/s (joint "
+                  f"{robot_facts['lowest_limit_joint']})")
     else:
         value = spec.speed_mm_s or planner.default_speed(vertex_guns.time_density, spec.spacing_mm,
                                                          surface.vertex_areas)
@@ -87,6 +104,10 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
     facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun,
              "speed_field": source, "vertex_interval_min_mm": float(interval.min()),
              "vertex_interval_max_mm": float(interval.max())}
+    if robot_facts is not None:
+        facts["robot_speed_limits"] = robot_facts
+    if outputs:
+        facts["outputs"] = outputs  # taken out by spray_path.run
     return path, spray, standoff, facts
 
 

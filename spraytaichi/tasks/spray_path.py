@@ -96,8 +96,9 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
     if metrics["interior"]:
         context.say(f"  at least {band:.3g} mm from the boundary: rmse {metrics['interior']['rmse_percent']:.3f} %, "
                     f"max {metrics['interior']['max_percent']:.3f} %")
+    extra = facts.pop("outputs", [])  # the interval method's speed_limits.csv
     facts.update({"simulated_gun_samples": len(guns), **spray.summary()})
-    outputs = path_outputs(spec, context, prefix, path, spray, heights, metrics)
+    outputs = extra + path_outputs(spec, context, prefix, path, spray, heights, metrics)
     return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=spray, outputs=outputs)
 
 

@@ -1,0 +1,85 @@
+"""spray_path method interval with the gun speed field from the robot (end of thesis Sec. 3.6.1): the Eq. 3.8
+speeds of a first isotropic path clipped to the robot's joint-speed limits along it, and the interval
+omega = 1 / (v t_M) (Eq. 3.9) growing where the robot holds the gun back."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from spraytaichi.errors import PathError
+from spraytaichi.paths import interval as planner
+from spraytaichi.paths.patterns import direction_parallel
+from spraytaichi.paths.spray_path import cover_at_vertices, velocity_adapted_path
+from spraytaichi.paths.tool_path import spray_tool_path
+from spraytaichi.robot.kinematics import irb4600
+from spraytaichi.robot.speed_limits import path_speed_limits
+from spraytaichi.surface.mesh import Surface
+from spraytaichi.surface.shapes import make_shape
+from spraytaichi.tasks.relaxation import pose_matrix
+
+T_M = 1e-4  # s/mm^2: with 10 mm isolines Eq. 3.8 asks 1 / (10 * 1e-4) = 1000 mm/s everywhere
+NEAR_REACH = pose_matrix((1.9, 0.0, 0.2), (0.0, 0.0, 0.0))  # the plate's far side near the IRB 4600's reach
+
+
+@pytest.fixture(scope="module")
+def plate_path(taichi_cpu):
+    """A 200 x 200 mm plate, a cover of constant t_M at 100 mm, its first isotropic path (10 mm) and
+    that path with the cover's gun poses."""
+    shape = make_shape("plane", edge_mm=6.0)
+    plate = Surface(shape.vertices, shape.faces, given_normals=shape.normals, boundary_sides=shape.boundary_sides,
+                    name="plane")
+    cover = SimpleNamespace(base=plate.vertices, axis=plate.vertex_normals, distance=np.full(plate.n_vertices, 100.0),
+                            time_density=np.full(plate.n_vertices, T_M))
+    guns = cover_at_vertices(cover, plate.vertices)
+    first = direction_parallel(plate, "boundary_lower", 10.0)
+    return plate, guns, first, velocity_adapted_path(first, plate, guns)
+
+
+def test_the_robot_limits_part_of_the_path_near_its_reach_and_the_interval_grows_there(plate_path):
+    plate, guns, first, spray = plate_path
+    robot = irb4600()
+    tool_path = spray_tool_path(spray, n_poses=800)
+    limits = path_speed_limits(robot, NEAR_REACH[None] @ tool_path.poses, tool_path.arc_mm)
+    upper = planner.path_speed_limit(first, spray, tool_path.arc_mm, limits.speed_mm_s)
+    # on a plate the surface point moves with the gun: the field's limit is the gun's, by arc length
+    np.testing.assert_allclose(upper, np.interp(planner.gun_arc_length(spray), tool_path.arc_mm, limits.speed_mm_s))
+    wanted = spray.speed * first.spray_weight
+    np.testing.assert_allclose(wanted, 1000.0, rtol=1e-9)
+    speed = planner.speed_field_from_limits(first, wanted, plate.vertices, (200.0, 2000.0), upper)
+    on = first.on_surface
+    limited = on & (upper < 1000.0)
+    share = limited.sum() / on.sum()
+    assert 0.1 < share < 0.9, share  # the robot limits a part of the path, not all of it
+    omega = planner.interval_from_speed(speed, guns.time_density)
+    # Eq. 3.9: omega = 1 / (v t_M); 10 mm where the robot follows, wider where it cannot
+    tree_gap = np.linalg.norm(plate.vertices[:, None, :2] - first.points[None, limited, :2], axis=2).min(axis=1)
+    free = tree_gap > 30.0
+    np.testing.assert_allclose(omega[free], 10.0, rtol=1e-9)
+    assert omega.max() > 12.0
+    # independent check: at the plate's slowest vertex the limit from the inverse Jacobian, J^-1 [v t; 0]
+    # (t the line direction +-x, orientation fixed), sets the interval 1 / (v_J t_M)
+    slowest = int(np.argmax(omega))
+    pose = int(np.argmin(np.linalg.norm(tool_path.positions - (plate.vertices[slowest] + [0, 0, 100.0]), axis=1)))
+    rates = np.linalg.solve(robot.jacobian(limits.q[pose], tcp=True), np.r_[1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    v_jacobian = (robot.max_speed / np.maximum(np.abs(rates) * 1e-3, 1e-300)).min()
+    assert omega[slowest] == pytest.approx(1.0 / (v_jacobian * T_M), rel=0.05)
+    # and the isolines follow: where omega > 12 mm the path's own gaps (mean to the neighbour lines) are omega
+    path = planner.interval_path(plate, omega, planner.rim_interval(plate, omega))
+    at = planner.at_path(path, plate.faces, omega)
+    wide = path.on_surface & (at > 12.0)
+    assert wide.sum() > 100
+    np.testing.assert_allclose(np.median(path.interval[wide] / at[wide]), 1.0, atol=0.01)
+    assert np.percentile(np.abs(path.interval[wide] / at[wide] - 1.0), 95) < 0.04
+
+
+def test_per_point_upper_limits_below_min_win_and_bad_ones_are_named(plate_path):
+    plate, _, first, _ = plate_path
+    wanted = np.full(len(first), 1000.0)
+    upper = np.where(first.points[:, 0] > 0, 150.0, 5000.0)  # half the plate below min 200
+    speed = planner.speed_field_from_limits(first, wanted, plate.vertices, (200.0, 800.0), upper)
+    x = plate.vertices[:, 0]
+    np.testing.assert_allclose(speed[x > 30], 150.0)
+    np.testing.assert_allclose(speed[x < -30], 800.0)
+    with pytest.raises(PathError, match=r"per-point speed limits must be \(k,\)"):
+        planner.speed_field_from_limits(first, wanted, plate.vertices, (200.0, 800.0), upper[:-1])
