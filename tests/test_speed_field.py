@@ -83,3 +83,76 @@ def test_per_point_upper_limits_below_min_win_and_bad_ones_are_named(plate_path)
     np.testing.assert_allclose(speed[x < -30], 800.0)
     with pytest.raises(PathError, match=r"per-point speed limits must be \(k,\)"):
         planner.speed_field_from_limits(first, wanted, plate.vertices, (200.0, 800.0), upper[:-1])
+
+
+def robot_scene(pose_xyz_m, cover_spacing_mm: float = 14.0) -> dict:
+    """A 200 x 200 mm plate at 0.05 mm: a cover, then method interval with user limits [100, 2000] mm/s and
+    with the same range and the IRB 4600's limits, the plate at pose_xyz_m in the robot base frame."""
+    from scene_helpers import base_scene
+
+    path = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "method": "interval"}
+    return base_scene(
+        name="speed-field-plate", workpiece={"shape": "plane", "size_mm": [200, 200], "edge_mm": 6},
+        target={"kind": "constant", "thickness_mm": 0.05},
+        tasks=[{"cover": {"distance_mm": {"desired": 100, "min": 50, "max": 130}, "spacing_mm": cover_spacing_mm,
+                          "weights": {"error": 1, "distance": 20, "time": 20, "regular": 0.008}}},
+               {"spray_path": {**path, "speed_limits_mm_s": [100, 2000]}},
+               {"spray_path": {**path, "speed_field": {"workpiece_pose": {"xyz_m": list(pose_xyz_m)}, "n_poses": 1500,
+                                                       "speed_range_mm_s": [100, 2000]}}}],
+        output={"images": [], "csv": True})
+
+
+def test_scene_speed_field_from_the_robot_through_the_cli(tmp_path, taichi_cpu):
+    """The plate near the robot's reach: the robot holds the gun below the Eq. 3.8 speed (~600 mm/s) on part of
+    the path, speed_limits.csv says where, the interval there grows, and the coating inside the band stays."""
+    import json
+
+    from scene_helpers import run_cli, write_scene
+
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, robot_scene((1.9, 0.0, 0.2))), "--out", out, "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    _, user, robot = report["tasks"]
+    facts = robot["path"]["robot_speed_limits"]
+    assert 0.02 < facts["robot_limited_fraction"] < 0.5, facts
+    assert facts["lowest_limit_mm_s"] < facts["eq38_speed_range_mm_s"][0]
+    assert sum(facts["limited_fraction_by_joint"].values()) == pytest.approx(facts["robot_limited_fraction"])
+    table = np.genfromtxt(out / "03_spray_path" / "speed_limits.csv", delimiter=",", names=True)
+    by_range = np.clip(table["eq38_speed_mm_s"], 100.0, 2000.0)
+    np.testing.assert_allclose(table["speed_mm_s"], np.minimum(by_range, table["robot_limit_mm_s"]))
+    np.testing.assert_array_equal(table["robot_limited"] > 0, table["robot_limit_mm_s"] < by_range)
+    assert set(np.unique(table["limiting_joint"])) <= {0, 1, 2, 3, 4, 5, 6}
+    # Eq. 3.9: slower where the robot limits, so wider isolines there; without the robot nothing limits
+    assert robot["path"]["vertex_interval_max_mm"] > 1.05 * user["path"]["vertex_interval_max_mm"]
+    assert robot["path"]["speed_min_mm_s"] < user["path"]["speed_min_mm_s"]
+    assert robot["metrics"]["interior"]["rmse_percent"] <= 1.05 * user["metrics"]["interior"]["rmse_percent"]
+
+
+def test_a_first_path_out_of_the_robots_reach_fails_naming_the_pose(tmp_path, capsys, taichi_cpu):
+    from scene_helpers import assert_failed_cleanly, run_cli, write_scene
+
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, robot_scene((3.5, 0.0, 0.5))),
+                    "--out", out]) == 2
+    assert_failed_cleanly(tmp_path, out, capsys,
+                          r"tasks\.2\.spray_path\.speed_field: the first isotropic path is not feasible for the robot "
+                          r"at workpiece_pose \{xyz_m: \[3\.5, 0\.0, 0\.5\].*\(pose \d+ of \d+: gun at \[.*\] mm in the "
+                          r"workpiece frame, .* m in the base frame\): .*unreachable")
+
+
+@pytest.mark.parametrize("keys, pattern", [
+    ({"method": "velocity", "speed_field": {"workpiece_pose": {"xyz_m": [1, 0, 0]}, "speed_range_mm_s": [100, 500]}},
+     r"'speed_field' only applies to method 'interval', not 'velocity'"),
+    ({"method": "interval", "speed_mm_s": 300,
+      "speed_field": {"workpiece_pose": {"xyz_m": [1, 0, 0]}, "speed_range_mm_s": [100, 500]}}, r"not several"),
+    ({"method": "interval", "speed_field": {"workpiece_pose": {"xyz_m": [1, 0, 0]}, "speed_range_mm_s": [500, 100]}},
+     r"speed_range_mm_s must be \[min, max\] with min <= max"),
+    ({"method": "interval", "speed_field": {"speed_range_mm_s": [100, 500]}}, r"workpiece_pose\s+Field required"),
+])
+def test_speed_field_keys_are_checked(keys, pattern):
+    from pydantic import ValidationError
+
+    from spraytaichi.scene import SprayPathTask
+
+    with pytest.raises(ValidationError, match=pattern):
+        SprayPathTask(**keys)

@@ -67,7 +67,10 @@ def robot_speed_field(field: RobotSpeedField, context: TaskContext, first, first
     """The speed field (n,) mm/s, facts for the report and the outputs (speed_limits.csv).
 
     first: the first isotropic SurfacePath (k points); first_spray: it with the cover's poses; wanted
-    (k,): its Eq. 3.8 speeds in speed-field units (speed times spray weight)."""
+    (k,): its Eq. 3.8 speeds in speed-field units (speed times spray weight). The facts are taken over
+    the sprayed path on the part: the fraction of its length where the robot's limit lies below the
+    range-clipped Eq. 3.8 speed, per limiting joint, and the lowest limit (field units: the surface
+    point's speed), its joint and point."""
     started = time.perf_counter()
     tool_path, limits = robot_pose_limits(field, context, first_spray, where)
     upper = planner.path_speed_limit(first, first_spray, tool_path.arc_mm, limits.speed_mm_s)
@@ -79,12 +82,11 @@ def robot_speed_field(field: RobotSpeedField, context: TaskContext, first, first
     arc = planner.gun_arc_length(first_spray)
     nearest = np.clip(np.searchsorted(tool_path.arc_mm, arc), 0, len(tool_path.arc_mm) - 1)
     joint = limits.limiting_joint[nearest]
-    # the robot's facts over the spraying part of the path
-    share = impact_length_per_point(first)
+    # the robot's facts over the sprayed path on the part (the points the field is taken from)
+    share = impact_length_per_point(first) * first.on_surface
     total = share.sum()
-    sprays = np.r_[tool_path.impact_move, False] | np.r_[False, tool_path.impact_move]
-    pose_limit = np.where(sprays, limits.speed_mm_s, np.inf)
-    lowest = int(np.argmin(pose_limit))
+    on = np.flatnonzero(first.on_surface)
+    lowest = on[int(np.argmin(upper[on]))]
     facts = {"robot": field.robot, "workpiece_pose": field.workpiece_pose.model_dump(), "roll_deg": field.roll_deg,
              "tool": field.tool, "tool_path_poses": len(tool_path.arc_mm), "speed_range_mm_s": [low, high],
              "robot_limited_fraction": float(share[limited].sum() / total) if total > 0 else 0.0,
@@ -92,9 +94,10 @@ def robot_speed_field(field: RobotSpeedField, context: TaskContext, first, first
              "robot_limited_length_mm": float(share[limited].sum()),
              "limited_fraction_by_joint": {int(j): float(share[limited & (joint == j)].sum() / total)
                                            for j in np.unique(joint[limited])} if total > 0 else {},
-             "lowest_limit_mm_s": float(pose_limit[lowest]), "lowest_limit_joint": int(limits.limiting_joint[lowest]),
-             "lowest_limit_at_mm": tool_path.positions[lowest].round(2).tolist(),
-             "robot_limit_median_mm_s": float(np.median(limits.speed_mm_s[sprays])),
+             "lowest_limit_mm_s": float(upper[lowest]), "lowest_limit_joint": int(joint[lowest]),
+             "lowest_limit_at_mm": first.points[lowest].round(2).tolist(),
+             "robot_limit_median_mm_s": float(np.median(upper[on])),
+             "eq38_speed_range_mm_s": [float(wanted[on].min()), float(wanted[on].max())],
              "seconds": time.perf_counter() - started}
     outputs = []
     if context.scene.output.csv:
