@@ -6,6 +6,7 @@
 - `isolines(vertices, faces, values, iso_values)`: marching-triangles isolines as ordered polylines.
 - `face_gradients`, `vertex_gradients`: discrete gradients of a vertex function (App. A).
 - `gaussian_convolution`: smoothing of a vertex function by geodesic Gaussian convolution (Sec. 3.4.4).
+- `straightest_geodesic(surface, face, bary, direction, length)`: a straightest geodesic walk (Sec. 4.5.3).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ _EXPORTS = {
     "face_gradients": "fields",
     "vertex_gradients": "fields",
     "gaussian_convolution": "fields",
+    "straightest_geodesic": "straightest",
 }
 
 __all__ = sorted(_EXPORTS) + ["GeodesicSolver", "distance"]

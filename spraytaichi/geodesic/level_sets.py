@@ -70,12 +70,13 @@ def edge_table(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_values, *,
-             vertex_normals: np.ndarray | None = None) -> list[Isoline]:
+             vertex_normals: np.ndarray | None = None, edges: tuple | None = None) -> list[Isoline]:
     """All isolines of `values` at each iso-value, in the order of `iso_values`.
 
     vertices (n, 3) mm; faces (m, 3) counter-clockwise seen from the side the normals point to;
     values (n,) finite; iso_values: a number or a sequence of numbers, each inside the range of values;
-    vertex_normals (n, 3) (default: angle-weighted normals of the mesh).
+    vertex_normals (n, 3) (default: angle-weighted normals of the mesh); edges: edge_table(faces), to reuse
+    it over many calls on one mesh (default: computed).
     Returns a flat list of Isoline (several per iso-value where the level set has several pieces).
     Raises GeodesicError for non-finite values or an iso-value outside [min(values), max(values)].
     """
@@ -95,7 +96,7 @@ def isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_va
         raise GeodesicError(f"iso-value {outside[0]:.6g} is outside the function's range [{low:.6g}, {high:.6g}]")
     if vertex_normals is None:
         vertex_normals = operators.vertex_normals(vertices, faces)
-    edges, face_edges = edge_table(faces)
+    edges, face_edges = edge_table(faces) if edges is None else edges
     lines = []
     for level in levels:
         lines += _level_isolines(vertices, faces, values, float(level), edges, face_edges, vertex_normals)

@@ -1,0 +1,333 @@
+"""Quality of isolines as tool paths: discrete curvatures (thesis App. B) and the objectives of Sec. 4.4.4, 4.5.2.
+
+Discrete curvature of a polyline on a surface (App. B). At an inner point p_j the polyline turns; the
+turning angle is the curvature integrated over the point's share of the curve (radians), so sums over
+a line do not depend on how densely it is sampled. It splits into
+- the geodesic part kappa_gd: the turning angle measured in the surface. A point of an isoline lies on
+  a mesh edge and its two segments lie in the two faces of that edge; unfolding one face into the plane
+  of the other about the edge keeps the segments' angles to the edge, so kappa_gd is the difference of
+  the two angles (each measured in its own face). Where the faces are not known (a general polyline,
+  a point on a mesh vertex), the segments are projected onto the tangent plane of the point's normal.
+  Positive means turning left seen from the side the normals point to.
+- the normal part kappa_nd: the angle by which the surface normal turns along the polyline, measured in
+  the plane spanned by the direction of travel and the normal (half of each neighbouring segment's turn
+  goes to the point). Positive means the surface bends away from the normal (a sphere seen from outside).
+Integrated over a curve these are int kappa_g ds and int kappa_n ds.
+
+Direction-parallel objectives (Sec. 4.5.2), on the isolines of the seed's distance function:
+f_# = the number of isolines, f_kn = sum |kappa_nd|, f_kg = sum |kappa_gd| over all isoline points,
+where for noise reduction `group` consecutive values are summed before the absolute value is taken.
+
+Contour-parallel objectives (Sec. 4.4.4) on a distance function d over the mesh:
+- f_kg = sum_i A_i kbar_g(v_i)^2 / sum_i A_i, with kbar_g(v_i) the App. B cotangent formula for
+  div(grad d / |grad d|), the geodesic curvature of the isoline through v_i (the mean over its Voronoi
+  area; 1 / r for the distance from a point on a plane);
+- f_top: here the number of peaks of d, interior vertices above all their one-ring neighbours (each peak
+  makes a family of isolines split into nested islands); `weight_minima_penalty` is the thesis's smooth
+  form of it on the weights of a medial axis graph;
+- f_grad = sum_i A_i max(0, |grad d| - 2, 1 - |grad d|)^2 / sum_i A_i (App. A vertex gradients);
+- f_iso: `axis_gradient_uniformity`, the uniformity of the weight slopes along the medial axis graph.
+The thesis prints the interpolated weights of f_top as (w_j d(m_i, m_j) + d(m_i, m_k) w_k) / (d_ij + d_ik)
+and w_j d_ij / (d_ij + |d(m_i)|), each weight multiplied by its own distance; its text asks for "the
+interpolation of their additive weights at i", which is (w_j d_ik + w_k d_ij) / (d_ij + d_ik) and
+w_j |d(m_i)| / (d_ij + |d(m_i)|) (the contour has weight 0). Both agree for equal distances; the linear
+interpolation is used here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import GeodesicError
+from ..geodesic.fields import face_gradients, vertex_gradients
+from ..surface import operators
+
+
+@dataclass
+class PolylineCurvature:
+    """Discrete curvatures of one polyline: geodesic (k,) and normal (k,) turning angles, rad, at its
+    points (0 at the two end points of an open line, which do not turn)."""
+
+    geodesic: np.ndarray
+    normal: np.ndarray
+
+
+def _unit(vectors: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return vectors / np.where(norm > 0.0, norm, 1.0)
+
+
+def _signed_angle(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Angle (k,) from a (k, 3) to b (k, 3) about the unit axis (k, 3), both measured in the plane normal to it."""
+    return np.arctan2(np.einsum("ij,ij->i", np.cross(a, b), axis), np.einsum("ij,ij->i", a, b))
+
+
+def polyline_curvatures(points, normals, closed: bool, *, segment_normals=None,
+                        edge_directions=None) -> PolylineCurvature:
+    """Discrete geodesic and normal curvature (turning angles, rad) at the points of a surface polyline.
+
+    points (k, 3) mm in travel order (a closed line does not repeat its first point); normals (k, 3) unit
+    surface normals there. Optional, for the unfolding of App. B: segment_normals (s, 3) the normal of the
+    face segment j -> j + 1 lies in (s = k for a closed line, k - 1 for an open one), and
+    edge_directions (k, 3) the direction of the mesh edge each point lies on (a zero row where the point
+    is not inside an edge); without them the segments are projected onto the tangent plane of the point.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    normals = _unit(np.asarray(normals, dtype=np.float64))
+    k = len(points)
+    geodesic, normal = np.zeros(k), np.zeros(k)
+    if k < 3:
+        return PolylineCurvature(geodesic, normal)
+    following = np.roll(points, -1, axis=0) - points  # segment j -> j + 1 (the last one closes the loop)
+    lengths = np.linalg.norm(following, axis=1)
+    direction = _unit(following)
+    # normal turn of each segment, in the plane spanned by its direction and the mean of its end normals
+    n_next = np.roll(normals, -1, axis=0)
+    mean = _unit(normals + n_next)
+    side = _unit(np.cross(mean, direction))
+    turn = _signed_angle(normals, n_next, side)  # positive when the normal tilts forwards (convex side)
+    inner = np.arange(k) if closed else np.arange(1, k - 1)
+    before = (inner - 1) % k
+    incoming, outgoing = direction[before], direction[inner]
+    valid = (lengths[before] > 0.0) & (lengths[inner] > 0.0)
+    # projection onto the tangent plane at the point
+    n = normals[inner]
+    a = _unit(incoming - np.einsum("ij,ij->i", incoming, n)[:, None] * n)
+    b = _unit(outgoing - np.einsum("ij,ij->i", outgoing, n)[:, None] * n)
+    kappa_g = _signed_angle(a, b, n)
+    if segment_normals is not None and edge_directions is not None:
+        seg_n = _unit(np.asarray(segment_normals, dtype=np.float64))
+        if len(seg_n) == k - 1:
+            seg_n = np.vstack([seg_n, seg_n[-1:]])
+        edge = _unit(np.asarray(edge_directions, dtype=np.float64))[inner]
+        on_edge = np.linalg.norm(edge, axis=1) > 0.5
+        # the angle of each segment to the edge, measured in its own face; unfolding keeps both
+        unfolded = (_signed_angle(edge, outgoing, seg_n[inner]) - _signed_angle(edge, incoming, seg_n[before]))
+        unfolded = (unfolded + np.pi) % (2.0 * np.pi) - np.pi
+        kappa_g = np.where(on_edge, unfolded, kappa_g)
+    geodesic[inner] = np.where(valid, kappa_g, 0.0)
+    normal[inner] = 0.5 * (turn[before] + turn[inner])
+    return PolylineCurvature(geodesic, normal)
+
+
+def isoline_curvatures(isoline, vertices: np.ndarray, faces: np.ndarray,
+                       face_normals: np.ndarray | None = None) -> PolylineCurvature:
+    """Curvatures of an Isoline (spraytaichi.geodesic.level_sets) with the face unfolding of App. B.
+
+    vertices (n, 3), faces (m, 3): the mesh the isoline was extracted on; face_normals (m, 3) optional.
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    if face_normals is None:
+        face_normals = operators.face_normals(vertices, faces)
+    corners = faces[isoline.face]  # (k, 3)
+    # a point inside an edge has exactly one barycentric coordinate 0: the edge joins the other two corners
+    zero = isoline.bary < 1e-9
+    inside_edge = zero.sum(axis=1) == 1
+    opposite = np.argmax(zero, axis=1)
+    rows = np.arange(len(corners))
+    start = corners[rows, (opposite + 1) % 3]
+    end = corners[rows, (opposite + 2) % 3]
+    edge = np.where(inside_edge[:, None], vertices[end] - vertices[start], 0.0)
+    # segment j -> j + 1 lies in the face of point j (level_sets: the face of the piece that leaves it)
+    seg_faces = isoline.face if isoline.closed else isoline.face[:-1]
+    return polyline_curvatures(isoline.points, isoline.normals, isoline.closed,
+                               segment_normals=face_normals[seg_faces], edge_directions=edge)
+
+
+def grouped_absolute_sum(values: np.ndarray, group: int, closed: bool) -> float:
+    """sum_g |sum of the values of group g| over consecutive groups of `group` values (Sec. 4.5.2).
+
+    values (k,): curvatures along one line (an open line's two end values are left out); group >= 1.
+    """
+    if group < 1:
+        raise GeodesicError(f"the curvature group size must be >= 1, got {group}")
+    values = np.asarray(values, dtype=np.float64)
+    if not closed:
+        values = values[1:-1]
+    if len(values) == 0:
+        return 0.0
+    pad = (-len(values)) % group
+    if closed and pad:
+        values = np.concatenate([values, values[:pad]])  # a loop's last group wraps round
+    elif pad:
+        values = np.concatenate([values, np.zeros(pad)])
+    return float(np.abs(values.reshape(-1, group).sum(axis=1)).sum())
+
+
+@dataclass
+class DirectionObjectives:
+    """The three objectives of Sec. 4.5.2: count f_# (isolines), f_kn and f_kg (rad, grouped sums)."""
+
+    count: int
+    normal: float
+    geodesic: float
+
+    def as_array(self) -> np.ndarray:
+        """(3,) [f_#, f_kn, f_kg]."""
+        return np.array([float(self.count), self.normal, self.geodesic])
+
+
+def direction_objectives(lines, vertices: np.ndarray, faces: np.ndarray, *, group: int = 3,
+                         face_normals: np.ndarray | None = None) -> DirectionObjectives:
+    """f_#, f_kn, f_kg of a set of isolines (a list of Isoline) on the mesh (vertices (n, 3), faces (m, 3))."""
+    if face_normals is None:
+        face_normals = operators.face_normals(vertices, faces)
+    normal = geodesic = 0.0
+    for line in lines:
+        curvature = isoline_curvatures(line, vertices, faces, face_normals)
+        normal += grouped_absolute_sum(curvature.normal, group, line.closed)
+        geodesic += grouped_absolute_sum(curvature.geodesic, group, line.closed)
+    return DirectionObjectives(count=len(lines), normal=normal, geodesic=geodesic)
+
+
+def weighted_sum(objectives: np.ndarray, weights) -> np.ndarray:
+    """F = c_# f_# + c_kn f_kn + c_kg f_kg (Eq. 4.10) for objectives (k, 3) and weights (3,) >= 0 -> (k,)."""
+    weights = np.asarray(weights, dtype=np.float64)
+    if weights.shape != (3,) or (weights < 0).any() or not np.isfinite(weights).all():
+        raise GeodesicError(f"the weights of Eq. 4.10 must be three numbers >= 0, got {weights.tolist()}")
+    return np.asarray(objectives, dtype=np.float64) @ weights
+
+
+# ---------------------------------------------------------------------------------------------------
+# Contour-parallel objectives (Sec. 4.4.4) on a vertex function
+# ---------------------------------------------------------------------------------------------------
+
+
+def vertex_isoline_curvature(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
+                             areas: np.ndarray | None = None) -> np.ndarray:
+    """kbar_g(v_i) (n,) 1/mm: the geodesic curvature of the isoline of `values` through each vertex, by the
+    App. B cotangent formula for div(grad phi / |grad phi|) averaged over the vertex's Voronoi area.
+
+    vertices (n, 3), faces (m, 3), values (n,); areas (n,) mixed Voronoi areas (default computed). Faces
+    where the function is flat contribute nothing. Positive where the isoline curves towards lower values
+    (the distance from a point on a plane: 1 / r).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    values = np.asarray(values, dtype=np.float64)
+    if areas is None:
+        areas = operators.mixed_voronoi_areas(vertices, faces)
+    cot = operators.corner_cotangents(vertices, faces)  # (m, 3), at each corner
+    gradient = np.linalg.norm(face_gradients(vertices, faces, values), axis=1)
+    scale = np.where(gradient > 0.0, 1.0 / (2.0 * np.maximum(gradient, 1e-300)), 0.0)
+    total = np.zeros(len(vertices))
+    for c in range(3):
+        i, j, k = faces[:, c], faces[:, (c + 1) % 3], faces[:, (c + 2) % 3]
+        # (phi_j - phi_i) cot(angle at k) + (phi_k - phi_i) cot(angle at j)
+        term = (values[j] - values[i]) * cot[:, (c + 2) % 3] + (values[k] - values[i]) * cot[:, (c + 1) % 3]
+        np.add.at(total, i, term * scale)
+    return total / np.maximum(areas, 1e-300)
+
+
+def interior_mask(n_vertices: int, faces: np.ndarray) -> np.ndarray:
+    """(n,) bool: vertices not on the mesh boundary."""
+    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    undirected, counts = np.unique(np.sort(half, axis=1), axis=0, return_counts=True)
+    mask = np.ones(n_vertices, dtype=bool)
+    mask[undirected[counts == 1].ravel()] = False
+    return mask
+
+
+def contour_curvature_objective(vertices, faces, values, region: np.ndarray | None = None,
+                                areas: np.ndarray | None = None) -> float:
+    """f_kg of Sec. 4.4.4: the area-weighted mean of kbar_g(v_i)^2 over the region (n,) bool (default:
+    the interior vertices), 1/mm^2."""
+    faces = np.asarray(faces, dtype=np.int64)
+    if areas is None:
+        areas = operators.mixed_voronoi_areas(vertices, faces)
+    region = interior_mask(len(vertices), faces) if region is None else np.asarray(region, dtype=bool)
+    kappa = vertex_isoline_curvature(vertices, faces, values, areas)
+    weight = areas[region]
+    return float((weight * kappa[region] ** 2).sum() / max(weight.sum(), 1e-300))
+
+
+def count_peaks(faces: np.ndarray, values: np.ndarray, region: np.ndarray | None = None) -> int:
+    """f_top as a count: interior vertices (or those of region (n,) bool) whose value is above the values
+    of all their one-ring neighbours."""
+    faces = np.asarray(faces, dtype=np.int64)
+    values = np.asarray(values, dtype=np.float64)
+    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    neighbour_max = np.full(len(values), -np.inf)
+    np.maximum.at(neighbour_max, half[:, 0], values[half[:, 1]])
+    np.maximum.at(neighbour_max, half[:, 1], values[half[:, 0]])
+    region = interior_mask(len(values), faces) if region is None else np.asarray(region, dtype=bool)
+    return int(np.count_nonzero(region & (values > neighbour_max)))
+
+
+def gradient_objective(vertices, faces, values, region: np.ndarray | None = None,
+                       areas: np.ndarray | None = None, vertex_normals: np.ndarray | None = None) -> float:
+    """f_grad of Sec. 4.4.4: the area-weighted mean of max(0, |grad d| - 2, 1 - |grad d|)^2 over the region
+    (n,) bool (default: interior vertices; leave out those of triangles touching the medial axis)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    if areas is None:
+        areas = operators.mixed_voronoi_areas(vertices, faces)
+    region = interior_mask(len(vertices), faces) if region is None else np.asarray(region, dtype=bool)
+    length = np.linalg.norm(vertex_gradients(vertices, faces, values, vertex_normals), axis=1)
+    excess = np.maximum(0.0, np.maximum(length - 2.0, 1.0 - length))
+    weight = areas[region]
+    return float((weight * excess[region] ** 2).sum() / max(weight.sum(), 1e-300))
+
+
+def _neighbours(n_nodes: int, edges: np.ndarray, lengths: np.ndarray) -> list[list[tuple[int, float]]]:
+    adjacency: list[list[tuple[int, float]]] = [[] for _ in range(n_nodes)]
+    for (a, b), length in zip(edges.tolist(), lengths.tolist()):
+        adjacency[a].append((b, length))
+        adjacency[b].append((a, length))
+    return adjacency
+
+
+def _check_graph(weights, edges, lengths, contour_distance):
+    weights = np.asarray(weights, dtype=np.float64)
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    lengths = np.asarray(lengths, dtype=np.float64)
+    contour_distance = np.asarray(contour_distance, dtype=np.float64)
+    if len(lengths) != len(edges) or (lengths <= 0).any():
+        raise GeodesicError("an axis graph needs one positive length per edge")
+    if contour_distance.shape != weights.shape:
+        raise GeodesicError("an axis graph needs one contour distance per node")
+    if len(edges) and (edges.min() < 0 or edges.max() >= len(weights)):
+        raise GeodesicError("an axis graph edge refers to a node that does not exist")
+    return weights, edges, lengths, contour_distance
+
+
+def weight_minima_penalty(weights, edges, lengths, contour_distance) -> float:
+    """f_top of Sec. 4.4.4 on a medial axis graph: inner nodes below the interpolation of any two neighbours'
+    weights, and leaves below the interpolation of their neighbour and the contour, squared.
+
+    weights (N,) additive weights w_i of the nodes m_i; edges (e, 2) node pairs; lengths (e,) mm along the
+    axis d(m_i, m_j); contour_distance (N,) |d(m_i)|, the distance of each node to the contour.
+    """
+    weights, edges, lengths, contour_distance = _check_graph(weights, edges, lengths, contour_distance)
+    total = 0.0
+    for i, near in enumerate(_neighbours(len(weights), edges, lengths)):
+        if len(near) == 1:
+            j, d_ij = near[0]
+            # linear interpolation at m_i between the contour (0) and m_j
+            interpolated = weights[j] * abs(contour_distance[i]) / (d_ij + abs(contour_distance[i]))
+            total += min(0.0, weights[i] - interpolated) ** 2
+        elif len(near) > 1:
+            pairs = [(a, b) for x, a in enumerate(near) for b in near[x + 1:]]
+            for (j, d_ij), (k, d_ik) in pairs:
+                # linear interpolation at m_i between m_j and m_k (see the module docstring)
+                interpolated = (weights[j] * d_ik + weights[k] * d_ij) / (d_ij + d_ik)
+                # the thesis sums over ordered pairs j != k: each unordered pair twice
+                total += 2.0 * min(0.0, weights[i] - interpolated) ** 2 / len(pairs)
+    return total
+
+
+def axis_gradient_uniformity(weights, edges, lengths, contour_distance) -> float:
+    """f_iso of Sec. 4.4.4: for every node, the squared differences of the weight slopes |w_j - w_i| / d(m_j, m_i)
+    towards its neighbours (each unordered pair once), and at a leaf the difference to the slope |w_i| / d(m_i, s(m_i))
+    towards the contour. Arguments as weight_minima_penalty."""
+    weights, edges, lengths, contour_distance = _check_graph(weights, edges, lengths, contour_distance)
+    total = 0.0
+    for i, near in enumerate(_neighbours(len(weights), edges, lengths)):
+        slopes = [abs(weights[j] - weights[i]) / d for j, d in near]
+        if len(near) == 1:
+            total += (slopes[0] - abs(weights[i]) / max(abs(contour_distance[i]), 1e-300)) ** 2
+        for x in range(len(slopes)):
+            for y in range(x + 1, len(slopes)):
+                total += 2.0 * (slopes[x] - slopes[y]) ** 2  # ordered pairs j != k, as in the thesis
+    return total

@@ -1,0 +1,288 @@
+"""Direction-parallel seed curve optimisation (thesis Sec. 4.5, Algorithm 4).
+
+The seed curve S of a direction-parallel path is the bisector (medial axis) of two surface points p, q:
+the zero isoline of d_p - d_q (Sec. 4.5.1). Its distance function d_S gives the paths as the isolines
+d_S = i * spacing, i = 1, 2, ...; their quality is f_# (how many isolines), f_kn and f_kg (summed
+absolute normal and geodesic curvature, spraytaichi.paths.isoline_quality).
+
+Grid search (Sec. 4.5.3): sample points p spread over the surface by Turk's re-sampling
+(spraytaichi.surface.resample); around each p the geodesic semicircle of radius r sampled by
+straightest geodesics in `n_directions` directions covering [0, pi) (spraytaichi.geodesic.straightest);
+every pair (p, q) is evaluated (one distance solve for d_q, one for d_S; d_p once per sample point).
+Then, per sample point, `n_refine` more directions are placed around its Pareto-optimal directions
+(within half a coarse step either side). The result holds every evaluation, the Pareto set over all of
+them (non-dominated in (f_#, f_kn, f_kg)) and the choice of Eq. 4.10 for given weights.
+
+Directions are angles in the tangent plane at p from the projection of the x axis (the y axis where x
+is normal to the surface), counter-clockwise seen from the normal side.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import PathError
+from ..geodesic.level_sets import Isoline, edge_table, isolines
+from ..geodesic.straightest import face_neighbours, straightest_geodesic
+from ..surface.resample import resample_uniform
+from .isoline_quality import direction_objectives, weighted_sum
+
+OBJECTIVE_NAMES = ("f_count", "f_kn", "f_kg")
+
+
+@dataclass
+class SeedEvaluation:
+    """One evaluated seed: objectives (3,) [f_#, f_kn, f_kg]; seed: the bisector polylines [(k_i, 3)];
+    lines: the isolines of its distance function; distance (n,) d_S."""
+
+    objectives: np.ndarray
+    seed: list[np.ndarray]
+    lines: list[Isoline]
+    distance: np.ndarray
+
+
+@dataclass
+class SeedSearchResult:
+    """All evaluations of a grid search.
+
+    sample_points (P, 3) mm: the points p; pair_point (E,) int index of p; angle (E,) rad direction of q;
+    q_points (E, 3) mm; objectives (E, 3) [f_#, f_kn, f_kg]; refined (E,) bool: a refinement direction;
+    pareto (E,) bool: non-dominated among all E; chosen: index of the selected pair; chosen_seed: its
+    bisector polylines; chosen_lines: its isolines; radius_mm, spacing_mm, group: the settings;
+    seconds: wall time; solves: distance solves made.
+    """
+
+    sample_points: np.ndarray
+    pair_point: np.ndarray
+    angle: np.ndarray
+    q_points: np.ndarray
+    objectives: np.ndarray
+    refined: np.ndarray
+    pareto: np.ndarray
+    chosen: int
+    chosen_seed: list[np.ndarray]
+    chosen_lines: list[Isoline]
+    chosen_distance: np.ndarray
+    radius_mm: float
+    spacing_mm: float
+    group: int
+    seconds: float
+    solves: int
+    weights: np.ndarray | None = None
+    timings_s: dict = field(default_factory=dict)
+
+    @property
+    def evaluations(self) -> int:
+        return len(self.objectives)
+
+
+def pareto_mask(values: np.ndarray) -> np.ndarray:
+    """(k,) bool: rows of values (k, m) not dominated by another row (no worse everywhere, better somewhere)."""
+    values = np.asarray(values, dtype=np.float64)
+    keep = np.ones(len(values), dtype=bool)
+    for i in range(len(values)):
+        dominated = np.all(values <= values[i], axis=1) & np.any(values < values[i], axis=1)
+        keep[i] = not dominated.any()
+    return keep
+
+
+def balanced_choice(objectives: np.ndarray, pareto: np.ndarray) -> int:
+    """Index of the Pareto member with the smallest sum of objectives scaled to [0, 1] over the front."""
+    members = np.flatnonzero(pareto)
+    front = objectives[members]
+    span = front.max(axis=0) - front.min(axis=0)
+    scaled = (front - front.min(axis=0)) / np.where(span > 0, span, 1.0)
+    return int(members[np.argmin(scaled.sum(axis=1))])
+
+
+def bisector(surface, d_p: np.ndarray, d_q: np.ndarray, *, edges: tuple | None = None) -> list[np.ndarray]:
+    """The zero isoline of d_p - d_q as polylines [(k_i, 3)] (a closed piece repeats its first point).
+
+    d_p, d_q (n,) distances from the two points; edges: edge_table(surface.faces) to reuse. PathError when
+    the two fields do not cross.
+    """
+    difference = d_p - d_q
+    if not (difference.min() < 0.0 < difference.max()):
+        raise PathError("the two points have no bisector: their distance fields do not cross (the same point?)")
+    pieces = []
+    for line in isolines(surface.vertices, surface.faces, difference, 0.0, vertex_normals=surface.vertex_normals,
+                         edges=edges):
+        points = np.vstack([line.points, line.points[:1]]) if line.closed else line.points
+        if len(points) >= 2:
+            pieces.append(points)
+    if not pieces:
+        raise PathError("the bisector of the two points is empty")
+    return pieces
+
+
+def evaluate_seed(surface, seed: list[np.ndarray], spacing_mm: float, *, group: int = 3,
+                  edges: tuple | None = None) -> SeedEvaluation:
+    """Distance from the seed polylines [(k_i, 3)], its isolines at i * spacing (i >= 1), their objectives.
+
+    group: curvature values summed before the absolute value; edges: edge_table(surface.faces) to reuse.
+    """
+    distance, _ = surface.geodesic_solver.solve(seed)
+    if not np.isfinite(distance).all():
+        raise PathError(f"{int((~np.isfinite(distance)).sum())} vertices are not reachable from the seed "
+                        "(a mesh with several components?)")
+    levels = np.arange(spacing_mm, float(distance.max()), spacing_mm)
+    lines = isolines(surface.vertices, surface.faces, distance, levels, vertex_normals=surface.vertex_normals,
+                     edges=edges) if len(levels) else []
+    objectives = direction_objectives(lines, surface.vertices, surface.faces, group=group,
+                                      face_normals=surface.face_normals)
+    return SeedEvaluation(objectives.as_array(), seed, lines, distance)
+
+
+def tangent_reference(surface, face: int) -> np.ndarray:
+    """Unit direction (3,) of angle 0 in the plane of the face: the x axis projected (or the y axis)."""
+    normal = surface.face_normals[face]
+    for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
+        projected = axis - (axis @ normal) * normal
+        if np.linalg.norm(projected) > 0.3:
+            return projected / np.linalg.norm(projected)
+    raise PathError("no tangent reference direction")  # cannot happen: x and y cannot both be normal
+
+
+def semicircle_point(surface, face: int, bary: np.ndarray, angle: float, radius_mm: float,
+                     neighbours: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """End (face, bary (3,), point (3,)) of the straightest geodesic of length radius from (face, bary) at angle."""
+    reference = tangent_reference(surface, face)
+    side = np.cross(surface.face_normals[face], reference)
+    direction = math.cos(angle) * reference + math.sin(angle) * side
+    walk = straightest_geodesic(surface, face, bary, direction, radius_mm, neighbours=neighbours)
+    return walk.face, walk.bary, walk.points[-1]
+
+
+def refinement_angles(angles: np.ndarray, objectives: np.ndarray, n_refine: int, step: float) -> np.ndarray:
+    """n_refine new angles within half a coarse step of the Pareto-optimal ones among `angles` (k,) with
+    objectives (k, 3), shared out in turn (the first front members get one more when they do not divide)."""
+    if n_refine <= 0 or len(angles) == 0:
+        return np.zeros(0)
+    best = np.flatnonzero(pareto_mask(objectives))
+    best = best[np.argsort(weighted_sum(_scaled(objectives)[best], np.ones(3)))][:n_refine]
+    counts = np.full(len(best), n_refine // len(best))
+    counts[: n_refine % len(best)] += 1
+    new = []
+    for index, count in zip(best, counts):
+        half = int(math.ceil(count / 2))
+        offsets = [sign * s * step / (2 * half + 2) for s in range(1, half + 1) for sign in (1, -1)][:count]
+        new += [angles[index] + offset for offset in offsets]
+    return np.mod(np.array(new), math.pi)
+
+
+def _scaled(objectives: np.ndarray) -> np.ndarray:
+    low, high = objectives.min(axis=0), objectives.max(axis=0)
+    return (objectives - low) / np.where(high > low, high - low, 1.0)
+
+
+def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions: int = 20, n_refine: int = 20,
+                radius_mm: float | None = None, group: int = 3, weights=None, seed: int = 0,
+                progress: Callable[[str], None] | None = None) -> SeedSearchResult:
+    """The grid search of Sec. 4.5.3 on a Surface (see the module docstring).
+
+    spacing_mm: isoline spacing Delta d; n_points sample points (Turk re-sampling, random start `seed`);
+    n_directions coarse directions on [0, pi) and n_refine refinement directions per sample point;
+    radius_mm: the semicircle radius (default half the sample spacing sqrt(area / n_points));
+    group: curvature values summed before the absolute value; weights (3,) [c_#, c_kn, c_kg] of Eq. 4.10
+    choose the solution (None: the balanced Pareto member, see balanced_choice); progress(line) gets a
+    line after every sample point.
+    """
+    if n_points < 1 or n_directions < 1 or n_refine < 0:
+        raise PathError(f"the grid search needs n_points >= 1, n_directions >= 1 and n_refine >= 0, got "
+                        f"{n_points}, {n_directions}, {n_refine}")
+    if not (np.isfinite(spacing_mm) and spacing_mm > 0):
+        raise PathError(f"the isoline spacing must be a positive number of mm, got {spacing_mm}")
+    start = time.perf_counter()
+    sample_spacing = math.sqrt(surface.area / n_points)
+    radius = 0.5 * sample_spacing if radius_mm is None else float(radius_mm)
+    if not (np.isfinite(radius) and radius > 0):
+        raise PathError(f"the semicircle radius must be a positive number of mm, got {radius_mm}")
+    samples = resample_uniform(surface.vertices, surface.faces, surface.vertex_normals, sample_spacing, seed=seed)
+    neighbours = face_neighbours(surface.faces)
+    edges = edge_table(surface.faces)
+    solver = surface.geodesic_solver
+    step = math.pi / n_directions
+    records: list[tuple[int, float, np.ndarray, np.ndarray, bool]] = []
+    solves = 0
+    timings = {"point_distances_s": 0.0, "seed_evaluations_s": 0.0}
+
+    def evaluate(p_index: int, d_p: np.ndarray, angle: float, refined: bool) -> None:
+        nonlocal solves
+        face, bary = int(samples.face_index[p_index]), samples.barycentric[p_index]
+        q_face, q_bary, q_point = semicircle_point(surface, face, bary, angle, radius, neighbours)
+        t0 = time.perf_counter()
+        d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
+        t1 = time.perf_counter()
+        solves += 2
+        try:
+            evaluation = evaluate_seed(surface, bisector(surface, d_p, d_q, edges=edges), spacing_mm, group=group,
+                                       edges=edges)
+            values = evaluation.objectives
+        except PathError:
+            values = np.full(3, np.inf)  # q fell onto p (a walk stopped at once by the boundary)
+        t2 = time.perf_counter()
+        timings["point_distances_s"] += t1 - t0
+        timings["seed_evaluations_s"] += t2 - t1
+        records.append((p_index, angle, q_point, values, refined))
+
+    coarse = np.arange(n_directions) * step
+    for p_index in range(len(samples.points)):
+        d_p, _ = solver.solve((samples.face_index[p_index:p_index + 1], samples.barycentric[p_index:p_index + 1]))
+        solves += 1
+        first = len(records)
+        for angle in coarse:
+            evaluate(p_index, d_p, float(angle), False)
+        mine = np.array([r[3] for r in records[first:]])
+        finite = np.isfinite(mine).all(axis=1)
+        for angle in refinement_angles(coarse[finite], mine[finite], n_refine, step):
+            evaluate(p_index, d_p, float(angle), True)
+        if progress is not None:
+            progress(f"seed search: sample point {p_index + 1}/{len(samples.points)}, {len(records)} evaluations, "
+                     f"{time.perf_counter() - start:.1f} s")
+
+    objectives = np.array([r[3] for r in records])
+    valid = np.isfinite(objectives).all(axis=1)
+    if not valid.any():
+        raise PathError("no pair of points gave a seed curve")
+    pareto = np.zeros(len(records), dtype=bool)
+    pareto[valid] = pareto_mask(objectives[valid])
+    if weights is None:
+        chosen = balanced_choice(np.where(valid[:, None], objectives, 0.0), pareto)
+    else:
+        score = np.where(valid, weighted_sum(np.where(valid[:, None], objectives, 0.0), weights), np.inf)
+        chosen = int(np.argmin(score))
+    p_index, angle = records[chosen][0], records[chosen][1]
+    d_p, _ = solver.solve((samples.face_index[p_index:p_index + 1], samples.barycentric[p_index:p_index + 1]))
+    q_face, q_bary, _ = semicircle_point(surface, int(samples.face_index[p_index]), samples.barycentric[p_index],
+                                         angle, radius, neighbours)
+    d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
+    best = evaluate_seed(surface, bisector(surface, d_p, d_q, edges=edges), spacing_mm, group=group, edges=edges)
+    solves += 3
+    return SeedSearchResult(
+        sample_points=samples.points, pair_point=np.array([r[0] for r in records], dtype=np.int64),
+        angle=np.array([r[1] for r in records]), q_points=np.array([r[2] for r in records]), objectives=objectives,
+        refined=np.array([r[4] for r in records], dtype=bool), pareto=pareto, chosen=chosen, chosen_seed=best.seed,
+        chosen_lines=best.lines, chosen_distance=best.distance, radius_mm=radius, spacing_mm=float(spacing_mm),
+        group=group, seconds=time.perf_counter() - start, solves=solves,
+        weights=None if weights is None else np.asarray(weights, dtype=np.float64), timings_s=timings)
+
+
+def lower_boundary_seed(surface) -> list[np.ndarray]:
+    """The default seed the search is compared with: the named side 'lower' of a parametric shape, else the
+    boundary vertices within 1 % of the bounding box's y extent of its lowest y, in order along x."""
+    sides = surface.boundary_sides or {}
+    if "lower" in sides:
+        return [surface.vertices[np.asarray(sides["lower"], dtype=np.int64)]]
+    boundary = np.flatnonzero(surface.boundary_vertices)
+    if len(boundary) < 2:
+        raise PathError("the surface has no boundary to take a lower boundary seed from")
+    y = surface.vertices[boundary, 1]
+    low = boundary[y <= y.min() + 0.01 * (surface.bounds[1, 1] - surface.bounds[0, 1])]
+    if len(low) < 2:
+        raise PathError("the lower boundary has fewer than two vertices")
+    return [surface.vertices[low[np.argsort(surface.vertices[low, 0])]]]
