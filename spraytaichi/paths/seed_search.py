@@ -130,7 +130,8 @@ def evaluate_seed(surface, seed: list[np.ndarray], spacing_mm: float, *, group: 
     if not np.isfinite(distance).all():
         raise PathError(f"{int((~np.isfinite(distance)).sum())} vertices are not reachable from the seed "
                         "(a mesh with several components?)")
-    levels = np.arange(spacing_mm, float(distance.max()), spacing_mm)
+    # levels strictly inside the range: one at the far rim itself would trace round-off
+    levels = np.arange(spacing_mm, float(distance.max()) - 1e-6 * spacing_mm, spacing_mm)
     lines = isolines(surface.vertices, surface.faces, distance, levels, vertex_normals=surface.vertex_normals,
                      edges=edges) if len(levels) else []
     objectives = direction_objectives(lines, surface.vertices, surface.faces, group=group,
@@ -149,13 +150,23 @@ def tangent_reference(surface, face: int) -> np.ndarray:
 
 
 def semicircle_point(surface, face: int, bary: np.ndarray, angle: float, radius_mm: float,
-                     neighbours: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
-    """End (face, bary (3,), point (3,)) of the straightest geodesic of length radius from (face, bary) at angle."""
+                     neighbours: np.ndarray) -> tuple[int, np.ndarray, np.ndarray, float]:
+    """End (face, bary (3,), point (3,), angle) of the straightest geodesic of length radius from (face, bary)
+    at angle. A walk that the boundary stops before half the radius (p on or near the rim, pointing out)
+    is replaced by the walk at angle + pi when that one gets further: its bisector has the same direction.
+    """
     reference = tangent_reference(surface, face)
     side = np.cross(surface.face_normals[face], reference)
-    direction = math.cos(angle) * reference + math.sin(angle) * side
-    walk = straightest_geodesic(surface, face, bary, direction, radius_mm, neighbours=neighbours)
-    return walk.face, walk.bary, walk.points[-1]
+    best = None
+    for turn in (0.0, math.pi):
+        direction = math.cos(angle + turn) * reference + math.sin(angle + turn) * side
+        walk = straightest_geodesic(surface, face, bary, direction, radius_mm, neighbours=neighbours)
+        if best is None or walk.length > best[1].length:
+            best = (angle + turn, walk)
+        if walk.length >= 0.5 * radius_mm:
+            break
+    used, walk = best
+    return walk.face, walk.bary, walk.points[-1], used
 
 
 def refinement_angles(angles: np.ndarray, objectives: np.ndarray, n_refine: int, step: float) -> np.ndarray:
@@ -214,7 +225,7 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
     def evaluate(p_index: int, d_p: np.ndarray, angle: float, refined: bool) -> None:
         nonlocal solves
         face, bary = int(samples.face_index[p_index]), samples.barycentric[p_index]
-        q_face, q_bary, q_point = semicircle_point(surface, face, bary, angle, radius, neighbours)
+        q_face, q_bary, q_point, _ = semicircle_point(surface, face, bary, angle, radius, neighbours)
         t0 = time.perf_counter()
         d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
         t1 = time.perf_counter()
@@ -258,8 +269,8 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
         chosen = int(np.argmin(score))
     p_index, angle = records[chosen][0], records[chosen][1]
     d_p, _ = solver.solve((samples.face_index[p_index:p_index + 1], samples.barycentric[p_index:p_index + 1]))
-    q_face, q_bary, _ = semicircle_point(surface, int(samples.face_index[p_index]), samples.barycentric[p_index],
-                                         angle, radius, neighbours)
+    q_face, q_bary, _, _ = semicircle_point(surface, int(samples.face_index[p_index]), samples.barycentric[p_index],
+                                            angle, radius, neighbours)
     d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
     best = evaluate_seed(surface, bisector(surface, d_p, d_q, edges=edges), spacing_mm, group=group, edges=edges)
     solves += 3

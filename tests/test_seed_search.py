@@ -1,0 +1,91 @@
+"""Direction-parallel seed search (Sec. 4.5) on plates, where bisectors are straight lines."""
+
+import math
+
+import numpy as np
+import pytest
+
+from spraytaichi.errors import PathError
+from spraytaichi.paths import seed_search as ss
+from spraytaichi.surface.mesh import Surface
+from spraytaichi.surface.shapes import make_shape
+
+
+@pytest.fixture(scope="module")
+def plate(taichi_cpu):
+    """A 160 x 80 mm plate, irregular triangulation."""
+    shape = make_shape("plane", edge_mm=2.5, size_mm=(160.0, 80.0), jitter=0.2, seed=4)
+    return Surface(shape.vertices, shape.faces, given_normals=shape.normals, name="plane",
+                   boundary_sides=shape.boundary_sides)
+
+
+def point_distance(surface, point):
+    from spraytaichi.surface.locate import surface_locator
+
+    face, bary, _ = surface_locator(surface).locate(np.asarray(point, dtype=float)[None])
+    return surface.geodesic_solver.solve((face, bary))[0]
+
+
+def test_the_bisector_of_two_points_on_a_plate_is_their_perpendicular_bisector(plate):
+    d_p, d_q = point_distance(plate, [-10.0, 5.0, 0.0]), point_distance(plate, [10.0, 5.0, 0.0])
+    (line,) = ss.bisector(plate, d_p, d_q)
+    # d_p - d_q is interpolated linearly along the edges: its zero moves by about h^2 / (8 r), r ~ 10 mm
+    assert np.abs(line[:, 0]).max() < 0.1
+    assert line[:, 1].min() == pytest.approx(-40.0) and line[:, 1].max() == pytest.approx(40.0)
+    with pytest.raises(PathError, match="no bisector"):
+        ss.bisector(plate, d_p, d_p)
+
+
+def test_a_straight_seed_gives_straight_isolines_on_both_sides(plate):
+    seed = [np.array([[-23.0, -40.0, 0.0], [-23.0, 40.0, 0.0]])]
+    evaluation = ss.evaluate_seed(plate, seed, 10.0)
+    # |x + 23| reaches 103 mm to the right and 57 mm to the left: levels 10..100 and 10..50
+    assert evaluation.objectives[0] == 10 + 5
+    assert evaluation.objectives[1] < 1e-9          # a plane does not bend
+    assert evaluation.objectives[2] < 0.02          # straight lines do not turn (rad, summed over 18 lines)
+    # a point seed gives circles: their geodesic curvature sums to about 2 pi per full circle
+    point = ss.evaluate_seed(plate, [np.array([[0.0, 0.0, 0.0]])], 10.0)
+    assert point.objectives[2] > 2.0 * math.pi
+
+
+def test_lower_boundary_seed_is_the_named_side(plate):
+    (line,) = ss.lower_boundary_seed(plate)
+    assert np.allclose(line[:, 1], -40.0) and len(line) > 10
+
+
+def test_pareto_mask_against_brute_force():
+    rng = np.random.default_rng(0)
+    values = rng.integers(0, 6, size=(60, 3)).astype(float)
+    mask = ss.pareto_mask(values)
+    for i, row in enumerate(values):
+        dominated = any(np.all(other <= row) and np.any(other < row) for other in values)
+        assert mask[i] == (not dominated)
+
+
+def test_refinement_angles_lie_within_half_a_step_of_the_front():
+    angles = np.arange(4) * math.pi / 4
+    objectives = np.array([[3.0, 1.0, 1.0], [1.0, 3.0, 1.0], [3.0, 3.0, 3.0], [4.0, 4.0, 4.0]])
+    new = ss.refinement_angles(angles, objectives, 5, math.pi / 4)
+    assert len(new) == 5
+    gap = np.abs(new[:, None] - angles[None, :2]) % math.pi
+    nearest = np.min(np.minimum(gap, math.pi - gap), axis=1)  # angles are directions modulo pi
+    assert (nearest > 0).all() and (nearest < math.pi / 8).all()
+
+
+def test_grid_search_on_a_plate_finds_the_seed_along_the_long_side(plate):
+    lines = []
+    result = ss.search_seed(plate, spacing_mm=10.0, n_points=4, n_directions=4, n_refine=2, weights=[1.0, 0.0, 0.0],
+                            progress=lines.append)
+    assert result.evaluations == 4 * (4 + 2) and len(lines) == 4
+    # every second point lies the semicircle's radius from its sample point (a plane: exactly)
+    walked = np.linalg.norm(result.q_points - result.sample_points[result.pair_point], axis=1)
+    assert np.all((np.abs(walked - result.radius_mm) < 1e-9) | (walked < result.radius_mm))
+    assert np.array_equal(result.pareto, ss.pareto_mask(result.objectives))
+    assert result.chosen == int(np.argmin(result.objectives[:, 0]))
+    # a line across the short side needs 6 or 7 isolines at 10 mm (the plate is 80 mm wide), one
+    # across the long side 14: the best seed runs along the long side (q beside p in y, angle pi / 2)
+    best = result.objectives[result.chosen]
+    assert best[0] <= 7 and abs(result.angle[result.chosen] - math.pi / 2) < math.pi / 4
+    assert np.abs(np.vstack(result.chosen_seed)[:, 1] - np.vstack(result.chosen_seed)[:, 1].mean()).max() < 1.0
+    # the lower boundary needs 7 (levels 10..70 on one side)
+    assert ss.evaluate_seed(plate, ss.lower_boundary_seed(plate), 10.0).objectives[0] == 7
