@@ -49,6 +49,12 @@ def task_summary(task: dict) -> str:
         return (f"path {metrics['path_length_mm']:.0f} mm in {metrics['n_segments']} segments; interior cusp max "
                 f"{metrics['cusp_max_mm']:.4g} mm, p95 {metrics['cusp_p95_mm']:.4g} mm, mean {metrics['cusp_mean_mm']:.4g} mm; "
                 f"maxima between segments {metrics['ridge_min_over_h0']:.2f}..{metrics['ridge_max_over_h0']:.2f} h_0")
+    if task["kind"] == "isoline_optimisation":
+        chosen, default = metrics["chosen"], metrics["lower_boundary_seed"]
+        return (f"chosen seed f_# {chosen['f_count']}, f_kn {chosen['f_kn_rad']:.1f}, f_kg {chosen['f_kg_rad']:.1f} rad "
+                f"(lower boundary: {default['f_count']}, {default['f_kn_rad']:.1f}, {default['f_kg_rad']:.1f}); "
+                f"{metrics['evaluations']} evaluations, {metrics['pareto_size']} Pareto-optimal, "
+                f"{metrics['seconds']:.1f} s")
     line = (f"rmse {metrics['rmse_percent']:.4f} %  max {metrics['max_percent']:.4f} %  "
             f"mean |error| {metrics['mean_percent']:.4f} %  deposited {metrics['deposited_volume_mm3']:.1f} mm^3")
     inside = metrics.get("interior")

@@ -30,7 +30,7 @@ from .tasks import TASK_MODULES
 SHAPES = ("plane", "saddle", "cylinder", "sphere", "interior_cylinder", "interior_sphere", "hood_small", "hood_large",
           "die_part")
 IMAGE_NAMES = ("coating_error", "coating_height", "guns", "cover_distance", "cover_time_density", "convergence", "path",
-               "cusp_height")
+               "cusp_height", "front", "isolines")
 TASK_KINDS = tuple(TASK_MODULES)  # the kinds that have a task module (spraytaichi.tasks)
 PLANNED_TASKS: dict = {}
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -316,6 +316,51 @@ class MillingTask(Strict):
         return self
 
 
+class IsolineWeights(Strict):
+    """c_#, c_kn, c_kg of Eq. 4.10: the weights of the number of isolines and of their summed absolute normal
+    and geodesic curvature (rad) in the weighted sum that chooses the seed."""
+
+    count: NonNegativeFloat = 1.0
+    normal_curvature: NonNegativeFloat = 1.0
+    geodesic_curvature: NonNegativeFloat = 1.0
+
+    def as_array(self):
+        import numpy as np
+
+        return np.array([self.count, self.normal_curvature, self.geodesic_curvature])
+
+
+class IsolineOptimisationTask(Strict):
+    """Isoline optimisation (thesis chapter 4). Mode direction (Sec. 4.5): the seed curve of direction-parallel
+    paths is the bisector of two surface points, found by grid search: `sample_points` points spread by Turk
+    re-sampling, for each a geodesic semicircle of `radius_mm` (default half the sample spacing) sampled
+    in `directions` directions plus `refinement_directions` around its Pareto-optimal ones; isolines
+    `spacing_mm` apart, curvatures summed in groups of `curvature_group` before the absolute value. The
+    seed is chosen by the weighted sum of `weights` (Eq. 4.10), or with `pareto: true` as the balanced
+    member of the Pareto set. A later spray_path or milling task takes it with `seed_curve: from_optimisation`.
+    Mode contour (Sec. 4.4) is not built yet."""
+
+    mode: Literal["direction", "contour"] = "direction"
+    spacing_mm: PositiveFloat = 10.0
+    sample_points: Annotated[int, Field(ge=1, le=10000)] = 33
+    directions: Annotated[int, Field(ge=1, le=360)] = 20
+    refinement_directions: Annotated[int, Field(ge=0, le=360)] = 20
+    radius_mm: PositiveFloat | None = None
+    curvature_group: Annotated[int, Field(ge=1, le=100)] = 3
+    weights: IsolineWeights = IsolineWeights()
+    pareto: bool = False
+
+    @model_validator(mode="after")
+    def _built_modes(self):
+        if self.mode == "contour":
+            raise ValueError("mode 'contour' (contour-parallel isoline optimisation by weighted medial axes, "
+                             "Sec. 4.4) is not built yet; use mode 'direction'")
+        if self.pareto and "weights" in self.model_fields_set:
+            raise ValueError("give either weights (the weighted sum of Eq. 4.10 chooses the seed) or pareto: true "
+                             "(the balanced member of the Pareto set), not both")
+        return self
+
+
 PLACEMENT_METHODS = ("regular_sampling", "lhs", "mo_cma_es_rs", "mo_cma_es_lhs", "cma_es", "mu_plus_lambda",
                      "nelder_mead", "gradient_fd", "gradient_rs")
 
@@ -388,6 +433,7 @@ class TaskEntry(Strict):
     spray_path: SprayPathTask | None = None
     placement: PlacementTask | None = None
     milling: MillingTask | None = None
+    isoline_optimisation: IsolineOptimisationTask | None = None
 
     @model_validator(mode="before")
     @classmethod
@@ -441,6 +487,15 @@ class Scene(Strict):
     @property
     def deprecations(self) -> list[str]:
         return list(self._deprecations)
+
+    @model_validator(mode="after")
+    def _optimised_seed_after_optimisation(self):
+        for index, task in enumerate(self.tasks):
+            if task.kind in ("spray_path", "milling") and task.spec.seed_curve == "from_optimisation":
+                if not any(earlier.kind == "isoline_optimisation" for earlier in self.tasks[:index]):
+                    raise ValueError(f"tasks.{index}.{task.kind}.seed_curve: 'from_optimisation' needs an "
+                                     "'isoline_optimisation' task before this one")
+        return self
 
     @field_validator("tasks", mode="before")
     @classmethod

@@ -20,6 +20,7 @@ TASK_MODULES: dict[str, str] = {
     "spray_path": "spraytaichi.tasks.spray_path",
     "placement": "spraytaichi.tasks.placement",
     "milling": "spraytaichi.tasks.milling",
+    "isoline_optimisation": "spraytaichi.tasks.isoline_optimisation",
 }
 
 

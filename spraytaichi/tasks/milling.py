@@ -33,6 +33,9 @@ CUSP_CSV_HEADER = "x_mm,y_mm,z_mm,cusp_mm,ridge_max_mm,interior"
 
 def run(spec: MillingTask, context: TaskContext) -> TaskResult:
     """Plan the path, simulate the milling; the report, tables and the cusp image."""
+    from .isoline_optimisation import resolve_optimised_seed
+
+    spec = resolve_optimised_seed(spec, context, KIND)  # seed_curve: from_optimisation
     prefix, surface, timer = context.prefix(KIND), context.surface, context.timer
     seed = spec.seed_curve if isinstance(spec.seed_curve, str) else spec.seed_curve.model_dump()
     cap = spec.cap_mm if spec.cap_mm is not None else min(0.2 * spec.tool_radius_mm, 10.0 * spec.cusp_height_mm)

@@ -77,6 +77,9 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover):
 
 def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
     """Plan the path, simulate its coating; the report, tables and images."""
+    from .isoline_optimisation import resolve_optimised_seed
+
+    spec = resolve_optimised_seed(spec, context, KIND)  # seed_curve: from_optimisation
     prefix = context.prefix(KIND)
     cover_result = context.results.get("cover")
     cover = cover_result.handed_on if cover_result is not None else None
