@@ -1,7 +1,7 @@
 """Run every kernel speed test and print one table (`make bench`).
 
 The deposition, occlusion and cover kernels share the die-part problem; the geodesic, smoothing and
-inverse-kinematics, shape-meshing and milling tests build their own inputs (see each file's docstring).
+inverse-kinematics, shape-meshing, milling and isoline-objective tests build their own inputs (see each file's docstring).
 
     python kernels/run_all.py [--arch cpu|cuda] [--json results/bench.json]
 """
@@ -19,6 +19,7 @@ import bench_deposition  # noqa: E402
 import bench_error_iteration  # noqa: E402
 import bench_geodesic  # noqa: E402
 import bench_ik  # noqa: E402
+import bench_isoline_objective  # noqa: E402
 import bench_milling  # noqa: E402
 import bench_occlusion  # noqa: E402
 import bench_placement  # noqa: E402
@@ -40,7 +41,7 @@ def main() -> None:
             + bench_cover.run(problem, args.repeats) + bench_geodesic.run(problem, args.repeats)
             + bench_smoothing.run(args.repeats) + bench_ik.run(args.repeats) + bench_ik.run_joint_path(args.repeats)
             + bench_placement.run(args.repeats) + bench_shapes.run(args.repeats) + bench_milling.run(args.repeats)
-            + bench_error_iteration.run(args.repeats))
+            + bench_error_iteration.run(args.repeats) + bench_isoline_objective.run(args.repeats))
     for row in rows:
         row["arch"] = arch
     print_table(rows)

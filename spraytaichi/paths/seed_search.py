@@ -50,17 +50,22 @@ class SeedEvaluation:
 class SeedSearchResult:
     """All evaluations of a grid search.
 
-    sample_points (P, 3) mm: the points p; pair_point (E,) int index of p; angle (E,) rad direction of q;
-    q_points (E, 3) mm; objectives (E, 3) [f_#, f_kn, f_kg]; refined (E,) bool: a refinement direction;
+    sample_points (P, 3) mm: the points p, located by sample_face (P,) and sample_bary (P, 3); pair_point (E,)
+    int index of p; angle (E,) rad direction of q (turned by pi where the walk had to, see semicircle_point);
+    q_points (E, 3) mm, located by q_face (E,) and q_bary (E, 3); objectives (E, 3) [f_#, f_kn, f_kg]; refined (E,) bool: a refinement direction;
     pareto (E,) bool: non-dominated among all E; chosen: index of the selected pair; chosen_seed: its
     bisector polylines; chosen_lines: its isolines; radius_mm, spacing_mm, group: the settings;
     seconds: wall time; solves: distance solves made.
     """
 
     sample_points: np.ndarray
+    sample_face: np.ndarray
+    sample_bary: np.ndarray
     pair_point: np.ndarray
     angle: np.ndarray
     q_points: np.ndarray
+    q_face: np.ndarray
+    q_bary: np.ndarray
     objectives: np.ndarray
     refined: np.ndarray
     pareto: np.ndarray
@@ -218,14 +223,14 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
     edges = edge_table(surface.faces)
     solver = surface.geodesic_solver
     step = math.pi / n_directions
-    records: list[tuple[int, float, np.ndarray, np.ndarray, bool]] = []
+    records: list[tuple] = []  # (p index, angle, q point, objectives, refined, q face, q bary)
     solves = 0
     timings = {"point_distances_s": 0.0, "seed_evaluations_s": 0.0}
 
     def evaluate(p_index: int, d_p: np.ndarray, angle: float, refined: bool) -> None:
         nonlocal solves
         face, bary = int(samples.face_index[p_index]), samples.barycentric[p_index]
-        q_face, q_bary, q_point, _ = semicircle_point(surface, face, bary, angle, radius, neighbours)
+        q_face, q_bary, q_point, used = semicircle_point(surface, face, bary, angle, radius, neighbours)
         t0 = time.perf_counter()
         d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
         t1 = time.perf_counter()
@@ -239,7 +244,7 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
         t2 = time.perf_counter()
         timings["point_distances_s"] += t1 - t0
         timings["seed_evaluations_s"] += t2 - t1
-        records.append((p_index, angle, q_point, values, refined))
+        records.append((p_index, used, q_point, values, refined, q_face, q_bary))
 
     coarse = np.arange(n_directions) * step
     for p_index in range(len(samples.points)):
@@ -267,16 +272,16 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
     else:
         score = np.where(valid, weighted_sum(np.where(valid[:, None], objectives, 0.0), weights), np.inf)
         chosen = int(np.argmin(score))
-    p_index, angle = records[chosen][0], records[chosen][1]
+    p_index, q_face, q_bary = records[chosen][0], records[chosen][5], records[chosen][6]
     d_p, _ = solver.solve((samples.face_index[p_index:p_index + 1], samples.barycentric[p_index:p_index + 1]))
-    q_face, q_bary, _, _ = semicircle_point(surface, int(samples.face_index[p_index]), samples.barycentric[p_index],
-                                            angle, radius, neighbours)
     d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
     best = evaluate_seed(surface, bisector(surface, d_p, d_q, edges=edges), spacing_mm, group=group, edges=edges)
     solves += 3
     return SeedSearchResult(
-        sample_points=samples.points, pair_point=np.array([r[0] for r in records], dtype=np.int64),
-        angle=np.array([r[1] for r in records]), q_points=np.array([r[2] for r in records]), objectives=objectives,
+        sample_points=samples.points, sample_face=samples.face_index, sample_bary=samples.barycentric,
+        pair_point=np.array([r[0] for r in records], dtype=np.int64), angle=np.array([r[1] for r in records]),
+        q_points=np.array([r[2] for r in records]), q_face=np.array([r[5] for r in records], dtype=np.int64),
+        q_bary=np.array([r[6] for r in records]), objectives=objectives,
         refined=np.array([r[4] for r in records], dtype=bool), pareto=pareto, chosen=chosen, chosen_seed=best.seed,
         chosen_lines=best.lines, chosen_distance=best.distance, radius_mm=radius, spacing_mm=float(spacing_mm),
         group=group, seconds=time.perf_counter() - start, solves=solves,

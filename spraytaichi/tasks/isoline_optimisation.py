@@ -113,7 +113,10 @@ def summary(values: np.ndarray) -> str:
 
 def front_table(name: str, result, weights) -> Table:
     """front.csv: one row per evaluated pair (p, direction, q, objectives, refined, Pareto, weighted sum)."""
-    score = (result.objectives @ weights) if weights is not None else np.full(len(result.objectives), np.nan)
+    valid = np.isfinite(result.objectives).all(axis=1)  # inf: a pair without a bisector
+    score = np.full(len(result.objectives), np.nan if weights is None else np.inf)
+    if weights is not None:
+        score[valid] = result.objectives[valid] @ weights
     rows = np.column_stack([result.sample_points[result.pair_point], np.degrees(result.angle), result.q_points,
                             result.objectives, result.refined.astype(float), result.pareto.astype(float), score])
     return Table(name, FRONT_CSV_HEADER, rows)
