@@ -232,7 +232,8 @@ class SprayPathTask(Strict):
     whose interval is 1 / (v t_M). Method error_controlled (Sec. 3.6.2, Eq. 3.11): the constant path,
     then `error_control.iterations` updates of its interval by the coating error. The moving gun is
     simulated in steps of `sample_mm`. Metrics are reported for the whole part and for the vertices at
-    least `error_band_mm` (default: the footprint radius) from the boundary.
+    least `error_band_mm` (default: the footprint radius) from the boundary. `seed_curve: from_optimisation`
+    takes the seed curve chosen by an earlier isoline_optimisation task.
     """
 
     class ErrorControl(Strict):
