@@ -87,5 +87,11 @@ def test_grid_search_on_a_plate_finds_the_seed_along_the_long_side(plate):
     best = result.objectives[result.chosen]
     assert best[0] <= 7 and abs(result.angle[result.chosen] - math.pi / 2) < math.pi / 4
     assert np.abs(np.vstack(result.chosen_seed)[:, 1] - np.vstack(result.chosen_seed)[:, 1].mean()).max() < 1.0
+    # evaluating a pair again gives the same objectives; the extremal members are Pareto members
+    again = ss.evaluate_pair(plate, result, result.chosen)
+    np.testing.assert_allclose(again.objectives, result.objectives[result.chosen])
+    extremal = ss.extremal_members(result)
+    assert all(result.pareto[i] for i in extremal.values())
+    assert result.objectives[extremal["f_count"], 0] == result.objectives[:, 0].min()
     # the lower boundary needs 7 (levels 10..70 on one side)
     assert ss.evaluate_seed(plate, ss.lower_boundary_seed(plate), 10.0).objectives[0] == 7

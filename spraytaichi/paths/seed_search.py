@@ -288,6 +288,28 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
         weights=None if weights is None else np.asarray(weights, dtype=np.float64), timings_s=timings)
 
 
+def evaluate_pair(surface, result: SeedSearchResult, index: int) -> SeedEvaluation:
+    """Evaluate pair `index` of a search result again (its bisector, distance, isolines and objectives),
+    from the same source locations, e.g. to draw members of the Pareto set."""
+    k = int(result.pair_point[index])
+    d_p, _ = surface.geodesic_solver.solve((result.sample_face[k:k + 1], result.sample_bary[k:k + 1]))
+    d_q, _ = surface.geodesic_solver.solve((result.q_face[index:index + 1], result.q_bary[index:index + 1]))
+    return evaluate_seed(surface, bisector(surface, d_p, d_q), result.spacing_mm, group=result.group)
+
+
+def extremal_members(result: SeedSearchResult) -> dict[str, int]:
+    """Indices of the Pareto members that are best in each objective (ties broken by the other two):
+    {'f_count': i, 'f_kn': j, 'f_kg': k}."""
+    members = np.flatnonzero(result.pareto)
+    found = {}
+    for column, name in enumerate(OBJECTIVE_NAMES):
+        others = [c for c in range(3) if c != column]
+        order = np.lexsort((result.objectives[members, others[1]], result.objectives[members, others[0]],
+                            result.objectives[members, column]))
+        found[name] = int(members[order[0]])
+    return found
+
+
 def lower_boundary_seed(surface) -> list[np.ndarray]:
     """The default seed the search is compared with: the named side 'lower' of a parametric shape, else the
     boundary vertices within 1 % of the bounding box's y extent of its lowest y, in order along x."""

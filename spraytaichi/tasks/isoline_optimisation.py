@@ -61,6 +61,7 @@ def run(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResult:
                                                 group=spec.curvature_group)
     except (PathError, GeodesicError) as error:
         raise SceneError(f"tasks.{context.index}.{KIND}: {error}") from None
+    extremal = seed_search.extremal_members(result)
     chosen = result.objectives[result.chosen]
     context.say(f"  chosen seed: f_# {chosen[0]:.0f}, f_kn {chosen[1]:.1f}, f_kg {chosen[2]:.1f}; lower boundary: "
                 f"f_# {default.objectives[0]:.0f}, f_kn {default.objectives[1]:.1f}, f_kg {default.objectives[2]:.1f}")
@@ -69,6 +70,7 @@ def run(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResult:
         "evaluations": result.evaluations, "distance_solves": result.solves, "pareto_size": int(result.pareto.sum()),
         "seconds": result.seconds, "seconds_per_evaluation": result.seconds / max(result.evaluations, 1),
         "search_timings_s": result.timings_s,
+        "pareto_extremes": {name: objective_dict(result.objectives[index]) for name, index in extremal.items()},
     }
     facts = {"mode": spec.mode, "choice": "balanced Pareto member" if spec.pareto else "weighted sum (Eq. 4.10)",
              "weights": None if weights is None else weights.tolist(), "spacing_mm": spec.spacing_mm,
@@ -78,7 +80,7 @@ def run(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResult:
              "chosen_p_mm": result.sample_points[result.pair_point[result.chosen]].tolist(),
              "chosen_q_mm": result.q_points[result.chosen].tolist(), "seed_pieces": len(result.chosen_seed)}
     handed_on = OptimisedSeed(result.chosen_seed, chosen)
-    outputs = task_outputs(context, prefix, result, default, weights)
+    outputs = task_outputs(context, prefix, result, default, weights, extremal)
     return TaskResult({"kind": KIND, "search": facts, "metrics": metrics}, handed_on=handed_on, outputs=outputs)
 
 
@@ -86,8 +88,9 @@ def objective_dict(values: np.ndarray) -> dict:
     return {"f_count": int(values[0]), "f_kn_rad": float(values[1]), "f_kg_rad": float(values[2])}
 
 
-def task_outputs(context: TaskContext, prefix: str, result, default, weights) -> list:
-    """The CSV tables and the images named in output.images."""
+def task_outputs(context: TaskContext, prefix: str, result, default, weights, extremal: dict) -> list:
+    """The CSV tables and the images named in output.images (with `isolines`: the chosen seed, the
+    lower-boundary seed, and the Pareto members best in f_# and in f_kn, as Fig. 4.11)."""
     outputs = []
     if context.scene.output.csv:
         outputs += [front_table(f"{prefix}/front.csv", result, weights), seed_table(f"{prefix}/seed.csv",
@@ -104,6 +107,11 @@ def task_outputs(context: TaskContext, prefix: str, result, default, weights) ->
                                      result.chosen_seed, f"{name}: optimised seed (bisector), {summary(chosen)}"))
         outputs.append(isoline_image(f"{prefix}/default_isolines.png", context, default.distance, default.lines,
                                      default.seed, f"{name}: lower-boundary seed, {summary(default.objectives)}"))
+        for key, label in (("f_count", "fewest isolines"), ("f_kn", "least normal curvature")):
+            member = seed_search.evaluate_pair(context.surface, result, extremal[key])
+            outputs.append(isoline_image(f"{prefix}/pareto_{key}.png", context, member.distance, member.lines,
+                                         member.seed, f"{name}: Pareto member with the {label}, "
+                                                      f"{summary(member.objectives)}"))
     return outputs
 
 
