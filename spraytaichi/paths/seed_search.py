@@ -55,7 +55,9 @@ class SeedSearchResult:
     q_points (E, 3) mm, located by q_face (E,) and q_bary (E, 3); objectives (E, 3) [f_#, f_kn, f_kg]; refined (E,) bool: a refinement direction;
     pareto (E,) bool: non-dominated among all E; chosen: index of the selected pair; chosen_seed: its
     bisector polylines; chosen_lines: its isolines; radius_mm, spacing_mm, group: the settings;
-    seconds: wall time; solves: distance solves made.
+    seconds: wall time; solves: distance solves made; timings_s: seconds in the d_q solves
+    ("point_distances_s") and in the rest of the pair evaluations ("seed_evaluations_s": bisector, the
+    seed's distance, isolines, objectives).
     """
 
     sample_points: np.ndarray
@@ -176,7 +178,9 @@ def semicircle_point(surface, face: int, bary: np.ndarray, angle: float, radius_
 
 def refinement_angles(angles: np.ndarray, objectives: np.ndarray, n_refine: int, step: float) -> np.ndarray:
     """n_refine new angles within half a coarse step of the Pareto-optimal ones among `angles` (k,) with
-    objectives (k, 3), shared out in turn (the first front members get one more when they do not divide)."""
+    objectives (k, 3), shared out in turn (the first front members get one more when they do not divide).
+    They are taken modulo pi, the period of the bisector's direction (an angle just below 0 becomes one
+    just below pi: the same direction, q on the other side of p)."""
     if n_refine <= 0 or len(angles) == 0:
         return np.zeros(0)
     best = np.flatnonzero(pareto_mask(objectives))
