@@ -13,7 +13,6 @@ from spraytaichi.scene import parse_scene
 SMALL = {"sample_points": 2, "directions": 3, "refinement_directions": 1, "spacing_mm": 10}
 
 
-@pytest.mark.slow
 def test_optimised_seed_feeds_the_following_spray_path(tmp_path, taichi_cpu):
     scene = base_scene(workpiece={"shape": "plane", "size_mm": [100, 50], "edge_mm": 4},
                        tasks=[{"isoline_optimisation": {**SMALL, "weights": {"count": 1, "normal_curvature": 0,
