@@ -30,7 +30,7 @@ from .tasks import TASK_MODULES
 SHAPES = ("plane", "saddle", "cylinder", "sphere", "interior_cylinder", "interior_sphere", "hood_small", "hood_large",
           "die_part")
 IMAGE_NAMES = ("coating_error", "coating_height", "guns", "cover_distance", "cover_time_density", "convergence", "path",
-               "cusp_height")
+               "cusp_height", "front", "isolines")
 TASK_KINDS = tuple(TASK_MODULES)  # the kinds that have a task module (spraytaichi.tasks)
 PLANNED_TASKS: dict = {}
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -233,7 +233,8 @@ class SprayPathTask(Strict):
     that path) and isolines whose interval is 1 / (v t_M). Method error_controlled (Sec. 3.6.2, Eq. 3.11): the constant path,
     then `error_control.iterations` updates of its interval by the coating error. The moving gun is
     simulated in steps of `sample_mm`. Metrics are reported for the whole part and for the vertices at
-    least `error_band_mm` (default: the footprint radius) from the boundary.
+    least `error_band_mm` (default: the footprint radius) from the boundary. `seed_curve: from_optimisation`
+    takes the seed curve chosen by an earlier isoline_optimisation task.
     """
 
     class ErrorControl(Strict):
@@ -320,6 +321,51 @@ class MillingTask(Strict):
         if self.cusp_height_mm >= self.tool_radius_mm:
             raise ValueError(f"cusp_height_mm ({self.cusp_height_mm:g}) must be smaller than tool_radius_mm "
                              f"({self.tool_radius_mm:g})")
+        return self
+
+
+class IsolineWeights(Strict):
+    """c_#, c_kn, c_kg of Eq. 4.10: the weights of the number of isolines and of their summed absolute normal
+    and geodesic curvature (rad) in the weighted sum that chooses the seed."""
+
+    count: NonNegativeFloat = 1.0
+    normal_curvature: NonNegativeFloat = 1.0
+    geodesic_curvature: NonNegativeFloat = 1.0
+
+    def as_array(self):
+        import numpy as np
+
+        return np.array([self.count, self.normal_curvature, self.geodesic_curvature])
+
+
+class IsolineOptimisationTask(Strict):
+    """Isoline optimisation (thesis chapter 4). Mode direction (Sec. 4.5): the seed curve of direction-parallel
+    paths is the bisector of two surface points, found by grid search: `sample_points` points spread by Turk
+    re-sampling, for each a geodesic semicircle of `radius_mm` (default half the sample spacing) sampled
+    in `directions` directions plus `refinement_directions` around its Pareto-optimal ones; isolines
+    `spacing_mm` apart, curvatures summed in groups of `curvature_group` before the absolute value. The
+    seed is chosen by the weighted sum of `weights` (Eq. 4.10), or with `pareto: true` as the balanced
+    member of the Pareto set. A later spray_path or milling task takes it with `seed_curve: from_optimisation`.
+    Mode contour (Sec. 4.4) is not built yet."""
+
+    mode: Literal["direction", "contour"] = "direction"
+    spacing_mm: PositiveFloat = 10.0
+    sample_points: Annotated[int, Field(ge=1, le=10000)] = 33
+    directions: Annotated[int, Field(ge=1, le=360)] = 20
+    refinement_directions: Annotated[int, Field(ge=0, le=360)] = 20
+    radius_mm: PositiveFloat | None = None
+    curvature_group: Annotated[int, Field(ge=1, le=100)] = 3
+    weights: IsolineWeights = IsolineWeights()
+    pareto: bool = False
+
+    @model_validator(mode="after")
+    def _built_modes(self):
+        if self.mode == "contour":
+            raise ValueError("mode 'contour' (contour-parallel isoline optimisation by weighted medial axes, "
+                             "Sec. 4.4) is not built yet; use mode 'direction'")
+        if self.pareto and "weights" in self.model_fields_set:
+            raise ValueError("give either weights (the weighted sum of Eq. 4.10 chooses the seed) or pareto: true "
+                             "(the balanced member of the Pareto set), not both")
         return self
 
 
@@ -524,6 +570,7 @@ class TaskEntry(Strict):
     placement: PlacementTask | None = None
     milling: MillingTask | None = None
     relaxation: RelaxationTask | None = None
+    isoline_optimisation: IsolineOptimisationTask | None = None
 
     @model_validator(mode="before")
     @classmethod
@@ -577,6 +624,15 @@ class Scene(Strict):
     @property
     def deprecations(self) -> list[str]:
         return list(self._deprecations)
+
+    @model_validator(mode="after")
+    def _optimised_seed_after_optimisation(self):
+        for index, task in enumerate(self.tasks):
+            if task.kind in ("spray_path", "milling") and task.spec.seed_curve == "from_optimisation":
+                if not any(earlier.kind == "isoline_optimisation" for earlier in self.tasks[:index]):
+                    raise ValueError(f"tasks.{index}.{task.kind}.seed_curve: 'from_optimisation' needs an "
+                                     "'isoline_optimisation' task before this one")
+        return self
 
     @field_validator("tasks", mode="before")
     @classmethod

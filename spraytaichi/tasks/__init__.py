@@ -21,6 +21,7 @@ TASK_MODULES: dict[str, str] = {
     "placement": "spraytaichi.tasks.placement",
     "milling": "spraytaichi.tasks.milling",
     "relaxation": "spraytaichi.tasks.relaxation",
+    "isoline_optimisation": "spraytaichi.tasks.isoline_optimisation",
 }
 
 
