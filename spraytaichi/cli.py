@@ -54,6 +54,12 @@ def task_summary(task: dict) -> str:
                 f"{metrics['within_limits']}; deviation max {metrics['deviation_max_mm']:.2f} mm, rms "
                 f"{metrics['deviation_rms_mm']:.2f} mm, {metrics['deviation_max_deg']:.3f} deg; fitness "
                 f"{metrics['fitness']:.6g}; {metrics['evaluations']} evaluations")
+    if task["kind"] == "isoline_optimisation":
+        chosen, default = metrics["chosen"], metrics["lower_boundary_seed"]
+        return (f"chosen seed f_# {chosen['f_count']}, f_kn {chosen['f_kn_rad']:.1f}, f_kg {chosen['f_kg_rad']:.1f} rad "
+                f"(lower boundary: {default['f_count']}, {default['f_kn_rad']:.1f}, {default['f_kg_rad']:.1f}); "
+                f"{metrics['evaluations']} evaluations, {metrics['pareto_size']} Pareto-optimal, "
+                f"{metrics['seconds']:.1f} s")
     line = (f"rmse {metrics['rmse_percent']:.4f} %  max {metrics['max_percent']:.4f} %  "
             f"mean |error| {metrics['mean_percent']:.4f} %  deposited {metrics['deposited_volume_mm3']:.1f} mm^3")
     inside = metrics.get("interior")

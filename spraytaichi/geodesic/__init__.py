@@ -9,6 +9,7 @@
 - `medial_axis(surface, sources="boundary", *, weights=None, pruning=None)` -> `MedialAxis`: weighted,
   pruned medial axes of boundaries, polylines or points (Sec. 4.3); `medial_axis_distance` the weighted
   distance function of an axis (Eq. 4.1).
+- `straightest_geodesic(surface, face, bary, direction, length)`: a straightest geodesic walk (Sec. 4.5.3).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ _EXPORTS = {
     "face_gradients": "fields",
     "vertex_gradients": "fields",
     "gaussian_convolution": "fields",
+    "straightest_geodesic": "straightest",
 }
 
 __all__ = sorted(_EXPORTS) + ["GeodesicSolver", "MedialAxis", "MedialAxisPruning", "distance", "medial_axis",
