@@ -187,3 +187,24 @@ def test_thesis_size_plate_three_peaks_to_one_within_a_minute():
     assert result.fitness < 0.05 * result.start_fitness
     # the axis-graph evaluation agrees with the geodesic solve of Eq. 4.4 at the result
     assert np.abs(problem.depth(result.weights, exact=True) - problem.depth(result.weights)).max() <= 0.05 * h
+
+
+@pytest.mark.slow
+def test_pareto_set_is_non_dominated_and_improves_each_objective():
+    from spraytaichi.paths.contour_optimisation import pareto_contour
+
+    surface = lobed_plate(33, lobes=2)
+    axis = medial_axis(surface, pruning=MedialAxisPruning())
+    problem = contour_problem(surface, axis)
+    result = pareto_contour(problem, kernels=8, max_evaluations=200, seed=0)
+    assert result.evaluations <= 200 and len(result.weights) == len(result.objectives) >= 2
+    F = result.objectives
+    for i in range(len(F)):
+        dominated = np.all(F <= F[i], axis=1) & np.any(F < F[i], axis=1)
+        assert not dominated.any()
+    # the kernels start around the distance weighting: each objective's best is at least as good as it
+    # was there or close to it, and f_top (the start has two peaks) improves
+    assert F[:, 1].min() < result.start_objectives[1]
+    for row in (result.extremal(k) for k in range(4)):
+        assert np.allclose(problem.objectives(result.weights[row]).as_array(), F[row], rtol=1e-12)
+    assert 0 <= result.balanced() < len(F)

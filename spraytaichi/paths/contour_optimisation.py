@@ -288,10 +288,11 @@ class ContourProblem:
         """|grad| (n,) at the vertices by the App. A least squares (as geodesic.fields.vertex_gradients)."""
         return np.linalg.norm((self.vertex_gradient @ depth).reshape(-1, 3), axis=1)
 
-    def objectives(self, weights, depth: np.ndarray | None = None) -> ContourObjectives:
-        """The four objectives of Sec. 4.4.4 for node weights (N,) (depth (n,) when already computed)."""
+    def objectives(self, weights, depth: np.ndarray | None = None, *, exact: bool = False) -> ContourObjectives:
+        """The four objectives of Sec. 4.4.4 for node weights (N,) (depth (n,) when already computed;
+        exact: see depth)."""
         weights = self.check_weights(weights)
-        depth = self.depth(weights) if depth is None else depth
+        depth = self.depth(weights, exact=exact) if depth is None else depth
         kappa = self.curvature(depth)
         a = self.areas[self.region]
         kg = float((a * kappa[self.region] ** 2).sum() / max(a.sum(), 1e-300))
@@ -340,7 +341,7 @@ def contour_problem(surface, axis: MedialAxis, nodes: ControlNodes | None = None
     if inside.shape != (len(vertices),):
         raise GeodesicError(f"region must be one bool per vertex ({len(vertices)}), got shape {inside.shape}")
     near_axis = np.zeros(len(vertices), dtype=bool)
-    near_axis[faces[axis.face].ravel()] = True
+    near_axis[faces[np.concatenate([axis.face, axis.edge_face])].ravel()] = True
     fixed_mask = np.zeros(nodes.count, dtype=bool)
     if fixed is not None:
         fixed = np.asarray(fixed, dtype=np.int64).reshape(-1)
@@ -480,10 +481,11 @@ def start_weights(problem: ContourProblem, start="distance") -> np.ndarray:
 
 def optimise_contour(problem: ContourProblem, *, weights: ObjectiveWeights = ObjectiveWeights(), start="distance",
                      sigma: float = 2.0, max_evaluations: int = 2000, popsize: int | None = None, seed: int = 0,
-                     timer=None) -> ContourOptimisation:
+                     exact: bool = False, timer=None) -> ContourOptimisation:
     """Minimise Eq. 4.9 over the free node weights by CMA-ES (cma), from `start` (see start_weights) with
-    initial deviation sigma (mm; the thesis: 2), at most max_evaluations evaluations. timer: a
-    progress.StageTimer for progress lines (one per 10 generations)."""
+    initial deviation sigma (mm; the thesis: 2), at most max_evaluations evaluations. exact: evaluate
+    Eq. 4.4 by a geodesic solve each time (ContourProblem.depth). timer: a progress.StageTimer for
+    progress lines (one per 10 generations). The result's objectives are re-evaluated the same way."""
     import cma
 
     if max_evaluations < 1:
@@ -495,14 +497,14 @@ def optimise_contour(problem: ContourProblem, *, weights: ObjectiveWeights = Obj
         raise GeodesicError("every node is fixed: nothing to optimise")
 
     def fitness(x) -> float:
-        return combined_objective(problem.objectives(problem_weights(x)), weights)
+        return combined_objective(problem.objectives(problem_weights(x), exact=exact), weights)
 
     def problem_weights(x) -> np.ndarray:
         full = x0.copy()
         full[free] = x
         return full
 
-    start_obj = problem.objectives(x0)
+    start_obj = problem.objectives(x0, exact=exact)
     options = {"seed": seed + 1, "maxfevals": max_evaluations, "verbose": -9, "tolfun": 1e-11, "tolx": 1e-9}
     if popsize:
         options["popsize"] = popsize
@@ -529,10 +531,96 @@ def optimise_contour(problem: ContourProblem, *, weights: ObjectiveWeights = Obj
         if timer is not None and generation % 10 == 0:
             timer.say(f"contour optimisation: {evaluations}/{max_evaluations} evaluations, best f {best_f:.6g}")
     best = problem_weights(best_x)
-    objectives = problem.objectives(best)
+    objectives = problem.objectives(best, exact=exact)
     if timer is not None:
         timer.say(f"contour optimisation: {evaluations} evaluations, f {combined_objective(start_obj, weights):.6g} -> "
                   f"{combined_objective(objectives, weights):.6g}")
     return ContourOptimisation(best, objectives, combined_objective(objectives, weights), x0, start_obj,
                                combined_objective(start_obj, weights), evaluations, time.perf_counter() - begin,
                                np.asarray(history).reshape(-1, 2))
+
+
+@dataclass
+class ContourPareto:
+    """Result of pareto_contour: weights (p, N) and objectives (p, 4) [f_kg, f_top, f_grad, f_iso] of the
+    non-dominated evaluations; start_objectives (4,); evaluations; seconds; kernels."""
+
+    weights: np.ndarray
+    objectives: np.ndarray
+    start_objectives: np.ndarray
+    evaluations: int
+    seconds: float
+    kernels: int
+
+    def extremal(self, objective: int) -> int:
+        """Row of the Pareto set with the lowest objective `objective` (0..3; ties: the lowest sum)."""
+        order = np.lexsort((self.objectives.sum(axis=1), self.objectives[:, objective]))
+        return int(order[0])
+
+    def balanced(self) -> int:
+        """Row with the lowest sum of the objectives, each scaled to [0, 1] over the set."""
+        low, high = self.objectives.min(axis=0), self.objectives.max(axis=0)
+        scaled = (self.objectives - low) / np.where(high > low, high - low, 1.0)
+        return int(np.argmin(scaled.sum(axis=1)))
+
+
+def pareto_contour(problem: ContourProblem, *, kernels: int = 250, max_evaluations: int = 50_000, sigma: float = 1.0,
+                   start="distance", seed: int = 0, timer=None) -> ContourPareto:
+    """Pareto set of (f_kg, f_top, f_grad, f_iso) over the free node weights by MO-CMA-ES (comocma's
+    Sofomore, one CMA-ES kernel per individual; the thesis: population 250, 50,000 evaluations). The
+    kernels start at `start` (see start_weights) moved by N(0, sigma^2) (the thesis: sigma 1); the
+    reference point of the hypervolume is 1.1 times the worst objectives of the first kernels, plus 1e-9."""
+    import comocma
+
+    from ..robot.pareto import pareto_mask
+
+    if kernels < 2 or max_evaluations < kernels:
+        raise GeodesicError(f"pareto_contour needs kernels >= 2 and max_evaluations >= kernels, got {kernels}, "
+                            f"{max_evaluations}")
+    begin = time.perf_counter()
+    x0 = start_weights(problem, start)
+    free = ~problem.fixed
+    rng = np.random.default_rng(seed)
+    starts = x0[free] + rng.normal(0.0, sigma, (kernels, int(free.sum())))
+    X_all, F_all = [], []
+
+    def evaluate(X: np.ndarray) -> np.ndarray:
+        F = []
+        for x in X:
+            full = x0.copy()
+            full[free] = x
+            F.append(problem.objectives(full).as_array())
+        F = np.asarray(F)
+        X_all.append(np.asarray(X))
+        F_all.append(F)
+        return F
+
+    first = evaluate(starts)
+    reference = 1.1 * first.max(axis=0) + 1e-9
+    cmas = comocma.get_cmas([list(x) for x in starts], sigma, {"verbose": -9, "seed": seed + 1})
+    moes = comocma.Sofomore(cmas, reference_point=list(reference), opts={"verb_disp": 0})
+    try:
+        from moarchiving import MOArchive4obj
+
+        moes.NDA = MOArchive4obj  # faster than comocma's exact-fraction hypervolumes (see robot.evolution_strategies)
+    except ImportError:  # pragma: no cover - moarchiving comes with comocma
+        pass
+    evaluations, iteration = kernels, 0
+    while evaluations < max_evaluations and not moes.stop():
+        X = np.asarray(moes.ask("all"))
+        if evaluations + len(X) > max_evaluations:
+            break
+        F = evaluate(X)
+        moes.tell(list(X), [list(row) for row in F])
+        evaluations += len(X)
+        iteration += 1
+        if timer is not None and iteration % 10 == 0:
+            timer.say(f"contour Pareto: {evaluations}/{max_evaluations} evaluations")
+    X, F = np.concatenate(X_all), np.concatenate(F_all)
+    keep = pareto_mask(F)
+    weights = np.repeat(x0[None], int(keep.sum()), axis=0)
+    weights[:, free] = X[keep]
+    if timer is not None:
+        timer.say(f"contour Pareto: {evaluations} evaluations, {int(keep.sum())} non-dominated")
+    return ContourPareto(weights, F[keep], problem.objectives(x0).as_array(), evaluations,
+                         time.perf_counter() - begin, kernels)
