@@ -10,7 +10,7 @@ import pytest
 from test_medial_axis import ellipse_outline, polygon_plate
 
 from spraytaichi.errors import GeodesicError
-from spraytaichi.geodesic import MedialAxisPruning, medial_axis, medial_axis_distance
+from spraytaichi.geodesic import MedialAxis, MedialAxisPruning, medial_axis, medial_axis_distance
 from spraytaichi.paths import isoline_quality
 from spraytaichi.paths.contour_optimisation import (
     ContourObjectives,
@@ -208,3 +208,16 @@ def test_pareto_set_is_non_dominated_and_improves_each_objective():
     for row in (result.extremal(k) for k in range(4)):
         assert np.allclose(problem.objectives(result.weights[row]).as_array(), F[row], rtol=1e-12)
     assert 0 <= result.balanced() < len(F)
+
+
+def test_an_isolated_axis_point_takes_the_nearest_node_weight(rectangle):
+    _, axis, _ = rectangle
+    extra = MedialAxis(np.vstack([axis.points, [[0.0, 5.0, 0.0]]]), np.append(axis.face, axis.face[0]),
+                       np.vstack([axis.barycentric, axis.barycentric[:1]]), axis.edges,
+                       np.append(axis.distance, 25.0), np.vstack([axis.pieces, axis.pieces[:1]]),
+                       np.append(axis.separation, axis.separation[0]), axis.edge_face, axis.source,
+                       face_vertices=axis.face_vertices)
+    nodes = control_nodes(extra, tolerance=10.0)
+    weights = np.arange(1.0, nodes.count + 1.0)
+    nearest = np.argmin(np.linalg.norm(extra.points[nodes.point] - [0.0, 5.0, 0.0], axis=1))
+    assert nodes.interpolate(weights)[-1] == weights[nearest]

@@ -1,6 +1,6 @@
 """Contour-parallel isoline optimisation (docs/medial_axes.md, thesis Sec. 4.4.6): the thesis-size lobed
-plate (three peaks) optimised by CMA-ES on Eq. 4.9, the wavy free-form panel likewise (not tuned on), and
-a short MO-CMA-ES run on the plate whose front is drawn as pairwise projections (Fig. 4.6).
+plate (three peaks) optimised by CMA-ES on Eq. 4.9, the wavy free-form panel and a peanut-shaped plate on
+an irregular Delaunay mesh likewise (neither tuned on), and a short MO-CMA-ES run on the plate whose front is drawn as pairwise projections (Fig. 4.6).
 
 Run from the repository root:  PYTHONPATH=$PWD python docs/images/contour_optimisation.py [pareto_evaluations]
 Writes docs/images/contour_optimisation.png and docs/images/contour_pareto.png and prints the numbers.
@@ -29,7 +29,17 @@ from spraytaichi.surface.lobed_plate import lobed_plate  # noqa: E402
 from spraytaichi.surface.mesh import Surface  # noqa: E402
 from spraytaichi.surface.panels import wavy_panel  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
+from test_medial_axis import polygon_plate  # noqa: E402
+
 NAMES = ["f_kg", "f_top", "f_grad", "f_iso"]
+
+
+def peanut():
+    """Two lobes and a waist, r(t) = 40 + 22 cos 2t stretched 1.4 times along x, irregular 2 mm mesh."""
+    t = np.linspace(0.0, 2.0 * np.pi, 400, endpoint=False)
+    r = 40.0 + 22.0 * np.cos(2.0 * t)
+    return polygon_plate(np.column_stack([1.4 * r * np.cos(t), r * np.sin(t)]), 2.0, 0.3, seed=5)
 
 
 def run(name, surface, timer):
@@ -77,9 +87,12 @@ def main(pareto_evaluations: int = 2500):
     panel = Surface(*wavy_panel())
     plate_problem, plate_result = run("lobed plate", plate, timer)
     panel_problem, panel_result = run("wavy panel", panel, timer)
-    fig, axes = plt.subplots(2, 2, figsize=(11, 6.5))
+    nut = peanut()
+    nut_problem, nut_result = run("peanut", nut, timer)
+    fig, axes = plt.subplots(3, 2, figsize=(11, 9.5))
     for row, (surface, problem, result, name) in enumerate([(plate, plate_problem, plate_result, "lobed plate"),
-                                                           (panel, panel_problem, panel_result, "wavy panel")]):
+                                                           (panel, panel_problem, panel_result, "wavy panel"),
+                                                           (nut, nut_problem, nut_result, "peanut")]):
         h = surface.mean_edge_length
         for col, (weights, label) in enumerate([(problem.initial_weights, "original d_S"),
                                                 (result.weights, "optimised, Eq. 4.9")]):

@@ -213,6 +213,12 @@ def control_nodes(axis: MedialAxis, *, tolerance: float = 1.0, max_nodes: int = 
             t = (s[lo:hi + 1] - s[lo]) / max(s[hi] - s[lo], 1e-300)
             point_nodes[c[lo:hi + 1]] = (a, b)
             point_mix[c[lo:hi + 1]] = np.column_stack([1.0 - t, t])
+    # a point on no chain (an isolated one) takes the weight of the node nearest in space
+    alone = np.flatnonzero(point_mix.sum(axis=1) == 0)
+    if len(alone):
+        nearest = np.argmin(np.linalg.norm(axis.points[alone, None] - axis.points[point][None], axis=2), axis=1)
+        point_nodes[alone] = nearest[:, None]
+        point_mix[alone] = (1.0, 0.0)
     return ControlNodes(point, np.asarray(edges, dtype=np.int64), np.asarray(lengths), point_nodes, point_mix,
                         deviation)
 
