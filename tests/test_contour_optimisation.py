@@ -221,3 +221,14 @@ def test_an_isolated_axis_point_takes_the_nearest_node_weight(rectangle):
     weights = np.arange(1.0, nodes.count + 1.0)
     nearest = np.argmin(np.linalg.norm(extra.points[nodes.point] - [0.0, 5.0, 0.0], axis=1))
     assert nodes.interpolate(weights)[-1] == weights[nearest]
+
+
+def test_fixed_nodes_keep_their_weight(rectangle):
+    surface, axis, _ = rectangle
+    problem = contour_problem(surface, axis, fixed=[0])
+    result = optimise_contour(problem, start="constant", max_evaluations=60, seed=1)
+    assert result.weights[0] == problem.initial_weights[0]
+    assert result.start_weights[1] == problem.initial_weights.max()
+    assert result.evaluations <= 60 and result.fitness <= result.start_fitness
+    with pytest.raises(GeodesicError, match="fixed"):
+        contour_problem(surface, axis, fixed=[5])
