@@ -381,7 +381,7 @@ class PlacementTask(Strict):
 
 
 RELAXATION_MODES = ("workpiece", "path_following", "combined", "coating")
-RELAXATION_MODES_BUILT = ("workpiece", "path_following")
+RELAXATION_MODES_BUILT = ("workpiece", "path_following", "combined")
 
 
 class WorkpiecePose(Strict):
@@ -408,9 +408,13 @@ class RelaxationWeightsSpec(Strict):
 class RelaxationTask(Strict):
     """Relaxed manipulator-path optimisation (thesis Sec. 5.8, 5.9.2): B-spline joint path, L-BFGS-B.
 
-    mode 'workpiece' (Sec. 5.8) or 'path_following' (Sec. 5.9.2, needs workpiece_pose); workpiece_pose:
-    an explicit pose, or 'placement' for the result of an earlier placement task in the scene (in mode
-    'workpiece' it gives the initial path: the rigid IK path there)."""
+    mode 'workpiece' (Sec. 5.8), 'path_following' (Sec. 5.9.2, needs workpiece_pose) or 'combined'
+    (Sec. 5.9.1: path and placement together, from workpiece_pose or the base frame's identity as in the
+    thesis); workpiece_pose: an explicit pose, or 'placement' for the result of an earlier placement
+    task in the scene (in mode 'workpiece' it gives the initial path: the rigid IK path there).
+    rotation_distance: 'full' orientation distance, or 'spray_direction' only (a symmetric spray cone,
+    Fig. 5.21: the turn about the spray axis is free); pose_scaling: the variable scaling of the combined
+    mode, mm and rad per unit of the pose variables (the thesis's 80 and 0.5)."""
 
     mode: Literal[RELAXATION_MODES] = "workpiece"
     robot: Literal["irb4600"] = "irb4600"
@@ -428,6 +432,8 @@ class RelaxationTask(Strict):
     fallback: bool = True
     fallback_max_evaluations: Annotated[int, Field(ge=1, le=1000000)] = 300
     workpiece_pose: WorkpiecePose | Literal["placement"] | None = None
+    rotation_distance: Literal["full", "spray_direction"] = "full"
+    pose_scaling: tuple[PositiveFloat, PositiveFloat] = (80.0, 0.5)
     min_height_mm: float = 0.0
     max_tilt_deg: Annotated[float, Field(ge=0, le=180)] = 90.0
     clearance_margin_mm: NonNegativeFloat = 10.0

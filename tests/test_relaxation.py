@@ -221,9 +221,12 @@ def test_scene_rejects_modes_not_built_and_path_following_without_a_pose():
 
     from spraytaichi.scene import RelaxationTask
 
-    for mode in ("combined", "coating"):
-        with pytest.raises(ValidationError, match="not built yet"):
-            RelaxationTask(mode=mode)
+    with pytest.raises(ValidationError, match="not built yet"):
+        RelaxationTask(mode="coating")
+    assert RelaxationTask(mode="combined").workpiece_pose is None  # starts at the identity
+    assert RelaxationTask(mode="combined", rotation_distance="spray_direction").pose_scaling == (80.0, 0.5)
+    with pytest.raises(ValidationError):
+        RelaxationTask(mode="combined", rotation_distance="roll")
     with pytest.raises(ValidationError, match="needs a workpiece_pose"):
         RelaxationTask(mode="path_following")
     spec = RelaxationTask(mode="path_following", workpiece_pose={"xyz_m": [1.0, 0.0, 0.3], "rpy_deg": [0, 0, 90]})
@@ -255,3 +258,73 @@ def test_bad_relaxation_input_names_the_problem():
         RelaxationProblem(robot, poses, times, None, n_control=5, n_quadrature=20, n_collision=5)
     with pytest.raises(RobotError, match="at least 4 control points"):
         clamped_knots(3, 1.0)
+
+
+def combined_problem(rotation_distance: str) -> tuple[RelaxationProblem, np.ndarray, np.ndarray]:
+    """small_problem's path and plane, the workpiece pose free (mode 'combined') and moved off its start."""
+    base, C = small_problem("path_following")
+    problem = RelaxationProblem(base.robot, base.tool_poses, base.times, base.clearance, mode="combined",
+                                workpiece_pose=base.workpiece_pose, n_control=8, n_quadrature=40, n_collision=30,
+                                rotation_distance=rotation_distance)
+    return problem, C, np.array([0.3, -0.2, 0.5, 0.1, -0.2, 0.15])
+
+
+@pytest.mark.parametrize("rotation_distance", ["full", "spray_direction"])
+def test_combined_mode_gradients_match_finite_differences_including_the_pose(rotation_distance):
+    problem, C, v = combined_problem(rotation_distance)
+    x = np.r_[C.ravel(), v]
+    gradients = problem.sub_gradients(C, v)
+    assert set(gradients) == set(problem.term_names)
+    saved = problem.weights
+    h = 1e-6
+    pose_entries = np.arange(48, 54)
+    for name, analytic in gradients.items():
+        assert analytic.shape == (54,)
+        picked = np.unique(np.r_[pose_entries, np.argsort(np.abs(analytic[:48]))[-6:]])
+        problem.weights = RelaxationWeights(**{k: float(k == name) for k in saved.__dataclass_fields__})
+        numeric = np.zeros(len(picked))
+        for k, i in enumerate(picked):
+            up, down = x.copy(), x.copy()
+            up[i] += h
+            down[i] -= h
+            numeric[k] = (problem.evaluate_vector(up, False)[0] - problem.evaluate_vector(down, False)[0]) / (2 * h)
+        scale = np.abs(numeric).max()
+        assert scale > 0, name
+        assert np.abs(numeric - analytic[picked]).max() <= 1e-5 * scale, name
+        if name in ("path_rotation", "path_translation", "collision"):  # these see the pose
+            assert np.abs(numeric[:6]).max() > 1e-3 * scale, name
+    problem.weights = saved
+
+
+def test_pose_variables_move_the_workpiece_by_the_scaled_amounts():
+    from spraytaichi.robot.path_kernels import rotation_exp
+
+    problem, _, _ = combined_problem("full")
+    W0 = problem.workpiece_pose
+    W = problem.pose_at(np.array([1.0, -2.0, 0.5, 0.0, 0.0, 2.0]))
+    assert np.allclose(W[:3, 3] - W0[:3, 3], [0.080, -0.160, 0.040])  # 80 mm per unit
+    assert np.allclose(W[:3, :3], rotation_exp(np.array([0.0, 0.0, 1.0])) @ W0[:3, :3])  # 0.5 rad per unit
+    assert np.allclose(rotation_exp(np.array([0.0, 0.0, 1.0])),
+                       [[math.cos(1), -math.sin(1), 0], [math.sin(1), math.cos(1), 0], [0, 0, 1]])
+
+
+def test_spray_direction_distance_ignores_the_turn_about_the_spray_axis():
+    from spraytaichi.robot.path_kernels import spray_direction_distance
+
+    gamma = np.array([0.0, 0.3, 1.2, math.pi / 2])
+    a = np.tile([1.0, 0.0, 0.0], (4, 1))
+    b = np.column_stack([np.cos(gamma), np.sin(gamma), np.zeros(4)])
+    f, _ = spray_direction_distance(a, b)
+    assert np.allclose(f, (gamma / 2) ** 2, atol=1e-15)
+    # the full distance of the same tilt is the same number (|log(a^-1 b)|^2 = (angle / 2)^2)
+    problem, C, v = combined_problem("spray_direction")
+    full, _, _ = combined_problem("full")
+    roll = np.eye(4)
+    roll[:3, :3] = [[1, 0, 0], [0, math.cos(0.7), -math.sin(0.7)], [0, math.sin(0.7), math.cos(0.7)]]
+    terms = problem.evaluate(C, False, v)[2]
+    terms_full = full.evaluate(C, False, v)[2]
+    for p in (problem, full):
+        p.local_targets = p.local_targets @ roll  # turn every target about its spray (x) axis
+    assert problem.evaluate(C, False, v)[2]["path_rotation"] == pytest.approx(terms["path_rotation"], rel=1e-12)
+    assert full.evaluate(C, False, v)[2]["path_rotation"] != pytest.approx(terms_full["path_rotation"], rel=1e-3)
+    assert terms["path_rotation"] <= terms_full["path_rotation"] + 1e-12

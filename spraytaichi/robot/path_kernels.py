@@ -15,12 +15,16 @@ turns with angular velocity z_i; a unit quaternion phi of that frame changes by 
   workpiece of Eq. 5.39, G = tool (P_T_T)^-1), with their position Jacobians;
 - `quaternion_log_distance`: |log(a^-1 b)|^2 (Eq. 5.40) and its gradients w.r.t. a and b;
 - `sign_consistent_mean`: the mean rotation of Eq. 5.43 and the signs chosen;
+- `spray_direction_distance`: the rotational distance of the spray directions only (a symmetric spray
+  cone, Sec. 5.9.1 / Fig. 5.21), with its gradient as a torque;
+- `rotation_exp`, `left_jacobian`: the workpiece-pose chart of the combined mode (Sec. 5.9.1);
 - `ArmClearance`: the clearance between the arm's proxy spheres and the workpiece (trilinear
   interpolation of the sphere proxy's distance grid) and the floor, with its analytic gradient.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -145,6 +149,43 @@ def quaternion_log_distance(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, n
     return h ** 2, da, db
 
 
+def spray_direction_distance(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """f = (gamma / 2)^2 (m,) with gamma the angle between unit spray directions a and b (m, 3) (the scale of
+    |log(phi_E^-1 phi_T)|^2 for a pure tilt, the turn about the spray axis left free), and the torque
+    tau (m, 3) = -(gamma / (2 sin gamma)) (a x b): turning a with angular velocity w_a changes f by
+    tau . w_a, turning b with w_b by -tau . w_b."""
+    cross = np.cross(a, b)
+    s = np.linalg.norm(cross, axis=1)
+    gamma = np.arctan2(s, np.sum(a * b, axis=1))
+    ratio = np.where(s > 1e-12, gamma / np.where(s > 1e-12, s, 1.0), 1.0)  # gamma / sin gamma, 1 at 0
+    return 0.25 * gamma ** 2, -0.5 * ratio[:, None] * cross
+
+
+def skew(r: np.ndarray) -> np.ndarray:
+    """[r]_x (3, 3): skew(r) @ p = r x p."""
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def rotation_exp(r: np.ndarray) -> np.ndarray:
+    """Exp(r) (3, 3): the rotation by |r| rad about r (3,) (Rodrigues)."""
+    theta = float(np.linalg.norm(r))
+    K = skew(r)
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + math.sin(theta) / theta * K + (1.0 - math.cos(theta)) / theta ** 2 * K @ K
+
+
+def left_jacobian(r: np.ndarray) -> np.ndarray:
+    """J_l(r) (3, 3) of SO(3): d Exp(r) Exp(r)^T = [J_l(r) dr]_x, so a change dr of the rotation vector turns
+    Exp(r) R0 with angular velocity J_l(r) dr (base frame)."""
+    theta = float(np.linalg.norm(r))
+    K = skew(r)
+    if theta < 1e-6:
+        return np.eye(3) + 0.5 * K + K @ K / 6.0
+    return (np.eye(3) + (1.0 - math.cos(theta)) / theta ** 2 * K
+            + (theta - math.sin(theta)) / theta ** 3 * K @ K)
+
+
 def sign_consistent_mean(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The mean rotation of Eq. 5.43: (mean (4,), signs (m,) of +-1, partial sum s (4,)). Each quaternion
     joins the running sum with the sign that makes its inner product with the sum non-negative."""
@@ -229,11 +270,16 @@ class ArmClearance:
         return value, grad
 
     def clearance(self, robot, q: np.ndarray, workpiece: np.ndarray, moving: bool,
-                  gradient: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+                  gradient: bool = True, pose_gradient: bool = False) -> tuple:
         """d (m,) m and dd/dq (m, 6) for configurations q (m, 6) with the workpiece at poses (m, 4, 4) or (4, 4)
         in the base frame. moving: the workpiece is carried by the flange (Eq. 5.39), so a sphere point p
         seen from the workpiece moves with dp_P/dq_i = R_P^T (z_i x (p - o_i)) ([joint i moves the sphere]
-        - 1); a fixed workpiece leaves only the first part."""
+        - 1); a fixed workpiece leaves only the first part.
+
+        pose_gradient (fixed workpiece): also dd/d(pose) (m, 6), the derivative w.r.t. a translation dt (m)
+        of the workpiece and a turn with angular velocity w (base frame) about its origin
+        (dR_P = [w]_x R_P): the local point R_P^T (p - o_P) gives dd/dt = -g and dd/dw = g x (p - o_P),
+        g the distance gradient in the base frame (the floor term does not depend on the workpiece)."""
         R, o, z = arm_frames(robot, q)
         m = len(q)
         W = np.broadcast_to(np.asarray(workpiece, float), (m, 4, 4))
@@ -259,7 +305,7 @@ class ArmClearance:
         rows = np.arange(m)
         d = both[rows, pick]
         if not gradient:
-            return d, None
+            return (d, None, None) if pose_gradient else (d, None)
         ps = p[rows, pick]  # (m, 3)
         link = links[pick]
         carried = np.arange(6)[None, :] <= link[:, None]  # (m, 6): joint i moves the sphere
@@ -269,7 +315,12 @@ class ArmClearance:
         factor = carried.astype(float) - (1.0 if moving else 0.0)
         d_work = factor * np.einsum("mij,mj->mi", lever, g_world)
         d_floor = carried * lever[:, :, 2]
-        return d, np.where(floor_pick[:, None], d_floor, d_work)
+        dq = np.where(floor_pick[:, None], d_floor, d_work)
+        if not pose_gradient:
+            return d, dq
+        d_pose = np.concatenate([-g_world, np.cross(g_world, ps - oP)], axis=1)
+        d_pose[floor_pick] = 0.0
+        return d, dq, d_pose
 
 
 def collision_kernel(d: np.ndarray, d0: float, eps: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:

@@ -48,22 +48,28 @@ from .path_kernels import (
     carried_frames,
     collision_kernel,
     condition_gradient,
+    left_jacobian,
     quaternion_log_distance,
     quaternion_rates,
     quaternions,
+    rotation_exp,
     rotation_spread,
+    spray_direction_distance,
     translation_spread,
 )
 
-MODES = ("workpiece", "path_following")
-PLANNED_MODES = ("combined", "coating")
+MODES = ("workpiece", "path_following", "combined")
+PLANNED_MODES = ("coating",)
+ROTATION_DISTANCES = ("full", "spray_direction")
 MM = 1000.0  # translations of L_a,wt and L_a,t in mm
 COLLISION_D0 = 0.01  # m: below this clearance the barrier is continued by its Taylor polynomial
 BOUND_INSET = 1e-6  # rad: control-point bounds this far inside the joint limits (finite barrier)
+POSE_SCALING = (80.0, 0.5)  # Sec. 5.9.1: mm per unit of the translation variables, rad per unit of rotation
+PATH_TERMS = ("acceleration", "condition", "collision", "joint_limits", "path_rotation", "path_translation")
 TERMS = {"workpiece": ("acceleration", "condition", "collision", "joint_limits", "workpiece_rotation",
                        "workpiece_translation"),
-         "path_following": ("acceleration", "condition", "collision", "joint_limits", "path_rotation",
-                            "path_translation")}
+         "path_following": PATH_TERMS,
+         "combined": PATH_TERMS}
 
 
 @dataclass(frozen=True)
@@ -83,12 +89,20 @@ class RelaxationWeights:
 
 @dataclass
 class RelaxationProblem:
-    """The relaxed objective over the control points of a joint path.
+    """The relaxed objective over the control points of a joint path (and, in mode 'combined', the
+    workpiece pose).
 
     robot: RobotModel; tool_poses (N, 4, 4) m: P_T_T at times (N,) s; clearance: an ArmClearance or None
-    (no collision term); mode: 'workpiece' or 'path_following' (then workpiece_pose M_T_P (4, 4) m);
+    (no collision term); mode: 'workpiece', 'path_following' (then workpiece_pose M_T_P (4, 4) m) or
+    'combined' (workpiece_pose: the initial pose, the base frame's identity by default as in the thesis);
     n_control control points, n_quadrature and n_collision quadrature points (tool poses taken evenly
-    along the path); q3_range: the elbow range free of self-collision (bounds of joint 3)."""
+    along the path); q3_range: the elbow range free of self-collision (bounds of joint 3);
+    rotation_distance: 'full' (|log(phi_E^-1 phi_T)|^2) or 'spray_direction' (only the TCP x axes,
+    `path_kernels.spray_direction_distance`); pose_scaling: (mm, rad) per unit of the pose variables.
+
+    Mode 'combined' (Sec. 5.9.1): the variables are the control points and v (6,), the workpiece pose
+    M_T_P(v) = (Exp(s_r v[3:]) R0, o0 + s_t v[:3] / 1000) about the initial pose (R0, o0), with the
+    variable scaling (s_t, s_r) = (80 mm, 0.5 rad) of the thesis."""
 
     robot: object
     tool_poses: np.ndarray
@@ -101,6 +115,8 @@ class RelaxationProblem:
     n_quadrature: int = 1238
     n_collision: int = 371
     q3_range: tuple = (-math.inf, math.inf)
+    rotation_distance: str = "full"
+    pose_scaling: tuple = POSE_SCALING
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -108,6 +124,11 @@ class RelaxationProblem:
                              f"not built yet: {', '.join(PLANNED_MODES)})")
         if self.mode == "path_following" and self.workpiece_pose is None:
             raise RobotError("mode 'path_following' needs a workpiece pose")
+        if self.rotation_distance not in ROTATION_DISTANCES:
+            raise RobotError(f"rotation_distance must be one of {', '.join(ROTATION_DISTANCES)}, "
+                             f"got {self.rotation_distance!r}")
+        if self.mode == "combined" and self.workpiece_pose is None:
+            self.workpiece_pose = np.eye(4)  # Sec. 5.9.1: initialised as the world reference frame
         n = len(self.times)
         for name, count in (("n_quadrature", self.n_quadrature), ("n_collision", self.n_collision)):
             if not 2 <= count <= n:
@@ -124,8 +145,7 @@ class RelaxationProblem:
             self.offsets = tool @ np.linalg.inv(tool_poses[self.index])
             self.collision_offsets = tool @ np.linalg.inv(tool_poses[self.collision_index])
         else:
-            self.targets = self.workpiece_pose @ tool_poses[self.index]  # TCP targets in the base frame
-            self.target_quaternions = quaternions(self.targets[:, :3, :3])
+            self.local_targets = tool_poses[self.index]  # P_T_T: TCP targets in the workpiece frame
         lower, upper = self.robot.lower + BOUND_INSET, self.robot.upper - BOUND_INSET
         lower[2] = max(lower[2], self.q3_range[0] + BOUND_INSET)
         upper[2] = min(upper[2], self.q3_range[1] - BOUND_INSET)
@@ -136,16 +156,61 @@ class RelaxationProblem:
     def term_names(self) -> tuple:
         return TERMS[self.mode]
 
-    def bounds(self) -> list[tuple[float, float]]:
-        """Box bounds of the flattened control points (n * 6): the joint limits (convex-hull property)."""
-        return [(lo, hi) for _ in range(self.n_control) for lo, hi in zip(self.lower, self.upper)]
+    @property
+    def n_pose(self) -> int:
+        """Number of pose variables: 6 in mode 'combined', else 0."""
+        return 6 if self.mode == "combined" else 0
 
-    def evaluate(self, C: np.ndarray, gradient: bool = True) -> tuple[float, np.ndarray | None, dict]:
+    def bounds(self) -> list[tuple[float, float]]:
+        """Box bounds of the flattened variables (n * 6 + n_pose): the joint limits on the control points
+        (convex-hull property), the pose variables free."""
+        return [(lo, hi) for _ in range(self.n_control) for lo, hi in zip(self.lower, self.upper)] \
+            + [(None, None)] * self.n_pose
+
+    def pose_at(self, v: np.ndarray | None = None) -> np.ndarray:
+        """The workpiece pose M_T_P (4, 4): the given one, or in mode 'combined' the pose of variables v (6,)."""
+        if self.mode != "combined" or v is None:
+            return self.workpiece_pose
+        s_t, s_r = self.pose_scaling
+        T = np.eye(4)
+        T[:3, :3] = rotation_exp(s_r * np.asarray(v[3:], float)) @ self.workpiece_pose[:3, :3]
+        T[:3, 3] = self.workpiece_pose[:3, 3] + s_t * np.asarray(v[:3], float) / MM
+        return T
+
+    def pose_chain(self, v: np.ndarray, g_pose: np.ndarray) -> np.ndarray:
+        """dF/dv (6,) from dF/d(pose) (6,) = (dF/dt (m), dF/dw (angular velocity, base frame))."""
+        s_t, s_r = self.pose_scaling
+        return np.r_[s_t / MM * g_pose[:3], s_r * left_jacobian(s_r * np.asarray(v[3:], float)).T @ g_pose[3:]]
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(C (n, 6), v (n_pose,) or None) of the flattened variables x (n * 6 + n_pose)."""
+        x = np.asarray(x, float).ravel()
+        C = x[:6 * self.n_control].reshape(self.n_control, 6)
+        return C, (x[6 * self.n_control:] if self.n_pose else None)
+
+    def evaluate(self, C: np.ndarray, gradient: bool = True, v: np.ndarray | None = None
+                 ) -> tuple[float, np.ndarray | None, dict]:
         """Combined objective F (Eq. 5.44 or its path-following variant), dF/dC (n, 6) or None, and the
-        integrated sub-objectives {name: F_name} (unweighted) for control points C (n, 6)."""
+        integrated sub-objectives {name: F_name} (unweighted) for control points C (n, 6) (and pose
+        variables v (6,), mode 'combined'; None: zero, the initial pose)."""
+        total, gC, _, terms = self.evaluate_all(C, v, gradient)
+        return total, gC, terms
+
+    def evaluate_vector(self, x: np.ndarray, gradient: bool = True) -> tuple[float, np.ndarray | None, dict]:
+        """F, dF/dx (n * 6 + n_pose,) or None and the sub-objectives for the flattened variables x."""
+        C, v = self.split(x)
+        total, gC, gv, terms = self.evaluate_all(C, v, gradient)
+        if not gradient:
+            return total, None, terms
+        return total, (np.r_[gC.ravel(), gv] if self.n_pose else gC.ravel()), terms
+
+    def evaluate_all(self, C: np.ndarray, v: np.ndarray | None, gradient: bool = True) -> tuple:
+        """(F, dF/dC (n, 6), dF/dv (n_pose,), terms); the gradients are None without gradient."""
         C = np.asarray(C, float).reshape(self.n_control, 6)
+        if self.n_pose and v is None:
+            v = np.zeros(self.n_pose)
         w = self.weights
-        terms, grads = {}, {}
+        terms, grads, pose_grads = {}, {}, {}
         terms["acceleration"], grads["acceleration"] = acceleration_term(self.main, C)
         terms["joint_limits"], grads["joint_limits"] = joint_limit_term(self.main, C, self.robot.lower, self.robot.upper)
         q = self.main.B0 @ C
@@ -162,62 +227,97 @@ class RelaxationProblem:
             F_r, g_phi, _ = rotation_spread(phi, dt)
             F_t, g_o, _ = translation_spread(MM * X[:, :3, 3], dt)
             names = ("workpiece_rotation", "workpiece_translation")
+            g_rot = np.einsum("mik,mk->mi", quaternion_rates(phi, z), g_phi)
         else:
-            X, Jp = carried_frames(R, o, z, self.robot.tool)
-            phi = quaternions(X[:, :3, :3])
-            f, g_a, _ = quaternion_log_distance(phi, self.target_quaternions)
-            F_r, g_phi = float(dt @ f), dt[:, None] * g_a
-            dev = MM * (X[:, :3, 3] - self.targets[:, :3, 3])
-            F_t, g_o = float(dt @ np.sum(dev ** 2, axis=1)), 2.0 * dt[:, None] * dev
             names = ("path_rotation", "path_translation")
+            F_r, g_rot, F_t, g_o, Jp, pose_grads = self.path_terms(R, o, z, v, dt)
         terms[names[0]] = F_r
-        grads[names[0]] = self.main.pull_back(dq=np.einsum("mik,mk->mi", quaternion_rates(phi, z), g_phi))
+        grads[names[0]] = self.main.pull_back(dq=g_rot)
         terms[names[1]] = F_t
         grads[names[1]] = self.main.pull_back(dq=MM * np.einsum("mki,mk->mi", Jp, g_o))
-        terms["collision"], grads["collision"] = self.collision_term(C, gradient)
+        terms["collision"], grads["collision"], pose_grads["collision"] = self.collision_term(C, gradient, v)
         total = sum(getattr(w, name) * terms[name] for name in self.term_names)
         if not gradient:
-            return float(total), None, terms
+            return float(total), None, None, terms
         grad = sum(getattr(w, name) * grads[name] for name in self.term_names)
-        return float(total), grad, terms
+        gv = None
+        if self.n_pose:
+            g_pose = sum(getattr(w, name) * pose_grads[name] for name in pose_grads)
+            gv = self.pose_chain(v, g_pose)
+        return float(total), grad, gv, terms
 
-    def sub_gradients(self, C: np.ndarray) -> dict:
-        """{name: dF_name/dC (n, 6)} of every unweighted sub-objective (for the gradient tests)."""
+    def path_terms(self, R, o, z, v, dt) -> tuple:
+        """The tool-path distance at the quadrature points (Sec. 5.9): F_a,r and its dF/dq (m, 6), F_a,t and
+        dF/d(1000 o_E) (m, 3), the TCP position Jacobian (m, 3, 6), and {name: dF/d(pose) (6,)} (mode
+        'combined': a translation dt of the workpiece moves the targets by dt, a turn w by w x (o_T - o_P))."""
+        W = self.pose_at(v)
+        targets = W @ self.local_targets
+        X, Jp = carried_frames(R, o, z, self.robot.tool)
+        if self.rotation_distance == "full":
+            phi, phi_t = quaternions(X[:, :3, :3]), quaternions(targets[:, :3, :3])
+            f, g_a, g_b = quaternion_log_distance(phi, phi_t)
+            g_rot = np.einsum("mik,mk->mi", quaternion_rates(phi, z), dt[:, None] * g_a)
+            axes = np.broadcast_to(np.eye(3), (len(phi), 3, 3))
+            w_rot = np.einsum("mik,mk->i", quaternion_rates(phi_t, axes), dt[:, None] * g_b)
+        else:  # spray directions: the TCP x axes
+            f, torque = spray_direction_distance(X[:, :3, 0], targets[:, :3, 0])
+            g_rot = np.einsum("mik,mk->mi", z, dt[:, None] * torque)
+            w_rot = -(dt[:, None] * torque).sum(axis=0)
+        dev = MM * (X[:, :3, 3] - targets[:, :3, 3])
+        g_o = 2.0 * dt[:, None] * dev
+        pose_grads = {}
+        if self.n_pose:
+            lever = targets[:, :3, 3] - W[:3, 3]
+            pose_grads = {"path_rotation": np.r_[np.zeros(3), w_rot],
+                          "path_translation": -MM * np.r_[g_o.sum(axis=0), np.cross(lever, g_o).sum(axis=0)]}
+        return float(dt @ f), g_rot, float(dt @ np.sum(dev ** 2, axis=1)), g_o, Jp, pose_grads
+
+    def sub_gradients(self, C: np.ndarray, v: np.ndarray | None = None) -> dict:
+        """{name: dF_name/dx} of every unweighted sub-objective (for the gradient tests): (n, 6) arrays, or in
+        mode 'combined' flattened (n * 6 + 6,) with the pose variables v (6,) last."""
         saved = self.weights
         out = {}
         try:
             for name in self.term_names:
                 self.weights = RelaxationWeights(**{k: (1.0 if k == name else 0.0) for k in saved.__dataclass_fields__})
-                out[name] = self.evaluate(C)[1]
+                if self.n_pose:
+                    out[name] = self.evaluate_vector(np.r_[np.ravel(C), np.zeros(6) if v is None else v])[1]
+                else:
+                    out[name] = self.evaluate(C)[1]
         finally:
             self.weights = saved
         return out
 
-    def workpiece_at(self, q: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    def workpiece_at(self, q: np.ndarray, offsets: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
         """Workpiece poses (m, 4, 4) in the base frame for configurations q (m, 6)."""
-        if self.mode == "path_following":
-            return np.broadcast_to(self.workpiece_pose, (len(q), 4, 4))
+        if self.mode != "workpiece":
+            return np.broadcast_to(self.pose_at(v), (len(q), 4, 4))
         R, o, z = arm_frames(self.robot, q)
         return carried_frames(R, o, z, offsets)[0]
 
-    def collision_term(self, C: np.ndarray, gradient: bool = True) -> tuple[float, np.ndarray]:
-        """F_col = sum_j L_col(d(q(t_j))) Delta t_j at the collision quadrature points and dF/dC (n, 6)."""
+    def collision_term(self, C: np.ndarray, gradient: bool = True, v: np.ndarray | None = None) -> tuple:
+        """F_col = sum_j L_col(d(q(t_j))) Delta t_j at the collision quadrature points, dF/dC (n, 6) and
+        dF/d(pose) (6,) (mode 'combined'; else zeros)."""
         if self.clearance is None:
-            return 0.0, np.zeros_like(C)
+            return 0.0, np.zeros_like(C), np.zeros(6)
         q = self.coll.B0 @ C
         moving = self.mode == "workpiece"
-        pose = self.workpiece_at(q, self.collision_offsets) if moving else self.workpiece_pose
-        d, dd = self.clearance.clearance(self.robot, q, pose, moving, gradient)
+        pose = self.workpiece_at(q, self.collision_offsets) if moving else self.pose_at(v)
+        d, dd, d_pose = self.clearance.clearance(self.robot, q, pose, moving, gradient, pose_gradient=True) \
+            if not moving else (*self.clearance.clearance(self.robot, q, pose, moving, gradient), None)
         value, slope = collision_kernel(d, COLLISION_D0)
         dt = self.coll.weights
-        grad = self.coll.pull_back(dq=(dt * slope)[:, None] * dd) if gradient else np.zeros_like(C)
-        return float(dt @ value), grad
+        if not gradient:
+            return float(dt @ value), np.zeros_like(C), np.zeros(6)
+        grad = self.coll.pull_back(dq=(dt * slope)[:, None] * dd)
+        g_pose = (dt * slope) @ d_pose if d_pose is not None else np.zeros(6)
+        return float(dt @ value), grad, g_pose
 
-    def clearances(self, C: np.ndarray) -> np.ndarray:
+    def clearances(self, C: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
         """Clearance d (m) at the collision quadrature points of the path with control points C."""
         q = self.coll.B0 @ np.asarray(C).reshape(self.n_control, 6)
         moving = self.mode == "workpiece"
-        pose = self.workpiece_at(q, self.collision_offsets) if moving else self.workpiece_pose
+        pose = self.workpiece_at(q, self.collision_offsets) if moving else self.pose_at(v)
         return self.clearance.clearance(self.robot, q, pose, moving, gradient=False)[0]
 
     def record(self, total: float, terms: dict, stage: str) -> None:
@@ -289,7 +389,7 @@ def initial_configuration(problem: RelaxationProblem, candidates: np.ndarray,
 @dataclass
 class Optimisation:
     """L-BFGS-B result: control points (n, 6), final objective and sub-objectives, evaluations, iterations,
-    seconds, scipy's message."""
+    seconds, scipy's message, and the pose variables (6,) of mode 'combined' (else None)."""
 
     control: np.ndarray
     objective: float
@@ -298,28 +398,32 @@ class Optimisation:
     iterations: int
     seconds: float
     message: str
+    pose_variables: np.ndarray | None = None
 
 
 def optimise(problem: RelaxationProblem, C0: np.ndarray, max_evaluations: int = 300,
-             max_iterations: int = 1000, stage: str = "optimisation") -> Optimisation:
-    """L-BFGS-B over the control points from C0 (n, 6), every evaluation (function and gradient) recorded
-    in problem.history under `stage`."""
+             max_iterations: int = 1000, stage: str = "optimisation", v0: np.ndarray | None = None) -> Optimisation:
+    """L-BFGS-B over the control points from C0 (n, 6) (and the pose variables from v0 (6,), zero by default,
+    in mode 'combined'), every evaluation (function and gradient) recorded in problem.history under
+    `stage`."""
     start = time.perf_counter()
-    shape = (problem.n_control, 6)
     count = [0]
 
     def fun(x):
-        total, grad, terms = problem.evaluate(x.reshape(shape))
+        total, grad, terms = problem.evaluate_vector(x)
         count[0] += 1
         problem.record(total, terms, stage)
-        return total, grad.ravel()
+        return total, grad
 
     x0 = np.clip(np.asarray(C0, float), problem.lower, problem.upper).ravel()
+    if problem.n_pose:
+        x0 = np.r_[x0, np.zeros(problem.n_pose) if v0 is None else np.asarray(v0, float)]
     result = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=problem.bounds(),
                       options={"maxfun": max_evaluations, "maxiter": max_iterations, "maxcor": 20})
-    C = result.x.reshape(shape)
-    total, _, terms = problem.evaluate(C, gradient=False)
-    return Optimisation(C, total, terms, count[0], int(result.nit), time.perf_counter() - start, str(result.message))
+    C, v = problem.split(result.x)
+    total, _, terms = problem.evaluate_vector(result.x, gradient=False)
+    return Optimisation(C, total, terms, count[0], int(result.nit), time.perf_counter() - start, str(result.message),
+                        None if v is None else v.copy())
 
 
 def mean_workpiece_pose(problem: RelaxationProblem, C: np.ndarray) -> np.ndarray:
@@ -358,8 +462,9 @@ class RelaxationSettings:
     """What `solve_relaxation` runs: the mode, weights, sizes (thesis: 371 control points, 1,238 and 371
     quadrature points), the wrist grid of the initial sampling or a given initial configuration (6,) rad,
     or an initial joint path (N, 6) rad at the tool path's times (fitted by the B-spline; Sec. 5.8.2's
-    alternative start, e.g. the rigid IK path of a placement), the L-BFGS-B budgets, and whether the
-    5.9.2 fallback runs when the mean pose is not rigid-feasible."""
+    alternative start, e.g. the rigid IK path of a placement), the L-BFGS-B budgets, whether the
+    5.9.2 fallback runs when the mean pose is not rigid-feasible, the rotational distance of the
+    path-following terms ('full' or 'spray_direction') and the pose variables' scaling (mode 'combined')."""
 
     mode: str = "workpiece"
     weights: RelaxationWeights = field(default_factory=RelaxationWeights)
@@ -372,6 +477,8 @@ class RelaxationSettings:
     max_evaluations: int = 300
     fallback_max_evaluations: int = 300
     fallback: bool = True
+    rotation_distance: str = "full"
+    pose_scaling: tuple = POSE_SCALING
 
 
 @dataclass
@@ -445,15 +552,16 @@ def until_collision_free(problem: RelaxationProblem, result: Optimisation, place
     Optimisation sums evaluations and seconds."""
     from dataclasses import replace
 
-    base_in_workpiece = np.linalg.inv(problem.workpiece_pose)
     evaluations, seconds = result.evaluations, result.seconds
     for _ in range(rounds):
         q = JointSpline(problem.knots, result.control)(placement.times)
+        base_in_workpiece = np.linalg.inv(problem.pose_at(result.pose_variables))
         if placement.clearance.first_hit(problem.robot, q, base_in_workpiece) < 0:
             break
         problem.weights = replace(problem.weights, collision=problem.weights.collision * factor)
         say(f"  the fit collides: lambda_col -> {problem.weights.collision:g}, continuing")
-        result = optimise(problem, result.control, max_evaluations, stage=f"collision x{problem.weights.collision:g}")
+        result = optimise(problem, result.control, max_evaluations, stage=f"collision x{problem.weights.collision:g}",
+                          v0=result.pose_variables)
         evaluations, seconds = evaluations + result.evaluations, seconds + result.seconds
     return replace(result, evaluations=evaluations, seconds=seconds)
 
@@ -462,7 +570,10 @@ def solve_relaxation(robot, placement, settings: RelaxationSettings, workpiece_p
                      say=print) -> RelaxationOutcome:
     """Relax the manipulator path for the tool path of a PlacementProblem `placement` (its tool poses, times,
     workpiece, sphere proxy and placement weights), Sec. 5.8 (mode 'workpiece') or Sec. 5.9.2 (mode
-    'path_following' at workpiece_pose M_T_P (4, 4)), with the post-processing of Sec. 5.8.2."""
+    'path_following' at workpiece_pose M_T_P (4, 4)) or Sec. 5.9.1 (mode 'combined', the placement
+    optimised too, from workpiece_pose or the identity), with the post-processing of Sec. 5.8.2 (mode
+    'combined': the relaxed path at the optimised pose is the result; the pose is also evaluated as a
+    rigid placement and reported)."""
     from .placement_chart import workpiece_pose as chart_pose
     from .placement_evaluation import PlacementWorker
 
@@ -471,7 +582,8 @@ def solve_relaxation(robot, placement, settings: RelaxationSettings, workpiece_p
     q3_range = placement.clearance.q3_range if placement.clearance is not None else (-math.inf, math.inf)
     problem = RelaxationProblem(robot, placement.tool_poses, placement.times, clearance, mode=settings.mode,
                                 workpiece_pose=workpiece_pose, weights=settings.weights, n_control=settings.n_control,
-                                n_quadrature=settings.n_quadrature, n_collision=settings.n_collision, q3_range=q3_range)
+                                n_quadrature=settings.n_quadrature, n_collision=settings.n_collision, q3_range=q3_range,
+                                rotation_distance=settings.rotation_distance, pose_scaling=settings.pose_scaling)
     if settings.initial_path is not None:
         start = time.perf_counter()
         C0 = JointSpline.fit(placement.times, settings.initial_path, settings.n_control).control
@@ -491,9 +603,12 @@ def solve_relaxation(robot, placement, settings: RelaxationSettings, workpiece_p
     result = optimise(problem, C0, settings.max_evaluations)
     timings["optimisation"] = result.seconds
     say(f"  optimisation: {result.evaluations} evaluations in {result.seconds:.1f} s, objective {result.objective:.6g}")
+    if settings.mode == "combined":
+        result = until_collision_free(problem, result, placement, settings.max_evaluations, say)
     spline = JointSpline(problem.knots, result.control)
     relaxed_q = spline(placement.times)
-    mean_pose = mean_workpiece_pose(problem, result.control) if settings.mode == "workpiece" else workpiece_pose
+    mean_pose = mean_workpiece_pose(problem, result.control) if settings.mode == "workpiece" \
+        else problem.pose_at(result.pose_variables)
     relaxed_deviation = path_deviation(robot, relaxed_q, mean_pose, placement.tool_poses)
     x = pose_to_placement(mean_pose)
     start = time.perf_counter()
@@ -506,7 +621,9 @@ def solve_relaxation(robot, placement, settings: RelaxationSettings, workpiece_p
     say(f"  mean pose {'feasible' if rigid.feasible else 'not feasible'} for the rigid path"
         + (f", fitness {rigid.fitness:.6g}" if rigid.feasible else f": {rigid.reason}"))
     fallback = None
-    if rigid.feasible:
+    if settings.mode == "combined":
+        final_pose, q, source = mean_pose, relaxed_q, "combined path and placement (Sec. 5.9.1)"
+    elif rigid.feasible:
         final_pose, q, source = chart_pose(rigid.x_used), rigid.q, "rigid IK path at the mean pose"
     elif settings.fallback or settings.mode == "path_following":
         if settings.mode == "workpiece":
@@ -516,7 +633,8 @@ def solve_relaxation(robot, placement, settings: RelaxationSettings, workpiece_p
             follow = RelaxationProblem(robot, placement.tool_poses, placement.times, clearance, mode="path_following",
                                        workpiece_pose=mean_pose, weights=settings.weights,
                                        n_control=settings.n_control, n_quadrature=settings.n_quadrature,
-                                       n_collision=settings.n_collision, q3_range=q3_range)
+                                       n_collision=settings.n_collision, q3_range=q3_range,
+                                       rotation_distance=settings.rotation_distance)
             follow.history = problem.history
             # the thesis's start for Sec. 5.9.2: the path reset to the best constant configuration
             reset = initial_configuration(follow, wrist_grid(settings.wrist_counts), stage="fallback initialisation")

@@ -1,11 +1,13 @@
-"""Scene task `relaxation`: relaxed manipulator-path optimisation (thesis Sec. 5.8, with Sec. 5.9.2).
+"""Scene task `relaxation`: relaxed manipulator-path optimisation (thesis Sec. 5.8, 5.9.1, 5.9.2).
 
 Builds the placement task's raster tool path, the rigid placement problem (sphere proxy, placement
 weights and constraints) and runs `robot.relaxation.solve_relaxation`:
   mode 'workpiece'       the workpiece may move along the path (Sec. 5.8); its mean pose is checked
                          against the rigid problem, with the Sec. 5.9.2 fit at that pose as fallback;
   mode 'path_following'  the workpiece stays at workpiece_pose and the end-effector may leave the tool
-                         path (Sec. 5.9.2).
+                         path (Sec. 5.9.2);
+  mode 'combined'        the workpiece pose is optimised with the path (Sec. 5.9.1), from workpiece_pose
+                         or the identity; the optimised pose is also evaluated as a rigid placement.
 workpiece_pose: {xyz_m, rpy_deg} or 'placement' (the placement task's best pose earlier in the scene).
 Outputs:
   objective_history.csv     every evaluation: stage, combined objective, each sub-objective (unweighted
@@ -117,7 +119,8 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
         n_quadrature=spec.quadrature_points, n_collision=spec.collision_points, wrist_counts=tuple(spec.wrist_grid),
         initial_configuration=None if spec.initial_configuration_deg is None else np.radians(spec.initial_configuration_deg),
         initial_path=initial_path, max_evaluations=spec.max_evaluations, fallback=spec.fallback,
-        fallback_max_evaluations=spec.fallback_max_evaluations)
+        fallback_max_evaluations=spec.fallback_max_evaluations, rotation_distance=spec.rotation_distance,
+        pose_scaling=tuple(spec.pose_scaling))
     with timer.stage(f"relaxation ({spec.mode})", f"{spec.control_points} control points"):
         outcome = solve_relaxation(robot, placement, settings, workpiece_pose=pose, say=say)
     rigid = outcome.rigid
@@ -142,6 +145,12 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
               "relaxed_deviation_at_mean_pose": outcome.relaxed_deviation,
               "final_pose": pose_facts(outcome.final_pose), "final_sub_objectives": outcome.sub_objectives,
               "timings_s": outcome.timings_s}
+    if spec.mode == "combined":
+        report["combined"] = {"initial_pose": pose_facts(outcome.problem.workpiece_pose),
+                              "optimised_pose": pose_facts(outcome.final_pose),
+                              "pose_variables": outcome.optimisation.pose_variables.tolist(),
+                              "pose_scaling_mm_rad": list(spec.pose_scaling),
+                              "rotation_distance": spec.rotation_distance}
     if outcome.fallback is not None:
         fb = outcome.fallback
         report["fallback"] = {"evaluations": fb.evaluations, "seconds": fb.seconds, "message": fb.message,
