@@ -21,3 +21,4 @@ tasks:
       collision_points: 371
       wrist_grid: [5, 9, 5]
       max_evaluations: 300
+      coating_check: true

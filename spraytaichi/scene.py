@@ -414,7 +414,8 @@ class RelaxationTask(Strict):
     task in the scene (in mode 'workpiece' it gives the initial path: the rigid IK path there).
     rotation_distance: 'full' orientation distance, or 'spray_direction' only (a symmetric spray cone,
     Fig. 5.21: the turn about the spray axis is free); pose_scaling: the variable scaling of the combined
-    mode, mm and rad per unit of the pose variables (the thesis's 80 and 0.5)."""
+    mode, mm and rad per unit of the pose variables (the thesis's 80 and 0.5). coating_check: simulate the
+    coating of the given tool path and of the final path (Fig. 5.13's comparison)."""
 
     mode: Literal[RELAXATION_MODES] = "workpiece"
     robot: Literal["irb4600"] = "irb4600"
@@ -434,6 +435,7 @@ class RelaxationTask(Strict):
     workpiece_pose: WorkpiecePose | Literal["placement"] | None = None
     rotation_distance: Literal["full", "spray_direction"] = "full"
     pose_scaling: tuple[PositiveFloat, PositiveFloat] = (80.0, 0.5)
+    coating_check: bool = False
     min_height_mm: float = 0.0
     max_tilt_deg: Annotated[float, Field(ge=0, le=180)] = 90.0
     clearance_margin_mm: NonNegativeFloat = 10.0

@@ -164,12 +164,67 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
         outputs.append(Records(f"{prefix}/initialisation.csv", [f"q{i}_deg" for i in range(1, 7)] + ["objective"], rows))
     if outcome.within_limits:
         outputs.append(Text(f"{prefix}/SprayPath.mod", rapid_module_text(outcome.q, tp.times, robot=robot)))
+    if spec.coating_check:
+        with timer.stage("relaxation coating check", "given tool path and final path"):
+            coating, given_h, final_h, reference = coating_comparison(context, robot, tp, outcome.q, outcome.final_pose,
+                                                                      spec.tool_path.standoff_mm)
+        report["coating_check"] = coating
+        say(f"  coating (interior, relative to the given path's mean): given path rmse "
+            f"{coating['given']['rmse_percent']:.2f} % max {coating['given']['max_percent']:.2f} %; final path rmse "
+            f"{coating['final']['rmse_percent']:.2f} % max {coating['final']['max_percent']:.2f} %")
+        if spec.images:
+            from ..deposition.metrics import relative_error_percent
+            from .coating import error_image
+
+            for label, heights in (("given", given_h), ("final", final_h)):
+                outputs.append(error_image(f"{prefix}/coating_error_{label}.png", context,
+                                           relative_error_percent(heights, reference),
+                                           title=f"{context.scene.name}: coating error of the {label} path"))
     if spec.plots:
         outputs += history_images(outcome, prefix, context.scene.name)
     if spec.images:
         outputs += cell_images(robot, outcome.q, outcome.final_pose, surface.vertices, surface.faces, prefix,
                                context.scene.name)
     return TaskResult(report, handed_on=outcome, outputs=outputs)
+
+
+def gun_set_from_tcp(local_tcp: np.ndarray, times: np.ndarray):
+    """GunSet of TCP poses (N, 4, 4) m in the workpiece frame (the TCP x axis is the spray direction) at
+    times (N,) s, each sample spraying for its Delta t (Eq. 5.29)."""
+    from ..deposition.coating import GunSet
+    from ..robot.objectives import time_weights
+
+    return GunSet(1000.0 * local_tcp[:, :3, 3], local_tcp[:, :3, 0], time_weights(times))
+
+
+def coating_comparison(context: TaskContext, robot, tp, q: np.ndarray, pose: np.ndarray, standoff_mm: float):
+    """The coating of the given tool path and of the end-effector path of q (N, 6) with the workpiece at
+    pose (the end-effector path drives the gun), on the interior (a band of one footprint radius at the
+    stand-off left out, as in the thesis's Fig. 5.13); errors relative to the given path's area-weighted
+    mean interior coating (the raster's speed is not tuned to the scene's target thickness).
+    Returns ({given, final, reference_mm, band_mm}, given heights, final heights, reference (n,))."""
+    from ..deposition.coating import coating_heights, influence_pairs, sample_points_at_vertices
+    from .spray_path import interior_metrics
+
+    surface, gun = context.surface, context.gun
+    samples = sample_points_at_vertices(surface)
+
+    def heights(local_tcp):
+        guns = gun_set_from_tcp(local_tcp, tp.times)
+        pairs = influence_pairs(context.bvh, gun, guns, samples, visibility=True)
+        return coating_heights(gun, guns, samples, pairs)
+
+    given = heights(tp.poses)
+    final = heights(np.linalg.inv(pose) @ robot.tcp_fk(q))
+    band = gun.footprint_radius(standoff_mm)
+    unit = interior_metrics(surface, given, np.ones(len(given)), band)
+    mean = unit["deposited_volume_mm3"] / unit["target_volume_mm3"]
+    reference = np.full(len(given), mean)
+    keep = ("rmse_percent", "max_percent", "mean_percent", "bias_percent", "n_vertices")
+    result = {"given": {k: v for k, v in interior_metrics(surface, given, reference, band).items() if k in keep},
+              "final": {k: v for k, v in interior_metrics(surface, final, reference, band).items() if k in keep},
+              "reference_mm": float(mean), "band_mm": float(band)}
+    return result, given, final, reference
 
 
 def history_images(outcome, prefix: str, scene_name: str) -> list[Image]:
