@@ -381,7 +381,7 @@ class PlacementTask(Strict):
 
 
 RELAXATION_MODES = ("workpiece", "path_following", "combined", "coating")
-RELAXATION_MODES_BUILT = ("workpiece", "path_following", "combined")
+RELAXATION_MODES_BUILT = ("workpiece", "path_following", "combined", "coating")
 
 
 class WorkpiecePose(Strict):
@@ -403,6 +403,7 @@ class RelaxationWeightsSpec(Strict):
     workpiece_translation: NonNegativeFloat = 0.01
     path_rotation: NonNegativeFloat = 1000.0
     path_translation: NonNegativeFloat = 0.01
+    coating: NonNegativeFloat = 1e6
 
 
 class RelaxationTask(Strict):
@@ -413,7 +414,11 @@ class RelaxationTask(Strict):
     thesis); workpiece_pose: an explicit pose, or 'placement' for the result of an earlier placement
     task in the scene (in mode 'workpiece' it gives the initial path: the rigid IK path there).
     rotation_distance: 'full' orientation distance, or 'spray_direction' only (a symmetric spray cone,
-    Fig. 5.21: the turn about the spray axis is free); pose_scaling: the variable scaling of the combined
+    Fig. 5.21: the turn about the spray axis is free); mode 'coating' (Sec. 5.9.3, first version): the
+    'path_following' fit at workpiece_pose, then its time line reparametrised (the rate ds/dt a B-spline
+    with control values in rate_bounds) to minimise the coating error against the scene's target on the
+    interior (coating_band_mm from the boundary; default one footprint radius at the stand-off), poses
+    fixed; pose_scaling: the variable scaling of the combined
     mode, mm and rad per unit of the pose variables (the thesis's 80 and 0.5). coating_check: simulate the
     coating of the given tool path and of the final path (Fig. 5.13's comparison)."""
 
@@ -436,6 +441,9 @@ class RelaxationTask(Strict):
     rotation_distance: Literal["full", "spray_direction"] = "full"
     pose_scaling: tuple[PositiveFloat, PositiveFloat] = (80.0, 0.5)
     coating_check: bool = False
+    rate_bounds: tuple[PositiveFloat, PositiveFloat] = (0.1, 10.0)
+    coating_band_mm: NonNegativeFloat | None = None
+    coating_max_evaluations: Annotated[int, Field(ge=1, le=1000000)] = 300
     min_height_mm: float = 0.0
     max_tilt_deg: Annotated[float, Field(ge=0, le=180)] = 90.0
     clearance_margin_mm: NonNegativeFloat = 10.0
@@ -448,8 +456,8 @@ class RelaxationTask(Strict):
             raise ValueError(f"relaxation mode '{self.mode}' is not built yet (built: "
                              + ", ".join(RELAXATION_MODES_BUILT) + "; not built yet: "
                              + ", ".join(m for m in RELAXATION_MODES if m not in RELAXATION_MODES_BUILT) + ")")
-        if self.mode == "path_following" and self.workpiece_pose is None:
-            raise ValueError("relaxation mode 'path_following' needs a workpiece_pose ({xyz_m: [...], rpy_deg: "
+        if self.mode in ("path_following", "coating") and self.workpiece_pose is None:
+            raise ValueError(f"relaxation mode '{self.mode}' needs a workpiece_pose " + "({xyz_m: [...], rpy_deg: "
                              "[...]} or 'placement')")
         if self.quadrature_points > self.tool_path.n_poses or self.collision_points > self.tool_path.n_poses:
             raise ValueError(f"quadrature_points and collision_points must not exceed tool_path.n_poses "

@@ -216,13 +216,15 @@ def test_wrist_grid_has_the_thesis_count_and_initial_solution():
     assert np.any(np.all(np.isclose(grid, [0, 0, 0, 0, -math.pi / 4, 0]), axis=1))
 
 
-def test_scene_rejects_modes_not_built_and_path_following_without_a_pose():
+def test_scene_rejects_unknown_modes_and_path_following_or_coating_without_a_pose():
     from pydantic import ValidationError
 
     from spraytaichi.scene import RelaxationTask
 
-    with pytest.raises(ValidationError, match="not built yet"):
+    with pytest.raises(ValidationError, match="'coating' needs a workpiece_pose"):
         RelaxationTask(mode="coating")
+    with pytest.raises(ValidationError):
+        RelaxationTask(mode="milling")
     assert RelaxationTask(mode="combined").workpiece_pose is None  # starts at the identity
     assert RelaxationTask(mode="combined", rotation_distance="spray_direction").pose_scaling == (80.0, 0.5)
     with pytest.raises(ValidationError):
@@ -250,8 +252,13 @@ def test_bad_relaxation_input_names_the_problem():
     robot = irb4600()
     poses = spray_tcp_poses(np.zeros((10, 3)), np.tile([0.0, 0.0, -1.0], (10, 1)))
     times = np.linspace(0.0, 1.0, 10)
-    with pytest.raises(RobotError, match="not built yet"):
+    with pytest.raises(RobotError, match="not a RelaxationProblem mode"):
         RelaxationProblem(robot, poses, times, None, mode="coating", n_control=5, n_quadrature=5, n_collision=5)
+    with pytest.raises(RobotError, match="unknown relaxation mode"):
+        RelaxationProblem(robot, poses, times, None, mode="milling", n_control=5, n_quadrature=5, n_collision=5)
+    with pytest.raises(RobotError, match="rotation_distance"):
+        RelaxationProblem(robot, poses, times, None, mode="combined", n_control=5, n_quadrature=5, n_collision=5,
+                          rotation_distance="roll")
     with pytest.raises(RobotError, match="needs a workpiece pose"):
         RelaxationProblem(robot, poses, times, None, mode="path_following", n_control=5, n_quadrature=5, n_collision=5)
     with pytest.raises(RobotError, match="n_quadrature"):

@@ -59,7 +59,7 @@ from .path_kernels import (
 )
 
 MODES = ("workpiece", "path_following", "combined")
-PLANNED_MODES = ("coating",)
+TASK_ONLY_MODES = ("coating",)  # a path_following fit, then `time_reparametrisation` (the task runs both)
 ROTATION_DISTANCES = ("full", "spray_direction")
 MM = 1000.0  # translations of L_a,wt and L_a,t in mm
 COLLISION_D0 = 0.01  # m: below this clearance the barrier is continued by its Taylor polynomial
@@ -75,7 +75,8 @@ TERMS = {"workpiece": ("acceleration", "condition", "collision", "joint_limits",
 @dataclass(frozen=True)
 class RelaxationWeights:
     """lambda of Eq. 5.44 (Sec. 5.8.3: 0.1, 1e-3, 0.1, 1, 1e6, 0.01) and of the path-following terms
-    (Sec. 5.9.1: lambda_a,r = 1000, lambda_a,t = 0.01)."""
+    (Sec. 5.9.1: lambda_a,r = 1000, lambda_a,t = 0.01); lambda_coat of Sec. 5.9.3 (1e6; used by the
+    time reparametrisation only)."""
 
     acceleration: float = 0.1
     condition: float = 1e-3
@@ -85,6 +86,7 @@ class RelaxationWeights:
     workpiece_translation: float = 0.01
     path_rotation: float = 1000.0
     path_translation: float = 0.01
+    coating: float = 1e6
 
 
 @dataclass
@@ -119,9 +121,11 @@ class RelaxationProblem:
     pose_scaling: tuple = POSE_SCALING
 
     def __post_init__(self):
+        if self.mode in TASK_ONLY_MODES:
+            raise RobotError(f"relaxation mode {self.mode!r} is not a RelaxationProblem mode: it is a "
+                             "'path_following' fit followed by robot.time_reparametrisation")
         if self.mode not in MODES:
-            raise RobotError(f"relaxation mode {self.mode!r} is not built yet (built: {', '.join(MODES)}; "
-                             f"not built yet: {', '.join(PLANNED_MODES)})")
+            raise RobotError(f"unknown relaxation mode {self.mode!r} (one of {', '.join(MODES)})")
         if self.mode == "path_following" and self.workpiece_pose is None:
             raise RobotError("mode 'path_following' needs a workpiece pose")
         if self.rotation_distance not in ROTATION_DISTANCES:

@@ -115,7 +115,7 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
         else:
             say(f"  the given workpiece pose is not rigid-feasible ({start.reason}); sampling constant configurations")
     settings = RelaxationSettings(
-        mode=spec.mode, weights=RelaxationWeights(**spec.weights.model_dump()), n_control=spec.control_points,
+        mode="path_following" if spec.mode == "coating" else spec.mode, weights=RelaxationWeights(**spec.weights.model_dump()), n_control=spec.control_points,
         n_quadrature=spec.quadrature_points, n_collision=spec.collision_points, wrist_counts=tuple(spec.wrist_grid),
         initial_configuration=None if spec.initial_configuration_deg is None else np.radians(spec.initial_configuration_deg),
         initial_path=initial_path, max_evaluations=spec.max_evaluations, fallback=spec.fallback,
@@ -123,6 +123,15 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
         pose_scaling=tuple(spec.pose_scaling))
     with timer.stage(f"relaxation ({spec.mode})", f"{spec.control_points} control points"):
         outcome = solve_relaxation(robot, placement, settings, workpiece_pose=pose, say=say)
+    fit_q = fitted_path(outcome, tp.times)
+    if spec.mode == "coating" and fit_q is not None and not np.array_equal(fit_q, outcome.q):
+        # Sec. 5.9.3 starts from the 5.9.2 fit (not the rigid IK path handed on when the pose is feasible)
+        from ..robot.relaxation import final_checks, path_deviation
+
+        outcome.q, outcome.source = fit_q, "path-following fit (Sec. 5.9.2), time line reparametrised (Sec. 5.9.3)"
+        outcome.collision_free, outcome.within_limits, outcome.fitness, outcome.sub_objectives = \
+            final_checks(robot, placement, fit_q, outcome.final_pose)
+        outcome.deviation = path_deviation(robot, fit_q, outcome.final_pose, tp.poses)
     rigid = outcome.rigid
     metrics = {"rigid_feasible": bool(rigid.feasible), "collision_free": bool(outcome.collision_free),
                "within_limits": bool(outcome.within_limits), **outcome.deviation, "fitness": float(outcome.fitness),
@@ -157,26 +166,37 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
                               "objective": fb.objective, "sub_objectives": fb.terms}
     say(f"  {outcome.source}: deviation max {metrics['deviation_max_mm']:.2f} mm, fitness {metrics['fitness']:.6g}")
     tcp = robot.tcp_fk(outcome.q)
+    times, coating_images = tp.times, []
+    if spec.mode == "coating":
+        with timer.stage("relaxation coating (Sec. 5.9.3)", "time reparametrisation"):
+            facts, times, history_c, coating_images = coating_mode(spec, context, robot, tp, outcome, prefix)
+        report["coating"] = facts
+        metrics["coating_before"], metrics["coating_after"] = facts["before"], facts["after"]
+        start = len(outcome.problem.history)
+        outcome.problem.history.extend({**row, "evaluation": start + row["evaluation"]} for row in history_c)
     outputs = [history_records(f"{prefix}/objective_history.csv", outcome.problem.history),
-               trajectory_records(f"{prefix}/trajectory.csv", tp.times, outcome.q, tcp)]
+               trajectory_records(f"{prefix}/trajectory.csv", times, outcome.q, tcp)] + coating_images
     if len(init.candidates):
         rows = [[*(f"{v:.3f}" for v in np.degrees(c)), f"{f:.9g}"] for c, f in zip(init.candidates, init.objective)]
         outputs.append(Records(f"{prefix}/initialisation.csv", [f"q{i}_deg" for i in range(1, 7)] + ["objective"], rows))
     if outcome.within_limits:
-        outputs.append(Text(f"{prefix}/SprayPath.mod", rapid_module_text(outcome.q, tp.times, robot=robot)))
+        outputs.append(Text(f"{prefix}/SprayPath.mod", rapid_module_text(outcome.q, times, robot=robot)))
     if spec.coating_check:
         with timer.stage("relaxation coating check", "given tool path and final path"):
-            coating, given_h, final_h, reference = coating_comparison(context, robot, tp, outcome.q, outcome.final_pose,
-                                                                      spec.tool_path.standoff_mm)
+            paths = {"final": outcome.q}
+            if fit_q is not None and not np.array_equal(fit_q, outcome.q):
+                paths["fit"] = fit_q  # the relaxed fit itself, where the rigid IK path was handed on
+            coating, maps, reference = coating_comparison(context, robot, tp, paths, outcome.final_pose,
+                                                          spec.tool_path.standoff_mm)
         report["coating_check"] = coating
-        say(f"  coating (interior, relative to the given path's mean): given path rmse "
-            f"{coating['given']['rmse_percent']:.2f} % max {coating['given']['max_percent']:.2f} %; final path rmse "
-            f"{coating['final']['rmse_percent']:.2f} % max {coating['final']['max_percent']:.2f} %")
+        say("  coating (interior, relative to the given path's mean): " + "; ".join(
+            f"{name} path rmse {coating[name]['rmse_percent']:.2f} % max {coating[name]['max_percent']:.2f} %"
+            for name in maps))
         if spec.images:
             from ..deposition.metrics import relative_error_percent
             from .coating import error_image
 
-            for label, heights in (("given", given_h), ("final", final_h)):
+            for label, heights in maps.items():
                 outputs.append(error_image(f"{prefix}/coating_error_{label}.png", context,
                                            relative_error_percent(heights, reference),
                                            title=f"{context.scene.name}: coating error of the {label} path"))
@@ -197,12 +217,24 @@ def gun_set_from_tcp(local_tcp: np.ndarray, times: np.ndarray):
     return GunSet(1000.0 * local_tcp[:, :3, 3], local_tcp[:, :3, 0], time_weights(times))
 
 
-def coating_comparison(context: TaskContext, robot, tp, q: np.ndarray, pose: np.ndarray, standoff_mm: float):
-    """The coating of the given tool path and of the end-effector path of q (N, 6) with the workpiece at
-    pose (the end-effector path drives the gun), on the interior (a band of one footprint radius at the
+def fitted_path(outcome, times: np.ndarray) -> np.ndarray | None:
+    """The relaxed path-following fit (N, 6) at times (N,) (the 5.9.2 fallback's, or the main run's in modes
+    path_following and combined); None for a workpiece relaxation without fallback."""
+    from ..robot.bspline_path import JointSpline
+
+    if outcome.fallback is not None:
+        return JointSpline(outcome.problem.knots, outcome.fallback.control)(times)
+    if outcome.problem.mode == "workpiece":
+        return None
+    return JointSpline(outcome.problem.knots, outcome.optimisation.control)(times)
+
+
+def coating_comparison(context: TaskContext, robot, tp, paths: dict, pose: np.ndarray, standoff_mm: float):
+    """The coating of the given tool path and of the end-effector paths {name: q (N, 6)} with the workpiece
+    at pose (the end-effector path drives the gun), on the interior (a band of one footprint radius at the
     stand-off left out, as in the thesis's Fig. 5.13); errors relative to the given path's area-weighted
     mean interior coating (the raster's speed is not tuned to the scene's target thickness).
-    Returns ({given, final, reference_mm, band_mm}, given heights, final heights, reference (n,))."""
+    Returns ({given, name..., reference_mm, band_mm}, {given, name...: heights (n,)}, reference (n,))."""
     from ..deposition.coating import coating_heights, influence_pairs, sample_points_at_vertices
     from .spray_path import interior_metrics
 
@@ -214,17 +246,83 @@ def coating_comparison(context: TaskContext, robot, tp, q: np.ndarray, pose: np.
         pairs = influence_pairs(context.bvh, gun, guns, samples, visibility=True)
         return coating_heights(gun, guns, samples, pairs)
 
-    given = heights(tp.poses)
-    final = heights(np.linalg.inv(pose) @ robot.tcp_fk(q))
+    maps = {"given": heights(tp.poses)}
+    for name, q in paths.items():
+        maps[name] = heights(np.linalg.inv(pose) @ robot.tcp_fk(q))
+    given = maps["given"]
     band = gun.footprint_radius(standoff_mm)
     unit = interior_metrics(surface, given, np.ones(len(given)), band)
     mean = unit["deposited_volume_mm3"] / unit["target_volume_mm3"]
     reference = np.full(len(given), mean)
     keep = ("rmse_percent", "max_percent", "mean_percent", "bias_percent", "n_vertices")
-    result = {"given": {k: v for k, v in interior_metrics(surface, given, reference, band).items() if k in keep},
-              "final": {k: v for k, v in interior_metrics(surface, final, reference, band).items() if k in keep},
-              "reference_mm": float(mean), "band_mm": float(band)}
-    return result, given, final, reference
+    result = {name: {k: v for k, v in interior_metrics(surface, h, reference, band).items() if k in keep}
+              for name, h in maps.items()}
+    result.update({"reference_mm": float(mean), "band_mm": float(band)})
+    return result, maps, reference
+
+
+def interior_mask(surface, band_mm: float) -> np.ndarray:
+    """(n_vertices,) bool: the vertices at least band_mm (geodesic) from the boundary (all without one)."""
+    loops = surface.boundary_loops
+    if not loops or band_mm <= 0:
+        return np.ones(len(surface.vertices), bool)
+    boundary = [surface.vertices[np.append(loop, loop[0])] for loop in loops]
+    return surface.geodesic_solver.solve(boundary)[0] >= band_mm
+
+
+def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome, prefix: str):
+    """Sec. 5.9.3, first version: the end-effector path of the path-following fit drives the gun at its tool
+    path's times; the rate ds/dt is optimised (poses fixed) against the scene's target on the interior.
+    Returns (facts, new time stamps (N,), history rows, coating error images)."""
+    from ..deposition.coating import influence_pairs, pair_fluxes, sample_points_at_vertices
+    from ..deposition.metrics import coating_metrics, relative_error_percent
+    from ..robot.bspline_path import JointSpline
+    from ..robot.time_reparametrisation import TimeReparametrisation, influence_matrix, optimise_time, retimed
+    from .coating import error_image
+
+    surface, gun = context.surface, context.gun
+    samples = sample_points_at_vertices(surface)
+    guns = gun_set_from_tcp(np.linalg.inv(outcome.final_pose) @ robot.tcp_fk(outcome.q), tp.times)
+    pairs = influence_pairs(context.bvh, gun, guns, samples, visibility=True)
+    A = influence_matrix(pairs.sample_ptr, pairs.gun, pair_fluxes(gun, guns, samples, pairs), gun.flow, guns.times)
+    band = spec.coating_band_mm if spec.coating_band_mm is not None else gun.footprint_radius(spec.tool_path.standoff_mm)
+    inside = interior_mask(surface, band)
+    problem = outcome.problem
+    spline = JointSpline(problem.knots, outcome.fallback.control if outcome.fallback is not None
+                         else outcome.optimisation.control)
+    qt = problem.main.times
+    target = np.asarray(context.target, float)
+    retime = TimeReparametrisation(A, tp.times, target, np.where(inside, samples.areas, 0.0), qt, spline(qt, 1),
+                                   spline(qt, 2), n_control=spec.control_points, lambda_coat=spec.weights.coating,
+                                   lambda_alpha=spec.weights.acceleration, rate_bounds=tuple(spec.rate_bounds))
+    ones = np.ones(spec.control_points)
+    before_value, _, before_terms = retime.evaluate(ones, gradient=False)
+    result = optimise_time(retime, spec.coating_max_evaluations)
+    h_before, h_after = retime.heights(ones), retime.heights(result.sigma)
+    keep = ("rmse_percent", "max_percent", "mean_percent", "bias_percent")
+
+    def summary(h):
+        m = coating_metrics(h[inside], target[inside], samples.areas[inside])
+        return {k: m[k] for k in keep}
+
+    rates = retime.G0 @ result.sigma
+    facts = {"before": summary(h_before), "after": summary(h_after), "band_mm": float(band),
+             "interior_vertices": int(inside.sum()), "gun_samples": len(guns), "pairs": len(pairs),
+             "objective_before": before_value, "sub_objectives_before": before_terms,
+             "objective_after": result.objective, "sub_objectives_after": result.terms,
+             "evaluations": result.evaluations, "seconds": result.seconds, "message": result.message,
+             "spray_time_before_s": retime.spray_time(ones), "spray_time_after_s": retime.spray_time(result.sigma),
+             "rate_min": float(rates.min()), "rate_max": float(rates.max())}
+    context.say(f"  coating (interior, vs the target): rmse {facts['before']['rmse_percent']:.2f} % -> "
+                f"{facts['after']['rmse_percent']:.2f} %, max {facts['before']['max_percent']:.2f} % -> "
+                f"{facts['after']['max_percent']:.2f} % ({result.evaluations} evaluations, {result.seconds:.1f} s)")
+    images = []
+    if spec.images:
+        for label, h in (("before", h_before), ("after", h_after)):
+            images.append(error_image(f"{prefix}/coating_error_{label}.png", context,
+                                      relative_error_percent(h, target),
+                                      title=f"{context.scene.name}: coating error {label} the time reparametrisation"))
+    return facts, retimed(tp.times, rates), retime.history, images
 
 
 def history_images(outcome, prefix: str, scene_name: str) -> list[Image]:
