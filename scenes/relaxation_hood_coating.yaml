@@ -20,5 +20,5 @@ tasks:
       collision_points: 371
       wrist_grid: [5, 9, 5]
       max_evaluations: 300
-      coating_max_evaluations: 300
+      coating_max_evaluations: 1000
       rate_bounds: [0.1, 10]

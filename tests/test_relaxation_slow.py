@@ -90,3 +90,58 @@ def test_relaxation_scene_task_path_following_writes_its_outputs(tmp_path):
     rows = (folder / "objective_history.csv").read_text().splitlines()
     assert len(rows) == 1 + task["metrics"]["evaluations"]
     assert "path_translation" in rows[0] and "weighted_collision" in rows[0]
+
+
+@pytest.mark.slow
+def test_combined_relaxation_of_the_small_hood_finds_a_placement_from_the_identity():
+    """Sec. 5.9.1 at the thesis's size: the workpiece starts at the base frame's identity (inside the robot's
+    base), the pose and the path are optimised together (variable scaling 80 mm and 0.5 rad) within 90 s;
+    the distance to the tool path falls by orders of magnitude, and the optimised pose is a feasible rigid
+    placement with a collision-free relaxed path inside the limits close to the tool path."""
+    from spraytaichi.robot.relaxation import path_deviation
+
+    shape = make_shape("hood_small", edge_mm=25)
+    surface = Surface(shape.vertices, shape.faces)
+    path = raster_tool_path(surface.vertices, n_poses=3714, standoff_mm=200, pitch_mm=50, speed_mm_s=500)
+    robot = irb4600()
+    placement = PlacementProblem(path.poses, path.times, surface, tool=robot.tool)
+    settings = RelaxationSettings(mode="combined", max_evaluations=150)
+    outcome = solve_relaxation(robot, placement, settings, say=lambda text: None)
+    assert outcome.timings_s["optimisation"] < 90.0
+    assert np.allclose(outcome.problem.workpiece_pose, np.eye(4))
+    history = outcome.problem.history
+    start = next(row for row in history if row["stage"] == "optimisation")
+    end = history[-1]
+    assert end["path_translation"] < 1e-3 * start["path_translation"]
+    assert end["objective"] < 1e-3 * start["objective"]
+    assert np.linalg.norm(outcome.final_pose[:3, 3]) > 1.0  # the part moved out of the base
+    assert outcome.rigid.feasible and outcome.collision_free and outcome.within_limits
+    assert outcome.deviation == path_deviation(robot, outcome.q, outcome.final_pose, path.poses)
+    assert outcome.deviation["deviation_rms_mm"] < 20.0
+
+
+@pytest.mark.slow
+def test_relaxation_scene_task_coating_lowers_the_coating_error(tmp_path):
+    """Mode coating on a 600 x 400 mm plate at an explicit pose: the path-following fit, then the time
+    reparametrisation; the metrics coating_before / coating_after, and the rmse falls."""
+    import json
+
+    from scene_helpers import base_scene, run_cli, write_scene
+
+    scene = base_scene(workpiece={"shape": "plane", "size_mm": [600, 400], "edge_mm": 25},
+                       target={"kind": "constant", "thickness_mm": 0.015}, tasks=[{"relaxation": {
+                           "mode": "coating", "workpiece_pose": {"xyz_m": [1.3, 0.0, 0.3], "rpy_deg": [0, 0, 90]},
+                           "tool_path": {"n_poses": 400, "standoff_mm": 200, "pitch_mm": 50, "speed_mm_s": 500},
+                           "control_points": 40, "quadrature_points": 200, "collision_points": 100,
+                           "wrist_grid": [3, 3, 3], "max_evaluations": 80, "coating_max_evaluations": 100,
+                           "images": False, "plots": False}}])
+    out = tmp_path / "out"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    task = json.loads((out / "report.json").read_text())["tasks"][0]
+    metrics = task["metrics"]
+    assert {"coating_before", "coating_after"} <= set(metrics)
+    before, after = metrics["coating_before"], metrics["coating_after"]
+    assert {"rmse_percent", "max_percent"} <= set(before) and {"rmse_percent", "max_percent"} <= set(after)
+    assert after["rmse_percent"] < 0.5 * before["rmse_percent"]
+    rows = (out / "01_relaxation" / "trajectory.csv").read_text().splitlines()
+    assert len(rows) == 1 + 400

@@ -12,7 +12,7 @@ control values sigma (n,); box bounds on sigma keep it positive everywhere (conv
 s(t) is strictly monotonic. The objective is
 
     F = lambda_coat F_coat + lambda_alpha F~_alpha,
-    F_coat = (1 / A_M) sum_i A_i (h^s_i - h_i)^2                                         (Eq. 5.51),
+    F_coat = (1 / A_M) sum_i A_i (h^s_i - h_i)^2  (heights in um)                      (Eq. 5.51),
     F~_alpha = int_0^{s_f} |alpha~(s)|^2 ds = sum_j |alpha~(t_j)|^2 s'(t_j) Delta t_j,
     alpha~ = alpha / s'^2 - omega s'' / s'^3                                             (Sec. 5.9.3),
 
@@ -20,6 +20,12 @@ with omega, alpha the joint velocities and accelerations of the fixed path at th
 The other sub-objectives of Sec. 5.9.1 concern the path's shape only and are constant here. The
 gradient is analytic: F_coat is quadratic in sigma (dF/dsigma = -(2 / A_M) B^T A^T (A_i r_i)), and
 F~_alpha's kernel derivatives w.r.t. s' and s'' are pulled back through the basis matrices (Sec. 5.8.2).
+
+Units: F_coat takes the heights in micrometres (um^2). With millimetres the thesis's lambda_coat = 1e6
+would leave a 10 % error on a 12 um coating (F_coat ~ 2e-6 mm^2) at about 2 against lambda_alpha F_alpha
+of about 20 on the hood, and the optimiser would trade coating for acceleration by slowing down; in um
+the coating term dominates at the start, as the thesis reports for Fig. 5.12(e-f). The thesis does not
+state its unit.
 """
 
 from __future__ import annotations
@@ -34,6 +40,8 @@ from scipy.optimize import minimize
 from ..errors import RobotError
 from .bspline_path import basis_matrices, clamped_knots
 from .objectives import time_weights
+
+UM_PER_MM = 1000.0  # F_coat in um^2
 
 
 def influence_matrix(sample_ptr: np.ndarray, pair_gun: np.ndarray, fluxes: np.ndarray, flow: float,
@@ -52,7 +60,7 @@ class TimeReparametrisation:
     """The objective over the control values sigma (n,) of s'(t).
 
     A (S, G): `influence_matrix` with the spray times Delta t_j of the gun samples at times (G,) s;
-    target (S,) mm; areas (S,) mm^2 (zero for samples left out, e.g. a boundary band); omega, alpha
+    target (S,) mm (F_coat in um^2); areas (S,) mm^2 (zero for samples left out, e.g. a boundary band); omega, alpha
     (m, 6): joint velocities and accelerations of the fixed path at quadrature times (m,) s;
     lambda_coat, lambda_alpha: weights (thesis 1e6 and 0.1); rate_bounds: the bounds of sigma."""
 
@@ -87,7 +95,7 @@ class TimeReparametrisation:
     def evaluate(self, sigma: np.ndarray, gradient: bool = True) -> tuple[float, np.ndarray | None, dict]:
         """F, dF/dsigma (n,) or None, and {coating: F_coat, acceleration: F~_alpha} (unweighted)."""
         sigma = np.asarray(sigma, float)
-        r = self.target - self.heights(sigma)
+        r = UM_PER_MM * (self.target - self.heights(sigma))
         F_coat = float(self.areas @ r ** 2) / self.area_total
         u, a = self.Q0 @ sigma, self.Q1 @ sigma
         alpha_s = self.alpha / u[:, None] ** 2 - self.omega * (a / u ** 3)[:, None]
@@ -97,7 +105,7 @@ class TimeReparametrisation:
         total = self.lambda_coat * F_coat + self.lambda_alpha * F_alpha
         if not gradient:
             return total, None, terms
-        g_coat = -2.0 / self.area_total * (self.G0.T @ (self.A.T @ (self.areas * r)))
+        g_coat = -2.0 * UM_PER_MM / self.area_total * (self.G0.T @ (self.A.T @ (self.areas * r)))
         d_u = np.sum(alpha_s * (-2.0 * self.alpha / u[:, None] ** 3 + 3.0 * self.omega * (a / u ** 4)[:, None]),
                      axis=1)
         d_a = np.sum(alpha_s * -self.omega, axis=1) / u ** 3

@@ -128,7 +128,9 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
         # Sec. 5.9.3 starts from the 5.9.2 fit (not the rigid IK path handed on when the pose is feasible)
         from ..robot.relaxation import final_checks, path_deviation
 
-        outcome.q, outcome.source = fit_q, "path-following fit (Sec. 5.9.2), time line reparametrised (Sec. 5.9.3)"
+        # at the pose the fit was made for (the rigid check's chart pose may differ by a turn about the base axis)
+        outcome.q, outcome.final_pose = fit_q, outcome.mean_pose
+        outcome.source = "path-following fit (Sec. 5.9.2), time line reparametrised (Sec. 5.9.3)"
         outcome.collision_free, outcome.within_limits, outcome.fitness, outcome.sub_objectives = \
             final_checks(robot, placement, fit_q, outcome.final_pose)
         outcome.deviation = path_deviation(robot, fit_q, outcome.final_pose, tp.poses)
@@ -187,7 +189,7 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
             if fit_q is not None and not np.array_equal(fit_q, outcome.q):
                 paths["fit"] = fit_q  # the relaxed fit itself, where the rigid IK path was handed on
             coating, maps, reference = coating_comparison(context, robot, tp, paths, outcome.final_pose,
-                                                          spec.tool_path.standoff_mm)
+                                                          spec.tool_path.standoff_mm, fit_pose=outcome.mean_pose)
         report["coating_check"] = coating
         say("  coating (interior, relative to the given path's mean): " + "; ".join(
             f"{name} path rmse {coating[name]['rmse_percent']:.2f} % max {coating[name]['max_percent']:.2f} %"
@@ -229,11 +231,13 @@ def fitted_path(outcome, times: np.ndarray) -> np.ndarray | None:
     return JointSpline(outcome.problem.knots, outcome.optimisation.control)(times)
 
 
-def coating_comparison(context: TaskContext, robot, tp, paths: dict, pose: np.ndarray, standoff_mm: float):
+def coating_comparison(context: TaskContext, robot, tp, paths: dict, pose: np.ndarray, standoff_mm: float,
+                       fit_pose: np.ndarray | None = None):
     """The coating of the given tool path and of the end-effector paths {name: q (N, 6)} with the workpiece
     at pose (the end-effector path drives the gun), on the interior (a band of one footprint radius at the
     stand-off left out, as in the thesis's Fig. 5.13); errors relative to the given path's area-weighted
-    mean interior coating (the raster's speed is not tuned to the scene's target thickness).
+    mean interior coating (the raster's speed is not tuned to the scene's target thickness). The path
+    named 'fit' is placed at fit_pose (the pose its fit was made for) where given.
     Returns ({given, name..., reference_mm, band_mm}, {given, name...: heights (n,)}, reference (n,))."""
     from ..deposition.coating import coating_heights, influence_pairs, sample_points_at_vertices
     from .spray_path import interior_metrics
@@ -248,7 +252,8 @@ def coating_comparison(context: TaskContext, robot, tp, paths: dict, pose: np.nd
 
     maps = {"given": heights(tp.poses)}
     for name, q in paths.items():
-        maps[name] = heights(np.linalg.inv(pose) @ robot.tcp_fk(q))
+        at = fit_pose if name == "fit" and fit_pose is not None else pose
+        maps[name] = heights(np.linalg.inv(at) @ robot.tcp_fk(q))
     given = maps["given"]
     band = gun.footprint_radius(standoff_mm)
     unit = interior_metrics(surface, given, np.ones(len(given)), band)
