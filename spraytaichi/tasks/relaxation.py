@@ -156,6 +156,10 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
               "relaxed_deviation_at_mean_pose": outcome.relaxed_deviation,
               "final_pose": pose_facts(outcome.final_pose), "final_sub_objectives": outcome.sub_objectives,
               "timings_s": outcome.timings_s}
+    tcp_axes = robot.tcp_fk(outcome.q)[:, :3, 0]
+    target_axes = (outcome.final_pose @ tp.poses)[:, :3, 0]
+    cosines = np.sum(tcp_axes * target_axes, axis=1)  # the largest angle between gun and target spray axes
+    report["spray_direction_deviation_max_deg"] = float(np.degrees(np.arccos(np.clip(cosines.min(), -1.0, 1.0))))
     if spec.mode == "combined":
         report["combined"] = {"initial_pose": pose_facts(outcome.problem.workpiece_pose),
                               "optimised_pose": pose_facts(outcome.final_pose),
