@@ -1,4 +1,6 @@
-"""Command line: `spraytaichi run SCENE.yaml --out DIR [--arch cpu|cuda] [--seed N]`.
+"""Command line: `spraytaichi run SCENE.yaml --out DIR [--arch cpu|cuda] [--seed N] [--scheduler ADDRESS]
+[--workers N]`, `spraytaichi validate SCENE.yaml`, `spraytaichi study cover-figures --out DIR`,
+`spraytaichi study sweep SCENE.yaml --vary KEY=v1,v2,... [--scheduler ADDRESS] [--workers N] [--out DIR]`.
 
 Bad input ends with one line `error: ...` on stderr and exit status 2; nothing half-written is left.
 """
@@ -11,7 +13,7 @@ import sys
 import warnings
 
 from . import __version__
-from .errors import SprayTaichiError
+from .errors import SceneError, SprayTaichiError
 
 # Taichi prints a banner when it is first imported (after this point, on the first compute call) unless
 # this is set: a run prints only the tool's own lines. (compute.device silences ti.init's own line.)
@@ -28,13 +30,27 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--arch", choices=["cpu", "cuda"], help="Taichi compute arch (default: scene 'arch', SPRAYTAICHI_ARCH, else cpu)")
     run.add_argument("--seed", type=int, help="random seed (default: the scene's seed)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--scheduler", help="address of a Dask scheduler for the parallel work (default: the scene's "
+                                         "compute.scheduler, else a local cluster)")
+    run.add_argument("--workers", type=int, help="local cluster size (default: the placement task's workers, else one "
+                                                 "per core; 1: in this process)")
     check = commands.add_parser("validate", help="check a scene file (schema, files, gun tables, mesh, target) without running it")
     check.add_argument("scene", help="scene YAML file")
-    study = commands.add_parser("study", help="run a thesis parameter study and write its plots and numbers")
-    study.add_argument("name", choices=["cover-figures"], help="cover-figures: thesis Fig. 2.4-2.6 on flat plates")
-    study.add_argument("--out", required=True, help="folder for the PNGs and the JSON of the numbers")
-    study.add_argument("--quick", action="store_true", help="small plates and few points (under a minute)")
-    study.add_argument("--arch", choices=["cpu", "cuda"], help="Taichi compute arch (default: SPRAYTAICHI_ARCH, else cpu)")
+    study = commands.add_parser("study", help="run a parameter study and write its plots and numbers")
+    studies = study.add_subparsers(dest="name", required=True)
+    figures = studies.add_parser("cover-figures", help="thesis Fig. 2.4-2.6 on flat plates")
+    figures.add_argument("--out", required=True, help="folder for the PNGs and the JSON of the numbers")
+    figures.add_argument("--quick", action="store_true", help="small plates and few points (under a minute)")
+    figures.add_argument("--arch", choices=["cpu", "cuda"], help="Taichi compute arch (default: SPRAYTAICHI_ARCH, else cpu)")
+    sweep = studies.add_parser("sweep", help="run a scene once per value of one key (cluster tasks); CSV and plot of "
+                                             "the metrics against it")
+    sweep.add_argument("scene", help="scene YAML file")
+    sweep.add_argument("--vary", required=True, metavar="KEY=v1,v2,...",
+                       help="dotted key path into the scene and its values, e.g. workpiece.fillet_mm=5,8,12")
+    sweep.add_argument("--out", help="sweep folder (default: results/<scene name>_sweep_<key>)")
+    sweep.add_argument("--scheduler", help="address of a Dask scheduler (default: a local cluster)")
+    sweep.add_argument("--workers", type=int, help="local cluster size (default: one per variant, at most one per "
+                                                   "core; 1: one after another in this process)")
     return parser
 
 
@@ -58,6 +74,12 @@ def task_summary(task: dict) -> str:
     return line
 
 
+def check_workers(workers: int | None) -> None:
+    """--workers must be a positive count."""
+    if workers is not None and not 1 <= workers <= 256:
+        raise SceneError(f"--workers: give a number of worker processes from 1 to 256, got {workers}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     warnings.simplefilter("default")
@@ -75,6 +97,18 @@ def main(argv: list[str] | None = None) -> int:
                   + ", ".join(task.kind for task in scene.tasks)
                   + f"; workpiece {surface.n_vertices:,} vertices, {surface.n_faces:,} faces")
             return 0
+        if args.command == "study" and args.name == "sweep":
+            from .sweep import run_sweep
+
+            check_workers(args.workers)
+            summary = run_sweep(args.scene, args.vary, args.out, scheduler=args.scheduler, workers=args.workers,
+                                say=lambda text: print(text, file=sys.stderr, flush=True))
+            failed = [row for row in summary["variants"] if row["status"] != "ok"]
+            for row in summary["variants"]:
+                print(f"{summary['key']}={row['value']}: {row['status']} in {row['wall_time_s']:.1f} s")
+            print(f"study sweep: wrote sweep.csv, sweep.png, sweep.json and {len(summary['variants'])} result "
+                  f"folders to {summary['folder']}")
+            return 1 if failed else 0
         if args.command == "study":
             from .compute import device
             from .studies.cover_figures import run_cover_figures
@@ -85,7 +119,9 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         from .runner import run_scene
 
-        report = run_scene(args.scene, args.out, arch=args.arch, seed=args.seed, quiet=args.quiet)
+        check_workers(args.workers)
+        report = run_scene(args.scene, args.out, arch=args.arch, seed=args.seed, quiet=args.quiet,
+                           scheduler=args.scheduler, workers=args.workers)
         if "repair" in report["mesh"]:  # a mesh file was loaded: say what repair changed
             from .surface.repair import describe_repair
 

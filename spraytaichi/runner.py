@@ -13,6 +13,7 @@ import platform
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from . import __version__
 from .compute import device
@@ -159,11 +160,16 @@ def validate_scene(scene_path: str | Path) -> tuple[Scene, Surface]:
 
 
 def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: str | None = None,
-              seed: int | None = None, quiet: bool = False) -> dict:
-    """Run every task of a scene file and write the result folder; returns the report dict."""
+              seed: int | None = None, quiet: bool = False, scheduler: str | None = None, workers: int | None = None,
+              scene_data: dict | None = None) -> dict:
+    """Run every task of a scene file and write the result folder; returns the report dict.
+
+    scheduler: a Dask scheduler address for the parallel work (default: the scene's compute.scheduler);
+    workers: the local cluster's size (before the placement task's `workers`); scene_data: the scene's
+    content to run instead of the file's (a sweep variant; relative paths refer to the file's folder)."""
     started = datetime.datetime.now(datetime.timezone.utc)
     timer = StageTimer(quiet=quiet)
-    scene, base = load_scene(scene_path)
+    scene, base = load_scene(scene_path, scene_data)
     seed = scene.random_seed if seed is None else seed
     destination = Path(out_dir) if out_dir is not None else Path("results") / scene.name
     for note in scene.deprecations:
@@ -176,7 +182,8 @@ def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: s
         with timer.stage("bvh", f"{surface.n_faces:,} triangles"):
             bvh = surface.bvh
         context = TaskContext(scene=scene, base=base, surface=surface, bvh=bvh, gun=gun, target=target, seed=seed,
-                              arch=arch_name, timer=timer)
+                              arch=arch_name, timer=timer, scheduler=scheduler or scene.compute.scheduler,
+                              workers=workers)
         task_reports = []
         for index, entry in enumerate(scene.tasks):
             timer.say(f"task {index + 1}/{len(scene.tasks)}: {entry.kind}")
@@ -198,6 +205,8 @@ def run_scene(scene_path: str | Path, out_dir: str | Path | None = None, arch: s
             "wall_time_s": (datetime.datetime.now(datetime.timezone.utc) - started).total_seconds(),
         }
         write_json(folder.file("report.json"), report)
-        write_results_page(folder.file(PAGE_NAME), report, Path(scene_path).read_text(encoding="utf-8", errors="replace"))
+        scene_text = (Path(scene_path).read_text(encoding="utf-8", errors="replace") if scene_data is None
+                      else yaml.safe_dump(scene_data, sort_keys=False))
+        write_results_page(folder.file(PAGE_NAME), report, scene_text)
     timer.say(f"results in {destination.resolve()} (open {PAGE_NAME} in a browser)")
     return report

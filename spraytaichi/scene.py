@@ -425,6 +425,14 @@ class Output(Strict):
     csv: bool = True
 
 
+class Compute(Strict):
+    """Where parallel work runs (placement evaluations): `scheduler`, the address of an existing Dask
+    scheduler (e.g. tcp://10.0.0.5:8786); without it a local cluster (CLI --workers, the placement
+    task's `workers`)."""
+
+    scheduler: str | None = Field(default=None, min_length=1)
+
+
 class Scene(Strict):
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")
     description: str | None = None
@@ -435,6 +443,7 @@ class Scene(Strict):
     gun: Gun = Gun()
     tasks: list[TaskEntry] = Field(min_length=1)
     output: Output = Output()
+    compute: Compute = Compute()
     # one line per renamed key found in the file (the old name still works for this release)
     _deprecations: list[str] = PrivateAttr(default_factory=list)
 
@@ -553,8 +562,10 @@ def parse_scene(data: object, source: str = "scene") -> Scene:
     return scene
 
 
-def load_scene(path: str | Path) -> tuple[Scene, Path]:
-    """Read and validate a scene file; returns (scene, folder that relative paths refer to).
+def load_scene(path: str | Path, data: dict | None = None) -> tuple[Scene, Path]:
+    """Read and validate a scene file; returns (scene, folder that relative paths refer to). data: the
+    scene's content to use instead of the file's (a variant of it, `spraytaichi study sweep`); its
+    relative paths still refer to the file's folder.
 
     Files named in the scene (mesh, guns_csv, target file) are checked to exist here, so a typo fails
     before any computation.
@@ -562,14 +573,20 @@ def load_scene(path: str | Path) -> tuple[Scene, Path]:
     path = Path(path)
     if not path.is_file():
         raise SceneError(f"scene file not found: {path.resolve()}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as error:
-        raise SceneError(f"{path}: not valid YAML: {error}") from None
+    if data is None:
+        data = read_scene_data(path)
     scene = parse_scene(data, str(path))
     base = path.resolve().parent
     check_files(scene, base, str(path))
     return scene, base
+
+
+def read_scene_data(path: Path) -> object:
+    """The plain data of a scene file (yaml.safe_load), or SceneError when it is not valid YAML."""
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise SceneError(f"{path}: not valid YAML: {error}") from None
 
 
 def check_files(scene: Scene, base: Path, source: str) -> None:

@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "spraytaichi"
 # top to bottom; a module may import its own layer and any layer below, and the shared base
 LAYERS = [
     ["cli", "__main__"],
-    ["runner", "scene"],
+    ["runner", "scene", "sweep"],
     ["tasks", "studies"],
     ["render", "io"],
     ["cover", "paths", "robot"],
@@ -108,7 +108,8 @@ def test_imports_point_down(path):
     assert not upward, f"{path.relative_to(PACKAGE)} imports upwards: {upward}"
 
 
-@pytest.mark.parametrize("library, home", [("taichi", "compute"), ("pybullet", "robot"), ("open3d", "render")])
+@pytest.mark.parametrize("library, home", [("taichi", "compute"), ("pybullet", "robot"), ("open3d", "render"),
+                                           ("dask", "compute"), ("distributed", "compute")])
 def test_each_native_library_has_one_home(library, home):
     users = sorted(str(path.relative_to(PACKAGE)) for path in SOURCES
                    if any(name.split(".")[0] == library for _, name in imported_modules(path))

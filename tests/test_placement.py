@@ -250,10 +250,11 @@ def test_a_reachable_placement_is_feasible_and_its_joint_path_follows_the_tool(h
     assert not far.feasible and far.reason.startswith("unreachable") and far.fitness >= 3 * problem.infeasible_floor
 
 
-def test_worker_processes_evaluate_exactly_as_this_process(hood_problem):
-    """Placements around a reachable one, evaluated in 2 worker processes (fresh interpreters with their
-    own Taichi runtime) and in this process: the same feasibility, fitness and reasons; a failure inside a
-    worker comes back as one RuntimeError naming it, and the evaluator keeps working."""
+def test_dask_workers_evaluate_exactly_as_this_process(hood_problem):
+    """Placements around a reachable one, evaluated on a 2-worker Dask LocalCluster (spawned processes,
+    each with its own Taichi runtime) and in this process: the same feasibility, fitness and reasons,
+    bit for bit. The problem reaches every worker once (each builds one PlacementWorker), a failure
+    inside a worker comes back as one RuntimeError naming it, and the evaluator keeps working."""
     from spraytaichi.robot.evaluation_pool import PlacementEvaluator
 
     problem, _ = hood_problem
@@ -261,15 +262,23 @@ def test_worker_processes_evaluate_exactly_as_this_process(hood_problem):
     X = np.array([-1.3, 0.0, -0.6, 0.0, 0.0]) + rng.normal(0.0, [0.2, 0.2, 0.2, 0.15, 0.15], (24, 5))
     with PlacementEvaluator(problem, workers=1) as local:
         expected = local.evaluate(X)
-    with PlacementEvaluator(problem, workers=2) as evaluator:
+        assert local.describe() == {"backend": "in-process", "workers": 1}
+    lines = []
+    with PlacementEvaluator(problem, workers=2, progress=lines.append) as evaluator:
         got = evaluator.evaluate(X)
         with pytest.raises(RuntimeError, match="placement worker process failed"):
             evaluator.evaluate(np.zeros((4, 2)))
         again = evaluator.evaluate(X[:3])
+        facts = evaluator.describe()
+        built = evaluator.workers_built()
     assert 5 < sum(e.feasible for e in expected) < 20  # both outcomes are exercised
     assert [(e.feasible, e.fitness, e.reason) for e in got] == [(e.feasible, e.fitness, e.reason) for e in expected]
     assert [e.fitness for e in again] == [e.fitness for e in expected[:3]]
     assert evaluator.n_evaluations == 24 + 4 + 3
+    # 24 placements in 8 chunks, 3 in 3; the failing batch's chunks are not counted as done
+    assert facts["backend"] == "dask" and facts["workers"] == 2 and facts["local_cluster"] and facts["tasks"] == 8 + 3
+    assert sorted(built.values()) == [1, 1]  # one PlacementWorker per worker process
+    assert lines[0].startswith("dask: a local cluster at tcp://") and "dashboard http://" in lines[0]
 
 
 def test_projection_is_applied_before_evaluation(hood_problem):

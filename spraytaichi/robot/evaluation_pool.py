@@ -1,98 +1,99 @@
-"""Batches of placement evaluations, in parallel over worker processes (`PlacementEvaluator`).
+"""Batches of placement evaluations, in this process or in parallel on a Dask cluster (`PlacementEvaluator`).
 
-Each worker is a fresh interpreter (`evaluation_worker`) holding its own robot, pybullet world and
-single-threaded Taichi runtime; with one worker the evaluations run in this process. The evaluation of
+With one worker and no scheduler the evaluations run in this process. Otherwise they run on a
+`dask.distributed` cluster (`compute.cluster.open_client`): a new LocalCluster of spawned worker
+processes, or an existing cluster given by its scheduler address. The problem is sent to every worker
+once (scattered with broadcast); each worker builds its `PlacementWorker` (robot, pybullet world,
+Taichi runtime) from it on its first task and keeps it for the evaluator's lifetime. The evaluation of
 one placement is `placement_evaluation.PlacementWorker`.
 """
 
 from __future__ import annotations
 
-import os
-import pickle
-import queue
-import subprocess
-import sys
-from concurrent.futures import ThreadPoolExecutor
+import threading
+import uuid
 
 import numpy as np
 
+from ..compute.cluster import TaskProgress, cluster_line, default_workers, describe_client, gather_in_order, open_client
 from .placement_evaluation import Evaluation, PlacementProblem, PlacementWorker
 
+CHUNKS_PER_WORKER = 4  # a batch is cut into this many chunks per worker, handed out as workers become free
 
-class _WorkerProcess:
-    """One `evaluation_worker` process: a fresh interpreter holding its own robot and Taichi runtime."""
+# in a worker process: token of an evaluator -> its PlacementWorker (built on the first task)
+_worker_state: dict[str, PlacementWorker] = {}
+# a worker with several threads runs one evaluation at a time (one robot, one pybullet world, one Taichi runtime)
+_worker_lock = threading.Lock()
 
-    def __init__(self, problem: PlacementProblem):
-        package_root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-        env = dict(os.environ, SPRAYTAICHI_ARCH="cpu", SPRAYTAICHI_CPU_THREADS="1", OMP_NUM_THREADS="1",
-                   OPENBLAS_NUM_THREADS="1")
-        env["PYTHONPATH"] = os.pathsep.join(filter(None, [package_root, os.environ.get("PYTHONPATH")]))
-        self.process = subprocess.Popen([sys.executable, "-m", "spraytaichi.robot.evaluation_worker"],
-                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-        self._send(problem)
 
-    def _send(self, message) -> None:
-        try:
-            pickle.dump(message, self.process.stdin, protocol=pickle.HIGHEST_PROTOCOL)
-            self.process.stdin.flush()
-        except BrokenPipeError:
-            self._died()
+def evaluate_chunk(token: str, problem: PlacementProblem, X: np.ndarray) -> list[Evaluation]:
+    """A cluster task: the evaluations of placements X (k, 5) by this worker process's PlacementWorker
+    for the evaluator `token` (built from the scattered problem on first use)."""
+    with _worker_lock:
+        worker = _worker_state.get(token)
+        if worker is None:
+            worker = _worker_state[token] = PlacementWorker(problem)
+        return worker.evaluate(X)
 
-    def _died(self):
-        code = self.process.wait()
-        raise RuntimeError(f"a placement worker process ended unexpectedly (exit code {code}); its error output is above")
 
-    def evaluate(self, X: np.ndarray) -> list[Evaluation]:
-        self._send(X)
-        try:
-            status, answer = pickle.load(self.process.stdout)
-        except EOFError:
-            self._died()
-        if status != "ok":
-            raise RuntimeError(f"a placement worker process failed:\n{answer}")
-        return answer
+def release_worker(token: str) -> bool:
+    """Run on every worker when an evaluator closes: close and drop its PlacementWorker, if built."""
+    with _worker_lock:
+        worker = _worker_state.pop(token, None)
+        if worker is not None:
+            worker.close()
+    return worker is not None
 
-    def close(self) -> None:
-        if self.process.poll() is None:
-            try:
-                self._send(None)
-                self.process.stdin.close()
-                self.process.wait(timeout=30)
-            except (RuntimeError, OSError, subprocess.TimeoutExpired):
-                self.process.kill()
-                self.process.wait()
-        for stream in (self.process.stdin, self.process.stdout):
-            if not stream.closed:
-                stream.close()
+
+def built_workers() -> int:
+    """Run on a worker: how many PlacementWorkers this worker process holds."""
+    return len(_worker_state)
 
 
 class PlacementEvaluator:
-    """Evaluates batches of placements, in parallel over `workers` processes (1: in this process).
+    """Evaluates batches of placements, in parallel on a Dask cluster (one worker, no scheduler: in this
+    process).
 
         with PlacementEvaluator(problem, workers=2) as evaluator:
             results = evaluator.evaluate(X)          # X (k, 5) -> list of Evaluation
             fitness, feasible = evaluator(X)         # the plain arrays optimisers need
 
-    Counts every evaluation in `n_evaluations`. The worker processes are fresh interpreters
-    (`evaluation_worker`, started in about a second), each with its own robot, pybullet world and
-    single-threaded Taichi runtime; a batch is cut into 4 chunks per worker, handed out as workers
-    become free.
+    workers: size of the local cluster (default one per core); scheduler: address of an existing Dask
+    scheduler to use instead (its workers should run one thread each, with SPRAYTAICHI_ARCH=cpu and
+    SPRAYTAICHI_CPU_THREADS=1). progress(text) gets the cluster's description and dashboard address
+    once and 'done/total' task lines every 30 s. Counts every evaluation in `n_evaluations`; a batch
+    is cut into 4 chunks per worker. A failure inside a worker is raised as one RuntimeError naming it,
+    and the evaluator keeps working.
     """
 
-    def __init__(self, problem: PlacementProblem, workers: int | None = None, robot=None):
+    def __init__(self, problem: PlacementProblem, workers: int | None = None, robot=None,
+                 scheduler: str | None = None, progress=None):
         self.problem = problem
-        self.workers = max(1, workers if workers is not None else (os.cpu_count() or 1))
+        self.workers = max(1, workers if workers is not None else default_workers())
+        self.scheduler = scheduler
         self.n_evaluations = 0
+        self.cluster: dict | None = None  # describe_client's facts while on a cluster
         self._robot = robot
         self._local: PlacementWorker | None = None
-        self._processes: list[_WorkerProcess] = []
-        if self.workers > 1:
+        self._client = None
+        self._client_context = None
+        self._problem_future = None
+        self._token = uuid.uuid4().hex
+        self._progress = TaskProgress(progress, label="placement evaluations on dask")
+        if scheduler or self.workers > 1:
             try:
-                for _ in range(self.workers):
-                    self._processes.append(_WorkerProcess(problem))
+                self._start_cluster(progress)
             except BaseException:
                 self.close()
                 raise
+
+    def _start_cluster(self, progress) -> None:
+        self._client_context = open_client(self.scheduler, self.workers)
+        self._client = self._client_context.__enter__()
+        self.cluster = describe_client(self._client)
+        if progress is not None:
+            progress(cluster_line(self.cluster))
+        self._problem_future = self._client.scatter(self.problem, broadcast=True, hash=False)
 
     def __enter__(self) -> PlacementEvaluator:
         return self
@@ -101,43 +102,37 @@ class PlacementEvaluator:
         self.close()
 
     def close(self) -> None:
-        for process in self._processes:
-            process.close()
-        self._processes = []
+        """Release the workers' state and shut a local cluster down; close this process's worker."""
+        if self._client is not None:
+            try:
+                self._client.run(release_worker, self._token)
+            except Exception:  # noqa: BLE001 - a cluster that is already gone has nothing to release
+                pass
+        if self._client_context is not None:
+            context, self._client_context, self._client = self._client_context, None, None
+            context.__exit__(None, None, None)
         if self._local is not None:
             self._local.close()
+
+    @property
+    def tasks(self) -> int:
+        """Cluster tasks finished so far (0 in this process)."""
+        return self._progress.done
 
     def evaluate(self, X: np.ndarray) -> list[Evaluation]:
         """Evaluations of placements X (k, 5), in order."""
         X = np.atleast_2d(np.asarray(X, float))
         self.n_evaluations += len(X)
-        if not self._processes or len(X) == 1:
+        if self._client is None or len(X) == 1:
             return self.local_worker().evaluate(X)
-        chunks = np.array_split(X, min(len(X), 4 * len(self._processes)))
-        answers: list = [None] * len(chunks)
-        pending = queue.SimpleQueue()
-        for index in range(len(chunks)):
-            pending.put(index)
-
-        def serve(process: _WorkerProcess) -> None:
-            while True:
-                try:
-                    index = pending.get_nowait()
-                except queue.Empty:
-                    return
-                answers[index] = process.evaluate(chunks[index])
-
-        with ThreadPoolExecutor(len(self._processes)) as threads:
-            try:
-                for done in [threads.submit(serve, process) for process in self._processes]:
-                    done.result()  # re-raises a worker's failure here
-            except BaseException as error:  # a failure or Ctrl-C: hand out no more chunks
-                while not pending.empty():
-                    pending.get_nowait()
-                if isinstance(error, KeyboardInterrupt):  # and stop at once, not after the running chunks
-                    for process in self._processes:
-                        process.process.kill()
-                raise
+        n_workers = max(1, self.cluster["workers"])
+        chunks = np.array_split(X, min(len(X), CHUNKS_PER_WORKER * n_workers))
+        futures = [self._client.submit(evaluate_chunk, self._token, self._problem_future, chunk, pure=False)
+                   for chunk in chunks]
+        try:
+            answers = gather_in_order(futures, self._progress)
+        except Exception as error:  # a failure inside a worker: one error naming it
+            raise RuntimeError(f"a placement worker process failed: {type(error).__name__}: {error}") from error
         return [evaluation for part in answers for evaluation in part]
 
     def __call__(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -161,3 +156,13 @@ class PlacementEvaluator:
         """One placement evaluated in this process, keeping its joint path q; by default with the
         collision check at every tool pose (the exact confirmation of a final placement)."""
         return self.local_worker().evaluate(np.atleast_2d(x), keep_path=True, all_poses=all_poses)[0]
+
+    def workers_built(self) -> dict[str, int]:
+        """Worker address -> how many PlacementWorkers it holds (empty in this process)."""
+        return {} if self._client is None else self._client.run(built_workers)
+
+    def describe(self) -> dict:
+        """For the report: where the evaluations ran and how many cluster tasks they took."""
+        if self.cluster is None:
+            return {"backend": "in-process", "workers": 1}
+        return {"backend": "dask", **self.cluster, "tasks": self.tasks}

@@ -44,6 +44,9 @@ class TaskContext:
     timer: StageTimer
     results: dict[str, TaskResult] = field(default_factory=dict)
     index: int = 0  # position of the running task in scene.tasks
+    # parallel work (placement evaluations): a Dask scheduler address, or the local cluster's size
+    scheduler: str | None = None
+    workers: int | None = None
 
     def prefix(self, kind: str) -> str:
         """Sub-folder of the running task's files, e.g. '02_cover'."""

@@ -107,7 +107,8 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
     problem = PlacementProblem(tp.poses, tp.times, context.surface, tool=robot.tool, weights=weights,
                                min_height=spec.min_height_mm * 1e-3, max_tilt=math.radians(spec.max_tilt_deg),
                                collisions=spec.collisions, clearance_margin=spec.clearance_margin_mm * 1e-3)
-    with PlacementEvaluator(problem, workers=spec.workers, robot=robot) as evaluator:
+    workers = context.workers if context.workers is not None else spec.workers  # --workers before the scene's key
+    with PlacementEvaluator(problem, workers=workers, robot=robot, scheduler=context.scheduler, progress=say) as evaluator:
         start = time.perf_counter()
         results = run_methods(spec, evaluator, reduction, directions, context.seed, say)
         timings["methods"] = time.perf_counter() - start
@@ -116,13 +117,15 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
             best, best_key, tries = confirm_best(evaluator, results)
         timings["confirmation"] = time.perf_counter() - start
         closest = closest_infeasible(results, evaluator) if best is None else None
+        evaluation = evaluator.describe()
     rows = methods_rows(results, context.scene.workpiece.shape)
     outputs = [methods_records(f"{prefix}/methods.csv", rows)]
     report = {"kind": KIND, "tool_path": tp.facts, "robot": robot.name,
               "reduction": {"method": spec.reduction, "grid": list(spec.grid), "spacing_m": reduction.grid.spacing,
                             "radius_m": reduction.radius, "feasible_nodes": reduction.counts(),
                             "timings_s": reduction.timings_s},
-              "directions": len(directions), "methods": rows, "timings_s": timings, "metrics": {}}
+              "directions": len(directions), "methods": rows, "evaluation": evaluation, "timings_s": timings,
+              "metrics": {}}
     if best is None:
         report["result"] = "no feasible placement"
         report["closest_candidate"] = closest
