@@ -27,7 +27,7 @@ from .errors import SceneError, SprayTaichiError
 from .io.output import ResultFolder, write_json
 from .io.tables import write_records
 from .render.sweep_plots import plot_sweep
-from .scene import Scene, check_files, parse_scene, read_scene_data, rename_deprecated_keys
+from .scene import Scene, TaskEntry, check_files, parse_scene, read_scene_data, rename_deprecated_keys
 
 MAX_PLOTTED_METRICS = 12
 
@@ -92,6 +92,8 @@ def check_key(scene: Scene, key: str) -> None:
             fields = model.model_fields
             if not isinstance(part, str) or part not in fields:
                 raise SceneError(f"--vary {key}: '{part}' is not a key of {where} (keys there: {', '.join(sorted(fields))})")
+            if isinstance(current, TaskEntry) and part != current.kind:  # the one key of a task is its kind
+                raise SceneError(f"--vary {key}: '{part}' is not set in {where} (that task is a {current.kind} task)")
             current = getattr(current, part) if current is not None else None
             model = type(current) if isinstance(current, BaseModel) else (
                 field_model(fields[part].annotation) if current is None else None)
@@ -237,13 +239,15 @@ def row_of(row: dict, metrics: list[str]) -> dict:
 
 
 def plotted_metrics(summary: dict) -> dict:
-    """The numeric metrics to plot, {name: [value or nan per variant]}: those with a finite value for
-    some variant, at most MAX_PLOTTED_METRICS (first in report order), then the wall time."""
+    """The numeric metrics to plot, {name: [value or nan per variant]}: those that differ between
+    variants (a constant one says nothing about the key; the CSV has it), at most MAX_PLOTTED_METRICS
+    (first in report order), then the wall time."""
     chosen = {}
     for name in summary["metrics"]:
         column = [row["metrics"].get(name) for row in summary["variants"]]
         numbers = [float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan for v in column]
-        if any(math.isfinite(v) for v in numbers) and len(chosen) < MAX_PLOTTED_METRICS:
+        finite = {v for v in numbers if math.isfinite(v)}
+        if len(finite) > 1 and len(chosen) < MAX_PLOTTED_METRICS:
             chosen[name] = numbers
     chosen["wall_time_s"] = [row["wall_time_s"] for row in summary["variants"]]
     return chosen

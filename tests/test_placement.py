@@ -281,6 +281,37 @@ def test_dask_workers_evaluate_exactly_as_this_process(hood_problem):
     assert lines[0].startswith("dask: a local cluster at tcp://") and "dashboard http://" in lines[0]
 
 
+def test_an_existing_scheduler_evaluates_exactly_as_this_process_and_stays_up(hood_problem, monkeypatch):
+    """--scheduler / compute.scheduler: an evaluator on a cluster it did not start (here an in-process
+    one) gives the same evaluations, releases its workers' state when it closes and leaves the cluster
+    running; an address nobody listens on is one DeviceError naming it."""
+    from distributed import Client, LocalCluster
+
+    from spraytaichi.compute import cluster as cluster_module
+    from spraytaichi.errors import DeviceError
+    from spraytaichi.robot import evaluation_pool
+    from spraytaichi.robot.evaluation_pool import PlacementEvaluator
+
+    problem, _ = hood_problem
+    rng = np.random.default_rng(5)
+    X = np.array([-1.3, 0.0, -0.6, 0.0, 0.0]) + rng.normal(0.0, [0.2, 0.2, 0.2, 0.15, 0.15], (6, 5))
+    with PlacementEvaluator(problem, workers=1) as local:
+        expected = local.evaluate(X)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as existing:
+        with PlacementEvaluator(problem, scheduler=existing.scheduler_address) as evaluator:
+            got = evaluator.evaluate(X)
+            facts = evaluator.describe()
+            assert evaluation_pool.built_workers() == 1  # the in-process worker holds this evaluator's worker
+        assert evaluation_pool.built_workers() == 0
+        with Client(existing.scheduler_address) as client:  # still up
+            assert len(client.scheduler_info()["workers"]) == 1
+    assert [(e.feasible, e.fitness, e.reason) for e in got] == [(e.feasible, e.fitness, e.reason) for e in expected]
+    assert facts["scheduler"] == existing.scheduler_address and not facts["local_cluster"] and facts["tasks"] == 6
+    monkeypatch.setattr(cluster_module, "CONNECT_TIMEOUT_S", 1)
+    with pytest.raises(DeviceError, match="cannot connect to the Dask scheduler at 'tcp://127.0.0.1:9'"):
+        PlacementEvaluator(problem, scheduler="tcp://127.0.0.1:9")
+
+
 def test_projection_is_applied_before_evaluation(hood_problem):
     problem, _ = hood_problem
     x = np.array([2.0, 0.0, 0.5, 0.0, 1.8])  # tilted past the hemisphere and the workpiece below the base
