@@ -160,9 +160,10 @@ def flat_metrics(report: dict) -> dict:
     return flat
 
 
-def run_variant(scene_path: str, data: dict, out_dir: str) -> dict:
-    """A cluster task: one scene run of a variant into out_dir; returns its status, wall time and
-    flat metrics (the run's own error message as status when it fails on bad input)."""
+def run_variant(scene_path: str, data: dict, out_dir: str, in_worker: bool = False) -> dict:
+    """A cluster task (in_worker) or a plain call: one scene run of a variant into out_dir; returns its
+    status, wall time and flat metrics (the run's own error message as status when it fails on bad
+    input). In a worker the off-screen renderer is released in the thread that used it."""
     from .runner import run_scene
 
     start = time.perf_counter()
@@ -170,6 +171,11 @@ def run_variant(scene_path: str, data: dict, out_dir: str) -> dict:
         report = run_scene(scene_path, out_dir, quiet=True, workers=1, scene_data=data)
     except SprayTaichiError as error:
         return {"status": f"error: {error}", "wall_time_s": time.perf_counter() - start, "metrics": {}}
+    finally:
+        if in_worker:
+            from .render.offscreen import release_renderer
+
+            release_renderer()
     return {"status": "ok", "wall_time_s": time.perf_counter() - start, "metrics": flat_metrics(report)}
 
 
@@ -201,7 +207,7 @@ def run_sweep(scene_path: str | Path, vary: str, out_dir: str | Path | None = No
                 cluster = describe_client(client)
                 say(cluster_line(cluster))
                 say(f"sweep {key}: {len(values)} variants as cluster tasks")
-                futures = [client.submit(run_variant, str(Path(scene_path).resolve()), variant, sub, pure=False)
+                futures = [client.submit(run_variant, str(Path(scene_path).resolve()), variant, sub, True, pure=False)
                            for variant, sub in zip(variants, folders)]
                 outcomes = gather_in_order(futures, TaskProgress(say, label=f"sweep {key}", every_s=0.0))
         summary = sweep_summary(scene_path, key, values, names, outcomes, cluster, time.perf_counter() - started)

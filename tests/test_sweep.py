@@ -9,7 +9,7 @@ import json
 import pytest
 import yaml
 
-TINY = {"name": "tiny-plane", "workpiece": {"shape": "plane", "size_mm": [120, 120], "edge_mm": 4},
+TINY = {"name": "tiny-plane", "workpiece": {"shape": "plane", "size_mm": [80, 80], "edge_mm": 5},
         "target": {"kind": "constant", "thickness_mm": 0.02},
         "tasks": [{"simulate": {"raster": {"standoff_mm": 100, "pitch_mm": 20, "speed_mm_s": 750}, "visibility": False}}],
         "output": {"images": []}}

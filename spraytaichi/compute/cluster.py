@@ -63,7 +63,12 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     import dask
     from distributed import Client, LocalCluster
 
-    config = {"distributed.worker.multiprocessing-method": "spawn"}
+    config = {"distributed.worker.multiprocessing-method": "spawn",
+              # measured on the placement evaluation (one 300-placement chunk, thread CPU time): dask's default
+              # MALLOC_TRIM_THRESHOLD_=65536 for its workers makes numpy's temporaries go back to the system and
+              # costs about 40 %, its 10 ms statistical profiler about 10 % more; both off: as fast as a plain process
+              "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+              "distributed.worker.profile.enabled": False}
     with quiet_dask_logs(), dask.config.set(config):
         if scheduler:
             try:
@@ -93,7 +98,15 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             finally:
                 client.close()
         finally:
-            cluster.close()
+            # a worker slow to exit (Taichi and pybullet teardown on a loaded machine) is killed after a few
+            # seconds with a WARNING: its work is done and its state released, so that line is noise
+            nanny = logging.getLogger("distributed.nanny")
+            level = nanny.level
+            nanny.setLevel(logging.ERROR)
+            try:
+                cluster.close()
+            finally:
+                nanny.setLevel(level)
 
 
 def describe_client(client) -> dict:

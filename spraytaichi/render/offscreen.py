@@ -169,4 +169,10 @@ def _release_renderer():
         gc.collect()
 
 
+def release_renderer() -> None:
+    """Release the renderer now, in the calling thread: a cluster worker renders in one of its threads,
+    and Filament aborts the process if the renderer is released from another thread at exit."""
+    _release_renderer()
+
+
 atexit.register(_release_renderer)
