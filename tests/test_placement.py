@@ -306,7 +306,8 @@ def test_an_existing_scheduler_evaluates_exactly_as_this_process_and_stays_up(ho
         with Client(existing.scheduler_address) as client:  # still up
             assert len(client.scheduler_info()["workers"]) == 1
     assert [(e.feasible, e.fitness, e.reason) for e in got] == [(e.feasible, e.fitness, e.reason) for e in expected]
-    assert facts["scheduler"] == existing.scheduler_address and not facts["local_cluster"] and facts["tasks"] == 6
+    # 6 placements in 4 chunks (4 per worker, one worker)
+    assert facts["scheduler"] == existing.scheduler_address and not facts["local_cluster"] and facts["tasks"] == 4
     monkeypatch.setattr(cluster_module, "CONNECT_TIMEOUT_S", 1)
     with pytest.raises(DeviceError, match="cannot connect to the Dask scheduler at 'tcp://127.0.0.1:9'"):
         PlacementEvaluator(problem, scheduler="tcp://127.0.0.1:9")

@@ -28,7 +28,7 @@ def test_design_example_keys_validate():
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"colour": "red"}, r"colour: unknown key; allowed keys here: arch, description"),
+    ({"colour": "red"}, r"colour: unknown key; allowed keys here: arch, compute, description"),
     ({"gun": {"opening_angle_deg": "wide"}}, r"gun.opening_angle_deg: Input should be a valid number.*'wide'"),
     ({"gun": {"opening_angle_deg": -5}}, r"gun.opening_angle_deg: Input should be greater than 0 \(got -5\)"),
     ({"gun": {"nozzle": 1}}, r"gun.nozzle: unknown key; allowed keys here: beta, flow_mm3_s"),
