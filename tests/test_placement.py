@@ -250,10 +250,11 @@ def test_a_reachable_placement_is_feasible_and_its_joint_path_follows_the_tool(h
     assert not far.feasible and far.reason.startswith("unreachable") and far.fitness >= 3 * problem.infeasible_floor
 
 
-def test_worker_processes_evaluate_exactly_as_this_process(hood_problem):
-    """Placements around a reachable one, evaluated in 2 worker processes (fresh interpreters with their
-    own Taichi runtime) and in this process: the same feasibility, fitness and reasons; a failure inside a
-    worker comes back as one RuntimeError naming it, and the evaluator keeps working."""
+def test_dask_workers_evaluate_exactly_as_this_process(hood_problem):
+    """Placements around a reachable one, evaluated on a 2-worker Dask LocalCluster (spawned processes,
+    each with its own Taichi runtime) and in this process: the same feasibility, fitness and reasons,
+    bit for bit. The problem reaches every worker once (each builds one PlacementWorker), a failure
+    inside a worker comes back as one RuntimeError naming it, and the evaluator keeps working."""
     from spraytaichi.robot.evaluation_pool import PlacementEvaluator
 
     problem, _ = hood_problem
@@ -261,15 +262,55 @@ def test_worker_processes_evaluate_exactly_as_this_process(hood_problem):
     X = np.array([-1.3, 0.0, -0.6, 0.0, 0.0]) + rng.normal(0.0, [0.2, 0.2, 0.2, 0.15, 0.15], (24, 5))
     with PlacementEvaluator(problem, workers=1) as local:
         expected = local.evaluate(X)
-    with PlacementEvaluator(problem, workers=2) as evaluator:
+        assert local.describe() == {"backend": "in-process", "workers": 1}
+    lines = []
+    with PlacementEvaluator(problem, workers=2, progress=lines.append) as evaluator:
         got = evaluator.evaluate(X)
         with pytest.raises(RuntimeError, match="placement worker process failed"):
             evaluator.evaluate(np.zeros((4, 2)))
         again = evaluator.evaluate(X[:3])
+        facts = evaluator.describe()
+        built = evaluator.workers_built()
     assert 5 < sum(e.feasible for e in expected) < 20  # both outcomes are exercised
     assert [(e.feasible, e.fitness, e.reason) for e in got] == [(e.feasible, e.fitness, e.reason) for e in expected]
     assert [e.fitness for e in again] == [e.fitness for e in expected[:3]]
     assert evaluator.n_evaluations == 24 + 4 + 3
+    # 24 placements in 8 chunks, 3 in 3; the failing batch's chunks are not counted as done
+    assert facts["backend"] == "dask" and facts["workers"] == 2 and facts["local_cluster"] and facts["tasks"] == 8 + 3
+    assert sorted(built.values()) == [1, 1]  # one PlacementWorker per worker process
+    assert lines[0].startswith("dask: a local cluster at tcp://") and "dashboard http://" in lines[0]
+
+
+def test_an_existing_scheduler_evaluates_exactly_as_this_process_and_stays_up(hood_problem, monkeypatch):
+    """--scheduler / compute.scheduler: an evaluator on a cluster it did not start (here an in-process
+    one) gives the same evaluations, releases its workers' state when it closes and leaves the cluster
+    running; an address nobody listens on is one DeviceError naming it."""
+    from distributed import Client, LocalCluster
+
+    from spraytaichi.compute import cluster as cluster_module
+    from spraytaichi.errors import DeviceError
+    from spraytaichi.robot import evaluation_pool
+    from spraytaichi.robot.evaluation_pool import PlacementEvaluator
+
+    problem, _ = hood_problem
+    rng = np.random.default_rng(5)
+    X = np.array([-1.3, 0.0, -0.6, 0.0, 0.0]) + rng.normal(0.0, [0.2, 0.2, 0.2, 0.15, 0.15], (6, 5))
+    with PlacementEvaluator(problem, workers=1) as local:
+        expected = local.evaluate(X)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as existing:
+        with PlacementEvaluator(problem, scheduler=existing.scheduler_address) as evaluator:
+            got = evaluator.evaluate(X)
+            facts = evaluator.describe()
+            assert evaluation_pool.built_workers() == 1  # the in-process worker holds this evaluator's worker
+        assert evaluation_pool.built_workers() == 0
+        with Client(existing.scheduler_address) as client:  # still up
+            assert len(client.scheduler_info()["workers"]) == 1
+    assert [(e.feasible, e.fitness, e.reason) for e in got] == [(e.feasible, e.fitness, e.reason) for e in expected]
+    # 6 placements in 4 chunks (4 per worker, one worker)
+    assert facts["scheduler"] == existing.scheduler_address and not facts["local_cluster"] and facts["tasks"] == 4
+    monkeypatch.setattr(cluster_module, "CONNECT_TIMEOUT_S", 1)
+    with pytest.raises(DeviceError, match="cannot connect to the Dask scheduler at 'tcp://127.0.0.1:9'"):
+        PlacementEvaluator(problem, scheduler="tcp://127.0.0.1:9")
 
 
 def test_projection_is_applied_before_evaluation(hood_problem):

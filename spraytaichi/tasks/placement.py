@@ -119,6 +119,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
                   "methods": [], "timings_s": timings, "metrics": {}}
         return TaskResult(report, outputs=[methods_records(f"{prefix}/methods.csv", [])])
     searches = []  # one placement search per gun roll angle (Sec. 5.3.4: free for a symmetric cone)
+    workers = context.workers if context.workers is not None else spec.workers  # --workers before the scene's key
     timings["methods"] = timings["confirmation"] = 0.0
     for roll in spec.tool_path.roll_deg:
         if len(spec.tool_path.roll_deg) > 1:
@@ -127,7 +128,8 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
         problem = PlacementProblem(poses, tp.times, context.surface, tool=robot.tool, weights=weights,
                                    min_height=spec.min_height_mm * 1e-3, max_tilt=math.radians(spec.max_tilt_deg),
                                    collisions=spec.collisions, clearance_margin=spec.clearance_margin_mm * 1e-3)
-        with PlacementEvaluator(problem, workers=spec.workers, robot=robot) as evaluator:
+        with PlacementEvaluator(problem, workers=workers, robot=robot, scheduler=context.scheduler,
+                                progress=say) as evaluator:
             start = time.perf_counter()
             results = run_methods(spec, evaluator, reduction, directions, context.seed, say)
             timings["methods"] += time.perf_counter() - start
@@ -136,6 +138,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
                 best, best_key, tries = confirm_best(evaluator, results)
             timings["confirmation"] += time.perf_counter() - start
             closest = closest_infeasible(results, evaluator) if best is None else None
+            evaluation = evaluator.describe()
         searches.append({"roll_deg": roll, "poses": poses, "results": results, "best": best, "key": best_key,
                          "tries": tries, "closest": closest})
     found = [search for search in searches if search["best"] is not None]
@@ -153,7 +156,8 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
               "reduction": {"method": spec.reduction, "grid": list(spec.grid), "spacing_m": reduction.grid.spacing,
                             "radius_m": reduction.radius, "feasible_nodes": reduction.counts(),
                             "timings_s": reduction.timings_s},
-              "directions": len(directions), "methods": rows, "timings_s": timings, "metrics": {}}
+              "directions": len(directions), "methods": rows, "evaluation": evaluation, "timings_s": timings,
+              "metrics": {}}
     if best is None:
         report["result"] = "no feasible placement"
         report["closest_candidate"] = closest
