@@ -54,6 +54,10 @@ def task_summary(task: dict) -> str:
                 f"{metrics['within_limits']}; deviation max {metrics['deviation_max_mm']:.2f} mm, rms "
                 f"{metrics['deviation_rms_mm']:.2f} mm, {metrics['deviation_max_deg']:.3f} deg; fitness "
                 f"{metrics['fitness']:.6g}; {metrics['evaluations']} evaluations")
+    if task["kind"] == "isoline_optimisation" and task["search"]["mode"] == "contour":
+        return (f"peaks {metrics['peaks_start']} -> {metrics['peaks_chosen']}; f (Eq. 4.9) "
+                f"{metrics['combined_start']:.4g} -> {metrics['combined_chosen']:.4g}; {metrics['evaluations']} "
+                f"evaluations, {metrics['seconds']:.1f} s")
     if task["kind"] == "isoline_optimisation":
         chosen, default = metrics["chosen"], metrics["lower_boundary_seed"]
         return (f"chosen seed f_# {chosen['f_count']}, f_kn {chosen['f_kn_rad']:.1f}, f_kg {chosen['f_kg_rad']:.1f} rad "

@@ -36,6 +36,11 @@ def build_surface(scene: Scene, base: Path, seed: int) -> Surface:
     workpiece = scene.workpiece
     if workpiece.mesh is not None:
         return load_surface(resolve(base, workpiece.mesh), workpiece.units, repair=workpiece.repair)
+    if workpiece.shape == "lobed_plate":  # the thesis's Sec. 4.4.6 plate: a grid, not a make_shape shape
+        from .surface.lobed_plate import lobed_plate
+
+        n = 129 if workpiece.edge_mm is None else max(3, int(round(240.0 / workpiece.edge_mm)) + 1)
+        return lobed_plate(n)
     from .surface.shapes import make_shape
 
     params = workpiece.shape_params()

@@ -28,7 +28,7 @@ from .errors import SceneError
 from .tasks import TASK_MODULES
 
 SHAPES = ("plane", "saddle", "cylinder", "sphere", "interior_cylinder", "interior_sphere", "hood_small", "hood_large",
-          "die_part")
+          "die_part", "lobed_plate")
 IMAGE_NAMES = ("coating_error", "coating_height", "guns", "cover_distance", "cover_time_density", "convergence", "path",
                "cusp_height", "front", "isolines")
 TASK_KINDS = tuple(TASK_MODULES)  # the kinds that have a task module (spraytaichi.tasks)
@@ -72,6 +72,12 @@ class Workpiece(Strict):
                 raise ValueError(f"keys {used} only apply to a parametric 'shape', not to a 'mesh' file")
         elif "repair" in self.model_fields_set:
             raise ValueError("key 'repair' only applies to a 'mesh' file (parametric shapes need no repair)")
+        elif self.shape == "lobed_plate":
+            used = [key for key in self.shape_params() if key != "edge_mm"] + (["jitter"] if self.jitter else [])
+            if used:
+                raise ValueError(f"shape 'lobed_plate' (the thesis's Sec. 4.4.6 plate, a grid) takes only edge_mm "
+                                 f"(the grid step along its 240 mm bottom edge; default 1.875, 129 x 129 vertices), "
+                                 f"not {used}")
         return self
 
     def shape_params(self) -> dict:
@@ -338,6 +344,26 @@ class IsolineWeights(Strict):
         return np.array([self.count, self.normal_curvature, self.geodesic_curvature])
 
 
+class MedialAxisPruningSpec(Strict):
+    """Pruning of the medial axis (geodesic.MedialAxisPruning): rule 'slope', threshold >= 0."""
+
+    rule: Literal["slope"] = "slope"
+    threshold: NonNegativeFloat = 0.5
+
+
+class ContourObjectiveWeights(Strict):
+    """c_kg, c_top, c_grad, c_iso of Eq. 4.9 (the thesis's 100 / 30 / 300 / 1 by default)."""
+
+    kg: NonNegativeFloat = 100.0
+    top: NonNegativeFloat = 30.0
+    grad: NonNegativeFloat = 300.0
+    iso: NonNegativeFloat = 1.0
+
+
+DIRECTION_KEYS = ("sample_points", "directions", "refinement_directions", "radius_mm", "curvature_group", "weights")
+CONTOUR_KEYS = ("pruning", "objective_weights", "budget", "population")
+
+
 class IsolineOptimisationTask(Strict):
     """Isoline optimisation (thesis chapter 4). Mode direction (Sec. 4.5): the seed curve of direction-parallel
     paths is the bisector of two surface points, found by grid search: `sample_points` points spread by Turk
@@ -346,7 +372,12 @@ class IsolineOptimisationTask(Strict):
     `spacing_mm` apart, curvatures summed in groups of `curvature_group` before the absolute value. The
     seed is chosen by the weighted sum of `weights` (Eq. 4.10), or with `pareto: true` as the balanced
     member of the Pareto set. A later spray_path or milling task takes it with `seed_curve: from_optimisation`.
-    Mode contour (Sec. 4.4) is not built yet."""
+    Mode contour (Sec. 4.4): the boundary's medial axis (pruned by `pruning`) carries node weights that
+    shape a contour-parallel depth function; CMA-ES minimises Eq. 4.9 with `objective_weights` in `budget`
+    evaluations, or with `pareto: true` MO-CMA-ES of `population` kernels finds the Pareto set of
+    (f_kg, f_top, f_grad, f_iso) in `budget` evaluations and its balanced member is chosen; isolines are
+    drawn `spacing_mm` apart. A later contour_parallel spray_path with `seed_curve: from_optimisation`
+    follows the isolines of the optimised depth."""
 
     mode: Literal["direction", "contour"] = "direction"
     spacing_mm: PositiveFloat = 10.0
@@ -357,15 +388,29 @@ class IsolineOptimisationTask(Strict):
     curvature_group: Annotated[int, Field(ge=1, le=100)] = 3
     weights: IsolineWeights = IsolineWeights()
     pareto: bool = False
+    pruning: MedialAxisPruningSpec = MedialAxisPruningSpec()
+    objective_weights: ContourObjectiveWeights = ContourObjectiveWeights()
+    budget: Annotated[int, Field(ge=1, le=10_000_000)] = 2000
+    population: Annotated[int, Field(ge=2, le=10000)] = 250
 
     @model_validator(mode="after")
-    def _built_modes(self):
-        if self.mode == "contour":
-            raise ValueError("mode 'contour' (contour-parallel isoline optimisation by weighted medial axes, "
-                             "Sec. 4.4) is not built yet; use mode 'direction'")
-        if self.pareto and "weights" in self.model_fields_set:
-            raise ValueError("give either weights (the weighted sum of Eq. 4.10 chooses the seed) or pareto: true "
-                             "(the balanced member of the Pareto set), not both")
+    def _mode_keys(self):
+        given = self.model_fields_set
+        other = DIRECTION_KEYS if self.mode == "contour" else CONTOUR_KEYS
+        wrong = [key for key in other if key in given]
+        if wrong:
+            raise ValueError(f"keys {wrong} do not apply to mode '{self.mode}' (mode direction: "
+                             f"{', '.join(DIRECTION_KEYS)}; mode contour: {', '.join(CONTOUR_KEYS)})")
+        chosen_by = "objective_weights" if self.mode == "contour" else "weights"
+        if self.pareto and chosen_by in given:
+            raise ValueError(f"give either {chosen_by} (the weighted sum chooses the "
+                             f"{'weights' if self.mode == 'contour' else 'seed'}) or pareto: true (the balanced "
+                             "member of the Pareto set), not both")
+        if self.mode == "contour" and "population" in given and not self.pareto:
+            raise ValueError("key 'population' (MO-CMA-ES kernels) only applies with pareto: true")
+        if self.mode == "contour" and self.pareto and self.budget < self.population:
+            raise ValueError(f"budget ({self.budget}) must be at least the population ({self.population}): "
+                             "every kernel is evaluated once at the start")
         return self
 
 

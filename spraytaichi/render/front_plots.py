@@ -55,3 +55,44 @@ def plot_front(objectives, pareto, out_png: str | Path, *, title: str, labels: t
     figure.savefig(out_png)
     plt.close(figure)
     return str(out_png)
+
+
+def plot_front_pairs(objectives, out_png: str | Path, *, title: str, labels, chosen=None, reference=None,
+                     reference_label: str = "reference") -> str:
+    """A Pareto set of objectives (k, d), d >= 2, in all d (d - 1) / 2 pairwise projections (as thesis
+    Fig. 4.6); chosen: index of the selected member (red star); reference (d,): another solution (black
+    cross). Rows with a non-finite value are left out. Returns the path."""
+    objectives = np.asarray(objectives, dtype=np.float64)
+    if objectives.ndim != 2 or objectives.shape[1] < 2 or len(labels) != objectives.shape[1]:
+        raise RenderError(f"plot_front_pairs needs objectives (k, d >= 2) and d labels, got {objectives.shape}, "
+                          f"{len(labels)} labels")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    finite = np.isfinite(objectives).all(axis=1)
+    pairs = [(i, j) for i in range(objectives.shape[1]) for j in range(i + 1, objectives.shape[1])]
+    columns = min(3, len(pairs))
+    rows = (len(pairs) + columns - 1) // columns
+    figure, axes = plt.subplots(rows, columns, figsize=(4.6 * columns, 4.0 * rows), dpi=110, squeeze=False)
+    for slot, (i, j) in enumerate(pairs):
+        ax = axes.flat[slot]
+        ax.scatter(objectives[finite, i], objectives[finite, j], s=10, c="tab:blue",
+                   label=f"Pareto set ({finite.sum()})")
+        if chosen is not None:
+            ax.scatter(objectives[chosen, i], objectives[chosen, j], s=120, c="tab:red", marker="*", label="chosen")
+        if reference is not None:
+            ax.scatter(reference[i], reference[j], s=60, c="k", marker="x", label=reference_label)
+        ax.set_xlabel(labels[i])
+        ax.set_ylabel(labels[j])
+        ax.grid(alpha=0.3)
+        if slot == 0:
+            ax.legend(fontsize=7, loc="best")
+    for ax in list(axes.flat)[len(pairs):]:
+        ax.axis("off")
+    figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(out_png)
+    plt.close(figure)
+    return str(out_png)

@@ -1,14 +1,15 @@
 """Scene task `isoline_optimisation`: the seed curve of direction-parallel paths by grid search (Sec. 4.5).
 
 Wiring only: the planner is spraytaichi.paths.seed_search (bisector seeds of point pairs, straightest-geodesic
-semicircles, the objectives of spraytaichi.paths.isoline_quality, the Pareto set and Eq. 4.10). Mode
-`contour` (Sec. 4.4) is refused by the schema until it is built.
+semicircles, the objectives of spraytaichi.paths.isoline_quality, the Pareto set and Eq. 4.10).
 
 Metrics: f_#, f_kn, f_kg of the chosen seed and of the default seed along the lower boundary, the numbers
 of evaluations, distance solves and Pareto members, seconds. Outputs: front.csv (every evaluated pair),
 seed.csv (the chosen bisector), isolines.csv (its isolines), front.png (Fig. 4.10), isolines.png and
 default_isolines.png (Fig. 4.11: the distance field with its isolines and the seed). Hands on an
 OptimisedSeed; a later spray_path or milling task with `seed_curve: from_optimisation` uses it.
+Mode `contour` (Sec. 4.4) is wired in spraytaichi.tasks.isoline_contour (it hands on an OptimisedContour,
+whose depth a later contour_parallel spray_path with `seed_curve: from_optimisation` follows).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from ..errors import GeodesicError, PathError, SceneError
 from ..paths import seed_search
 from .coating import field_image
 from .context import Image, Table, TaskContext, TaskResult
+from .isoline_contour import OptimisedContour, optimised_contour_spec, run_contour
 
 if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
     from ..scene import IsolineOptimisationTask
@@ -46,7 +48,10 @@ class OptimisedSeed:
 
 
 def run(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResult:
-    """Grid search, the default seed for comparison; the report, tables and images."""
+    """Grid search, the default seed for comparison; the report, tables and images (mode contour:
+    isoline_contour.run_contour)."""
+    if spec.mode == "contour":
+        return run_contour(spec, context)
     prefix, surface, timer = context.prefix(KIND), context.surface, context.timer
     weights = None if spec.pareto else spec.weights.as_array()
     try:
@@ -180,9 +185,22 @@ def resolve_optimised_seed(spec, context: TaskContext, kind: str):
     if result is None:
         raise SceneError(f"tasks.{context.index}.{kind}: seed_curve '{FROM_OPTIMISATION}' takes the seed of an "
                          f"earlier '{KIND}' task; put one before this task")
+    if isinstance(result.handed_on, OptimisedContour):
+        return optimised_contour_spec(spec, context, kind, result)
     polyline = result.handed_on.seed_polyline()
     if len(result.handed_on.seed) > 1:
         context.say(f"  the optimised seed has {len(result.handed_on.seed)} pieces; the longest is the seed curve")
     data = spec.model_dump()
     data["seed_curve"] = {"polyline": polyline.tolist()}
     return type(spec).model_validate(data)
+
+
+def optimised_distances(spec, context: TaskContext):
+    """The depth (n,) of the latest contour-mode isoline_optimisation for a task with `seed_curve:
+    from_optimisation` (the distance field its contour-parallel isolines follow); None otherwise."""
+    if spec.seed_curve != FROM_OPTIMISATION:
+        return None
+    result = context.results.get(KIND)
+    if result is None or not isinstance(result.handed_on, OptimisedContour):
+        return None
+    return result.handed_on.depth

@@ -37,9 +37,10 @@ PATH_CSV_HEADER = ("gun_x_mm,gun_y_mm,gun_z_mm,dir_x,dir_y,dir_z,speed_mm_s,time
                    "surface_x_mm,surface_y_mm,surface_z_mm,on_surface,distance_mm,interval_mm,time_density_s_mm2")
 
 
-def build_surface_path(spec: SprayPathTask, surface, gun, standoff_mm: float):
+def build_surface_path(spec: SprayPathTask, surface, gun, standoff_mm: float, distances=None):
     """The ordered surface path of a spray_path task (isolines, edge passes, overruns), the number of
-    edge passes and the overrun length (mm)."""
+    edge passes and the overrun length (mm). distances (n,): the field a contour_parallel path follows
+    instead of the boundary distance (an optimised depth, `seed_curve: from_optimisation`)."""
     passes = spec.edge_passes
     if passes == "auto":
         passes = int(math.ceil(gun.footprint_radius(standoff_mm) / spec.spacing_mm))
@@ -49,13 +50,15 @@ def build_surface_path(spec: SprayPathTask, surface, gun, standoff_mm: float):
                                            edge_passes=passes, smoothing_radius_mm=spec.smoothing_radius_mm)
     else:
         path = patterns.contour_parallel(surface, spec.spacing_mm, spiral=spec.spiral, first_offset=spec.first_offset,
-                                         edge_passes=passes, smoothing_radius_mm=spec.smoothing_radius_mm)
+                                         edge_passes=passes, smoothing_radius_mm=spec.smoothing_radius_mm,
+                                         distances=distances)
     overrun = spec.overrun_mm if spec.overrun_mm is not None else gun.footprint_radius(standoff_mm)
     return add_overruns(path, overrun, surface), passes, overrun
 
 
-def plan_spray(spec: SprayPathTask, context: TaskContext, cover):
-    """The surface path and the spray path (gun poses, speeds) of the task, and facts for the report."""
+def plan_spray(spec: SprayPathTask, context: TaskContext, cover, distances=None):
+    """The surface path and the spray path (gun poses, speeds) of the task, and facts for the report
+    (distances: see build_surface_path)."""
     if spec.method == "interval":
         from .spray_interval import interval_plan
 
@@ -63,7 +66,7 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover):
     timer, surface, gun = context.timer, context.surface, context.gun
     standoff = spec.standoff_mm if spec.method == "constant" else float(np.mean(cover.distance))
     with timer.stage("path", f"{spec.pattern}, spacing {spec.spacing_mm:g} mm"):
-        path, passes, overrun = build_surface_path(spec, surface, gun, standoff)
+        path, passes, overrun = build_surface_path(spec, surface, gun, standoff, distances)
     timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
               f"non-impact {path.travel_length:,.0f} mm")
     if spec.method == "constant":
@@ -77,8 +80,9 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover):
 
 def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
     """Plan the path, simulate its coating; the report, tables and images."""
-    from .isoline_optimisation import resolve_optimised_seed
+    from .isoline_optimisation import optimised_distances, resolve_optimised_seed
 
+    distances = optimised_distances(spec, context)  # a contour-mode optimisation's depth, or None
     spec = resolve_optimised_seed(spec, context, KIND)  # seed_curve: from_optimisation
     prefix = context.prefix(KIND)
     cover_result = context.results.get("cover")
@@ -89,7 +93,9 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
     if spec.method == "error_controlled":
         return run_error_controlled(spec, context, prefix)
     try:
-        path, spray, standoff, facts = plan_spray(spec, context, cover)
+        path, spray, standoff, facts = plan_spray(spec, context, cover, distances)
+        if distances is not None:
+            facts["distance_field"] = "the contour-parallel depth of the isoline_optimisation task"
         guns = path_guns(spray, spec.sample_mm)
     except (PathError, GeodesicError) as error:
         raise SceneError(f"tasks.{context.index}.spray_path: {error}") from None
