@@ -123,6 +123,29 @@ def test_contour_mode_optimises_the_plate_and_the_spray_path_follows_its_depth(t
     assert segment_gap(points, np.vstack(starts), np.vstack(ends)).max() < 0.05
 
 
+def test_milling_after_contour_mode_follows_the_optimised_depth(tmp_path, taichi_cpu):
+    scene = base_scene(workpiece=CONTOUR_PLATE,
+                       tasks=[{"isoline_optimisation": {"mode": "contour", "budget": 200, "spacing_mm": 4}},
+                              {"milling": {"seed_curve": "from_optimisation", "pattern": "contour_parallel",
+                                           "metric": "isotropic", "spacing_mm": 4, "first_offset": 1.0,
+                                           "tool_radius_mm": 5, "cusp_height_mm": 0.5, "sample_mm": 2}}])
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    tasks = json.loads((out / "report.json").read_text())["tasks"]
+    assert tasks[1]["path"]["distance_field"].startswith("the contour-parallel depth")
+    lines = np.genfromtxt(out / "01_isoline_optimisation" / "isolines.csv", delimiter=",", names=True)
+    path = np.genfromtxt(out / "02_milling" / "path.csv", delimiter=",", names=True)
+    # the loops are the depth's isolines at 4, 8, ... mm (the same levels as isolines.csv)
+    assert set(np.round(np.unique(path["iso_value"]), 6)) <= set(np.round(np.unique(lines["iso_value_mm"]), 6))
+    starts, ends = [], []
+    for k in np.unique(lines["line"]):
+        pts = np.column_stack([lines[c][lines["line"] == k] for c in ("x_mm", "y_mm", "z_mm")])
+        starts.append(pts)
+        ends.append(np.roll(pts, -1, axis=0))
+    points = np.column_stack([path[c] for c in ("x_mm", "y_mm", "z_mm")])
+    assert segment_gap(points, np.vstack(starts), np.vstack(ends)).max() < 0.05
+
+
 def test_contour_mode_pareto_front(tmp_path, taichi_cpu):
     scene = base_scene(workpiece=CONTOUR_PLATE, output={"images": ["front"]},
                        tasks=[{"isoline_optimisation": {"mode": "contour", "pareto": True, "population": 4,
@@ -149,7 +172,9 @@ def test_contour_mode_pareto_front(tmp_path, taichi_cpu):
     ({"spray_path": {"seed_curve": "from_optimisation", "visibility": False}},
      r"contour-parallel depth function; use pattern 'contour_parallel'"),
     ({"milling": {"seed_curve": "from_optimisation", "pattern": "contour_parallel", "tool_radius_mm": 5,
-                  "cusp_height_mm": 0.05}}, r"is built for spray_path only"),
+                  "cusp_height_mm": 0.05}}, r"metric 'cusp_adapted' builds its own anisotropic distance"),
+    ({"spray_path": {"seed_curve": "from_optimisation", "pattern": "contour_parallel", "method": "interval"}},
+     r"method 'interval' builds its own isolines"),
 ])
 def test_contour_mode_followers_that_cannot_use_the_depth_are_refused(tmp_path, capsys, taichi_cpu, follower,
                                                                       pattern):

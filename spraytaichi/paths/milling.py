@@ -125,7 +125,7 @@ class MillingPlan:
 def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, metric: str = "cusp_adapted",
                       pattern: str = "direction_parallel", seed="boundary_lower", spiral: bool = False,
                       spacing_mm: float | None = None, first_offset: float = 0.5,
-                      curvature: CurvatureTensors | None = None) -> MillingPlan:
+                      curvature: CurvatureTensors | None = None, distances: np.ndarray | None = None) -> MillingPlan:
     """Plan a ball-end finishing path (see module docstring).
 
     metric 'isotropic': isolines spacing_mm apart (default: `isotropic_spacing`); 'cusp_adapted': the
@@ -136,6 +136,9 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
     pass). A spiral from a point starts at the point and reaches the first loop after one turn, so
     first_offset sets the cusps round the point: on the saddle of Fig. 3.10 the cusp maxima there are
     0.71 h_0 at least with 0.5, up to 1.15 h_0 with 1, and 0.79-1.02 h_0 with 0.75 (measured).
+    distances (n,): the field whose isolines are the loops instead of the distance to the seed (an
+    optimised contour-parallel depth, 0 on the boundary); metric isotropic and pattern contour_parallel
+    only. Where its gradient exceeds 1 the loops lie closer than spacing_mm, so the cusp bound still holds.
     """
     if metric not in ("isotropic", "cusp_adapted"):
         raise PathError(f"unknown milling metric {metric!r}: use 'isotropic' or 'cusp_adapted'")
@@ -155,7 +158,15 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
         tensors = cusp_adapted_metric(surface, curvature, tool_radius_mm, cusp_height_mm)
     if pattern == "contour_parallel" and seed == "boundary_lower":
         seed = "boundary"
-    dist = patterns.distance_field(surface, patterns.seed_sources(surface, seed), metric=tensors)
+    if distances is not None:
+        if metric != "isotropic" or pattern != "contour_parallel":
+            raise PathError("a given distance field applies to metric 'isotropic' with pattern 'contour_parallel' "
+                            f"only, not metric {metric!r} with pattern {pattern!r}")
+        dist = np.asarray(distances, dtype=np.float64)
+        if dist.shape != (surface.n_vertices,) or not np.isfinite(dist).all():
+            raise PathError(f"the distance field must be {surface.n_vertices} finite values, got shape {dist.shape}")
+    else:
+        dist = patterns.distance_field(surface, patterns.seed_sources(surface, seed), metric=tensors)
     if pattern == "direction_parallel":
         path = patterns.direction_parallel(surface, seed, spacing, first_offset=first_offset, distances=dist)
     else:

@@ -11,8 +11,8 @@ one mean edge length), evaluations, seconds. Outputs: weights.csv (the control n
 chosen weights), axis.csv (the pruned axis), isolines.csv (the optimised isolines), front.csv (the Pareto
 set, when pareto), front.png (its pairwise projections, Fig. 4.6), original_isolines.png and isolines.png
 (Fig. 4.7-4.8), medial_axis.png (the axis and its nodes over the boundary distance). Hands on an
-OptimisedContour; a later contour_parallel spray_path with `seed_curve: from_optimisation` follows the
-isolines of its depth.
+OptimisedContour; a later contour_parallel spray_path (method constant or velocity) or milling task (metric
+isotropic) with `seed_curve: from_optimisation` follows the isolines of its depth.
 """
 
 from __future__ import annotations
@@ -225,18 +225,18 @@ def front_image(name: str, front, title: str) -> Image:
 
 def optimised_contour_spec(spec, context: TaskContext, kind: str, result):
     """The spec of a task with `seed_curve: from_optimisation` after a contour-mode optimisation: checked
-    (a contour_parallel spray_path of method constant or velocity) and its seed set to the boundary, the
-    contour the depth is parallel to."""
+    (pattern contour_parallel; a spray_path of method constant or velocity, a milling task of metric
+    isotropic) and its seed set to the boundary, the contour the depth is parallel to."""
     where = f"tasks.{context.index}.{kind}"
-    if kind != "spray_path":
-        raise SceneError(f"{where}: seed_curve 'from_optimisation' after an isoline_optimisation of mode 'contour' "
-                         "is built for spray_path only (the milling planner takes no depth function yet)")
     if spec.pattern != "contour_parallel":
         raise SceneError(f"{where}: the contour-mode optimisation gives a contour-parallel depth function; "
                          "use pattern 'contour_parallel' with seed_curve 'from_optimisation'")
-    if spec.method not in ("constant", "velocity"):
+    if kind == "spray_path" and spec.method not in ("constant", "velocity"):
         raise SceneError(f"{where}: method '{spec.method}' builds its own isolines; after a contour-mode "
                          "optimisation use method 'constant' or 'velocity'")
+    if kind == "milling" and spec.metric != "isotropic":
+        raise SceneError(f"{where}: metric '{spec.metric}' builds its own anisotropic distance; after a "
+                         "contour-mode optimisation use metric 'isotropic' (the loops follow the optimised depth)")
     data = spec.model_dump()
     data["seed_curve"] = "boundary"
     return type(spec).model_validate(data)

@@ -33,8 +33,9 @@ CUSP_CSV_HEADER = "x_mm,y_mm,z_mm,cusp_mm,ridge_max_mm,interior"
 
 def run(spec: MillingTask, context: TaskContext) -> TaskResult:
     """Plan the path, simulate the milling; the report, tables and the cusp image."""
-    from .isoline_optimisation import resolve_optimised_seed
+    from .isoline_optimisation import optimised_distances, resolve_optimised_seed
 
+    distances = optimised_distances(spec, context)  # a contour-mode optimisation's depth, or None
     spec = resolve_optimised_seed(spec, context, KIND)  # seed_curve: from_optimisation
     prefix, surface, timer = context.prefix(KIND), context.surface, context.timer
     seed = spec.seed_curve if isinstance(spec.seed_curve, str) else spec.seed_curve.model_dump()
@@ -49,7 +50,7 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
                                              cusp_height_mm=spec.cusp_height_mm, metric=spec.metric,
                                              pattern=spec.pattern, seed=seed, spiral=spec.spiral,
                                              spacing_mm=spec.spacing_mm, first_offset=spec.first_offset,
-                                             curvature=curvature)
+                                             curvature=curvature, distances=distances)
         path = plan.path
         timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
                   f"non-impact {path.travel_length:,.0f} mm")
@@ -70,6 +71,8 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
              "interval_min_mm": float(np.min(path.interval)), "interval_max_mm": float(np.max(path.interval)),
              "curvature_k1_max": float(curvature.k1.max()), "curvature_k2_min": float(curvature.k2.min()),
              "cap_mm": cap, "points": len(path)}
+    if distances is not None:
+        facts["distance_field"] = "the contour-parallel depth of the isoline_optimisation task"
     outputs = []
     if context.scene.output.csv:
         outputs += [path_table(f"{prefix}/path.csv", path), cusp_table(f"{prefix}/cusp.csv", surface, cusp, ridge)]
