@@ -97,10 +97,148 @@ def isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_va
     if vertex_normals is None:
         vertex_normals = operators.vertex_normals(vertices, faces)
     edges, face_edges = edge_table(faces) if edges is None else edges
-    lines = []
-    for level in levels:
-        lines += _level_isolines(vertices, faces, values, float(level), edges, face_edges, vertex_normals)
-    return lines
+    return _all_levels_isolines(vertices, faces, values, levels, edges, face_edges, vertex_normals)
+
+
+def _all_levels_isolines(vertices, faces, values, levels, edges, face_edges, vertex_normals) -> list[Isoline]:
+    """The isolines of every level in one vectorised pass; the lines of level i come before those of i + 1.
+
+    A crossing is a pair (level, edge); each crossed (level, face) pair is a piece from its entry crossing to
+    its exit crossing. On a manifold mesh every crossing is entered and left by at most one piece, so the
+    pieces form disjoint chains and loops, ranked here by pointer jumping instead of walked one by one.
+    A level where some crossing is entered or left twice (a non-manifold edge) is walked by
+    `_level_isolines` instead, which is what the vectorised pass reproduces exactly.
+    """
+    pieces = _level_pieces(values, faces, levels, face_edges)  # (level, face, entry edge, exit edge)
+    by_level = [[] for _ in levels]
+    bad_levels = _non_manifold_levels(pieces, len(edges))
+    for level_index in bad_levels:
+        by_level[level_index] = _level_isolines(vertices, faces, values, float(levels[level_index]), edges,
+                                                face_edges, vertex_normals)
+    if len(bad_levels):
+        pieces = pieces[:, ~np.isin(pieces[0], bad_levels)]
+    if pieces.shape[1]:
+        for level_index, line in _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces):
+            by_level[level_index].append(line)
+    return [line for lines in by_level for line in lines]
+
+
+def _level_pieces(values, faces, levels, face_edges) -> np.ndarray:
+    """(4, c) int64 rows level index, face, entry edge, exit edge of every crossed (level, face) pair.
+
+    A face is crossed at level t when min <= t < max over its corners (corners equal to t count as below).
+    Entry and exit are chosen so that the function grows to the left, as in `_level_isolines`.
+    """
+    order = np.argsort(levels, kind="stable")
+    sorted_levels = levels[order]
+    corner_values = values[faces]  # (m, 3)
+    first = np.searchsorted(sorted_levels, corner_values.min(axis=1), side="left")
+    stop = np.searchsorted(sorted_levels, corner_values.max(axis=1), side="left")
+    count = np.maximum(stop - first, 0)
+    face = np.repeat(np.arange(len(faces), dtype=np.int64), count)
+    offset = np.arange(len(face)) - np.repeat(np.cumsum(count) - count, count)
+    level_index = order[np.repeat(first, count) + offset].astype(np.int64)
+    flags = corner_values[face] > levels[level_index][:, None]  # (c, 3)
+    lone = _lone_corner(flags)
+    rows = np.arange(len(face))
+    outgoing = face_edges[face, lone]
+    incoming = face_edges[face, (lone + 2) % 3]
+    lone_above = flags[rows, lone]
+    entry = np.where(lone_above, outgoing, incoming)
+    exit_ = np.where(lone_above, incoming, outgoing)
+    return np.stack([level_index, face, entry, exit_])
+
+
+def _non_manifold_levels(pieces, n_edges) -> np.ndarray:
+    """Sorted level indices where a crossing is entered or left by two pieces, or a piece enters and leaves
+    through one edge (a degenerate face)."""
+    level_index, _, entry, exit_ = pieces
+    bad = level_index[entry == exit_]
+    for edge in (entry, exit_):
+        key = level_index * n_edges + edge
+        unique, counts = np.unique(key, return_counts=True)
+        bad = np.concatenate([bad, unique[counts > 1] // n_edges])
+    return np.unique(bad).astype(np.int64)
+
+
+def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces):
+    """Yield (level index, Isoline) for manifold pieces (4, c), ordered like `_level_isolines`: per level the
+    open lines by the face of their first piece, then the loops by the lowest face on them, each loop
+    starting at the entry of that face."""
+    level_index, piece_face, entry, exit_ = pieces
+    n_edges = len(edges)
+    # Nodes are the crossings (level, edge), numbered in the order of their keys.
+    keys, inverse = np.unique(np.concatenate([level_index * n_edges + entry, level_index * n_edges + exit_]),
+                              return_inverse=True)
+    inverse = inverse.ravel()
+    n_nodes = len(keys)
+    entry_node, exit_node = inverse[:len(entry)], inverse[len(entry):]
+    node_level = keys // n_edges
+    node_edge = keys % n_edges
+    successor = np.full(n_nodes, -1, dtype=np.int64)
+    successor[entry_node] = exit_node
+    leaving_face = np.full(n_nodes, -1, dtype=np.int64)
+    leaving_face[entry_node] = piece_face
+    entering_face = np.full(n_nodes, -1, dtype=np.int64)
+    entering_face[exit_node] = piece_face
+    # The face of each point: of the piece that leaves it, or for the end of an open line the one entering.
+    point_face = np.where(leaving_face >= 0, leaving_face, entering_face)
+
+    # Nodes on loops never reach a node without successor. The lowest leaving face over the next 2^k
+    # nodes doubles its reach each round, so after the rounds it is the lowest face on the loop.
+    steps = max(1, int(np.ceil(np.log2(n_nodes + 1))))
+    jump = np.where(successor >= 0, successor, np.arange(n_nodes))
+    lowest = np.where(leaving_face >= 0, leaving_face, np.iinfo(np.int64).max)
+    for _ in range(steps):
+        lowest = np.minimum(lowest, lowest[jump])
+        jump = jump[jump]
+    on_loop = successor[jump] >= 0
+    # Cut each loop just before its start (the entry of its lowest face), which leaves only open chains.
+    loop_start = on_loop & (leaving_face == lowest)
+    cut = successor.copy()
+    cut[on_loop & loop_start[np.maximum(successor, 0)]] = -1
+
+    # Distance of every node to the end of its chain, and that end, by pointer jumping.
+    distance = (cut >= 0).astype(np.int64)
+    end = np.where(cut >= 0, cut, np.arange(n_nodes))
+    for _ in range(steps):
+        distance = distance + distance[end]
+        end = end[end]
+    has_predecessor = np.zeros(n_nodes, dtype=bool)
+    has_predecessor[cut[cut >= 0]] = True
+    heads = np.flatnonzero(~has_predecessor)
+    chain_key = np.empty(n_nodes, dtype=np.int64)
+    chain_key[end[heads]] = leaving_face[heads]
+    order = np.lexsort((-distance, chain_key[end], on_loop, node_level))
+
+    node_level, node_edge, point_face = node_level[order], node_edge[order], point_face[order]
+    closed_node, end = on_loop[order], end[order]
+    a, b = edges[node_edge, 0], edges[node_edge, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (levels[node_level] - values[a]) / (values[b] - values[a])
+    t = np.clip(lam, 0.0, 1.0)
+    points = vertices[a] * (1.0 - t[:, None]) + vertices[b] * t[:, None]
+    normals = vertex_normals[a] * (1.0 - t[:, None]) + vertex_normals[b] * t[:, None]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    corners = faces[point_face]  # (k, 3)
+    bary = (corners == a[:, None]) * (1.0 - t[:, None]) + (corners == b[:, None]) * t[:, None]
+
+    starts = np.flatnonzero(np.concatenate([[True], end[1:] != end[:-1]]))
+    stops = np.append(starts[1:], len(order))
+    # A level through a vertex cuts several edges at that vertex: merge the repeated points.
+    scale = np.maximum(1.0, np.maximum.reduceat(np.abs(points).max(axis=1), starts))
+    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    keep = np.ones(len(order), dtype=bool)
+    keep[1:] = step > 1e-12 * np.repeat(scale, stops - starts)[1:]
+    keep[starts] = True
+    for start, stop, line_scale in zip(starts.tolist(), stops.tolist(), scale.tolist()):
+        kept = start + np.flatnonzero(keep[start:stop])
+        closed = bool(closed_node[start])
+        if closed and len(kept) > 1 and np.linalg.norm(points[kept[-1]] - points[start]) <= 1e-12 * line_scale:
+            kept = kept[:-1]
+        yield int(node_level[start]), Isoline(value=float(levels[node_level[start]]), points=points[kept],
+                                              face=point_face[kept], bary=bary[kept], normals=normals[kept],
+                                              closed=closed)
 
 
 def _level_isolines(vertices, faces, values, level, edges, face_edges, vertex_normals) -> list[Isoline]:
