@@ -7,8 +7,10 @@ import pytest
 from helpers import cylinder_patch, grid_plane
 
 from spraytaichi.errors import GeodesicError
-from spraytaichi.geodesic import face_gradients, gaussian_convolution, isolines, vertex_gradients
+from spraytaichi.geodesic import face_gradients, gaussian_convolution, isolines, level_sets, vertex_gradients
 from spraytaichi.geodesic.fields import GaussianSmoother
+from spraytaichi.geodesic.level_sets import edge_table, walked_level_isolines
+from spraytaichi.surface.operators import vertex_normals
 
 
 @pytest.fixture(scope="module")
@@ -137,3 +139,57 @@ def test_convolution_rejects_bad_input(jittered_plane):
     smoother = GaussianSmoother(vertices, faces, 5.0)
     with pytest.raises(GeodesicError, match="one entry per vertex"):
         smoother.apply(np.zeros(10))
+
+
+def walked_reference(vertices, faces, values, levels):
+    """The isolines of each level by the per-level walk, concatenated in the order of levels."""
+    vertices, faces = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+    edges = edge_table(faces)
+    normals = vertex_normals(vertices, faces)
+    return [line for level in levels
+            for line in walked_level_isolines(vertices, faces, values, float(level), *edges, normals)]
+
+
+def assert_same_isolines(got, expected):
+    assert len(got) == len(expected)
+    for a, b in zip(got, expected):
+        assert a.value == b.value and a.closed == b.closed
+        for field in ("points", "face", "bary", "normals", "on_surface"):
+            x, y = getattr(a, field), getattr(b, field)
+            assert x.dtype == y.dtype and np.array_equal(x, y), field
+
+
+def test_all_levels_at_once_equal_the_per_level_walk_bit_for_bit():
+    # sin * cos on a jittered plate: saddle points, loops around the extrema and lines ending on the rim;
+    # levels through vertices (merged points), unsorted and repeated levels
+    vertices, faces = grid_plane(size_mm=120.0, edge_mm=3.0, jitter=0.3, seed=5)
+    values = np.sin(vertices[:, 0] / 15.0) * np.cos(vertices[:, 1] / 12.0)
+    levels = np.concatenate([np.linspace(-0.95, 0.95, 12)[::-1], values[[7, 300, 901]], [0.0, 0.0, values.max()]])
+    got = isolines(vertices, faces, values, levels)
+    expected = walked_reference(vertices, faces, values, levels)
+    assert sum(line.closed for line in expected) >= 10 and sum(not line.closed for line in expected) >= 10
+    assert_same_isolines(got, expected)
+
+
+def test_a_level_on_a_non_manifold_edge_is_walked_and_keeps_its_place(monkeypatch):
+    # a fin triangle on an interior edge of the plate makes that edge shared by three faces: the levels
+    # crossing it go to the walk, the others through the vectorised pass, and the order stays by level
+    vertices, faces = grid_plane(size_mm=20.0, edge_mm=2.0)
+    edge = faces[60, :2]
+    vertices = np.vstack([vertices, vertices[edge].mean(axis=0) + [0.0, 0.0, 2.0]])
+    faces = np.vstack([faces, [edge[1], edge[0], len(vertices) - 1]])
+    values = vertices[:, 0] + 0.1 * vertices[:, 1]
+    crossing = float(values[edge].mean())
+    levels = [-3.3, crossing, 4.1]
+    expected = walked_reference(vertices, faces, values, levels)
+    walked = []
+
+    def recording_walk(*args):
+        walked.append(args[3])
+        return walked_level_isolines(*args)
+
+    monkeypatch.setattr(level_sets, "walked_level_isolines", recording_walk)
+    got = isolines(vertices, faces, values, levels)
+    assert walked == [crossing]
+    assert_same_isolines(got, expected)
+    assert [line.value for line in got][0] == -3.3 and got[-1].value == 4.1

@@ -107,13 +107,13 @@ def _all_levels_isolines(vertices, faces, values, levels, edges, face_edges, ver
     its exit crossing. On a manifold mesh every crossing is entered and left by at most one piece, so the
     pieces form disjoint chains and loops, ranked here by pointer jumping instead of walked one by one.
     A level where some crossing is entered or left twice (a non-manifold edge) is walked by
-    `_level_isolines` instead, which is what the vectorised pass reproduces exactly.
+    `walked_level_isolines` instead, which is what the vectorised pass reproduces exactly.
     """
     pieces = _level_pieces(values, faces, levels, face_edges)  # (level, face, entry edge, exit edge)
     by_level = [[] for _ in levels]
     bad_levels = _non_manifold_levels(pieces, len(edges))
     for level_index in bad_levels:
-        by_level[level_index] = _level_isolines(vertices, faces, values, float(levels[level_index]), edges,
+        by_level[level_index] = walked_level_isolines(vertices, faces, values, float(levels[level_index]), edges,
                                                 face_edges, vertex_normals)
     if len(bad_levels):
         pieces = pieces[:, ~np.isin(pieces[0], bad_levels)]
@@ -127,7 +127,7 @@ def _level_pieces(values, faces, levels, face_edges) -> np.ndarray:
     """(4, c) int64 rows level index, face, entry edge, exit edge of every crossed (level, face) pair.
 
     A face is crossed at level t when min <= t < max over its corners (corners equal to t count as below).
-    Entry and exit are chosen so that the function grows to the left, as in `_level_isolines`.
+    Entry and exit are chosen so that the function grows to the left, as in `walked_level_isolines`.
     """
     order = np.argsort(levels, kind="stable")
     sorted_levels = levels[order]
@@ -162,9 +162,9 @@ def _non_manifold_levels(pieces, n_edges) -> np.ndarray:
 
 
 def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces):
-    """Yield (level index, Isoline) for manifold pieces (4, c), ordered like `_level_isolines`: per level the
-    open lines by the face of their first piece, then the loops by the lowest face on them, each loop
-    starting at the entry of that face."""
+    """Yield (level index, Isoline) for manifold pieces (4, c), ordered like `walked_level_isolines`: per
+    level the open lines by the face of their first piece, then the loops by the lowest face on them, each
+    loop starting at the entry of that face."""
     level_index, piece_face, entry, exit_ = pieces
     n_edges = len(edges)
     # Nodes are the crossings (level, edge), numbered in the order of their keys.
@@ -241,7 +241,14 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
                                               closed=closed)
 
 
-def _level_isolines(vertices, faces, values, level, edges, face_edges, vertex_normals) -> list[Isoline]:
+def walked_level_isolines(vertices, faces, values, level, edges, face_edges, vertex_normals) -> list[Isoline]:
+    """The isolines of one level, by walking the pieces from edge to edge (the original per-level method).
+
+    vertices (n, 3), faces (m, 3), values (n,) float64 as checked by `isolines`; level: a float;
+    (edges, face_edges) = edge_table(faces); vertex_normals (n, 3). Returns the open lines in the order of
+    the face of their first piece, then the loops in the order of their lowest face. `isolines` uses it for
+    levels on non-manifold edges, and it is the reference the vectorised pass is tested against.
+    """
     above = values > level
     crossed_edge = above[edges[:, 0]] != above[edges[:, 1]]
     crossed_faces = np.flatnonzero(crossed_edge[face_edges].any(axis=1))
