@@ -132,8 +132,11 @@ def _level_pieces(values, faces, levels, face_edges) -> np.ndarray:
     order = np.argsort(levels, kind="stable")
     sorted_levels = levels[order]
     corner_values = values[faces]  # (m, 3)
-    first = np.searchsorted(sorted_levels, corner_values.min(axis=1), side="left")
-    stop = np.searchsorted(sorted_levels, corner_values.max(axis=1), side="left")
+    # column-wise minimum and maximum: much faster than a reduction along an axis of length 3
+    lowest = np.minimum(np.minimum(corner_values[:, 0], corner_values[:, 1]), corner_values[:, 2])
+    highest = np.maximum(np.maximum(corner_values[:, 0], corner_values[:, 1]), corner_values[:, 2])
+    first = np.searchsorted(sorted_levels, lowest, side="left")
+    stop = np.searchsorted(sorted_levels, highest, side="left")
     count = np.maximum(stop - first, 0)
     face = np.repeat(np.arange(len(faces), dtype=np.int64), count)
     offset = np.arange(len(face)) - np.repeat(np.cumsum(count) - count, count)
@@ -226,7 +229,9 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
     starts = np.flatnonzero(np.concatenate([[True], end[1:] != end[:-1]]))
     stops = np.append(starts[1:], len(order))
     # A level through a vertex cuts several edges at that vertex: merge the repeated points.
-    scale = np.maximum(1.0, np.maximum.reduceat(np.abs(points).max(axis=1), starts))
+    size = np.abs(points)
+    size = np.maximum(np.maximum(size[:, 0], size[:, 1]), size[:, 2])
+    scale = np.maximum(1.0, np.maximum.reduceat(size, starts))
     step = np.linalg.norm(np.diff(points, axis=0), axis=1)
     keep = np.ones(len(order), dtype=bool)
     keep[1:] = step > 1e-12 * np.repeat(scale, stops - starts)[1:]
