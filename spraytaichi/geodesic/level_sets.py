@@ -13,6 +13,12 @@ the surface normal interpolated from the vertex normals.
 
 Vertices whose value equals t exactly count as below the level, so the level set never runs along an
 edge; points that coincide (a level through a vertex) are merged.
+
+All levels are marched in one vectorised pass: the crossed (level, face) pairs come from each face's value
+range against the sorted levels, and the pieces are linked into lines by pointer jumping over the
+crossings (level, edge), with no Python loop over levels or points. The result is the same, bit for bit,
+as walking each level from edge to edge (`walked_level_isolines`, still used for a level that crosses a
+non-manifold edge).
 """
 
 from __future__ import annotations
