@@ -20,6 +20,7 @@ import bench_error_iteration  # noqa: E402
 import bench_geodesic  # noqa: E402
 import bench_ik  # noqa: E402
 import bench_isoline_objective  # noqa: E402
+import bench_isolines  # noqa: E402
 import bench_milling  # noqa: E402
 import bench_occlusion  # noqa: E402
 import bench_placement  # noqa: E402
@@ -41,7 +42,8 @@ def main() -> None:
             + bench_cover.run(problem, args.repeats) + bench_geodesic.run(problem, args.repeats)
             + bench_smoothing.run(args.repeats) + bench_ik.run(args.repeats) + bench_ik.run_joint_path(args.repeats)
             + bench_placement.run(args.repeats) + bench_shapes.run(args.repeats) + bench_milling.run(args.repeats)
-            + bench_error_iteration.run(args.repeats) + bench_isoline_objective.run(args.repeats))
+            + bench_error_iteration.run(args.repeats) + bench_isoline_objective.run(args.repeats)
+            + bench_isolines.run(args.repeats))
     for row in rows:
         row["arch"] = arch
     print_table(rows)
