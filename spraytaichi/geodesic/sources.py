@@ -207,18 +207,16 @@ def _polyline_seeds(mesh: SeedMesh, polylines, w, surface_tolerance_mm):
     each of their edges; a polyline of one point is a point source."""
     tolerance = 0.1 * mesh.mean_edge_3d if surface_tolerance_mm is None else float(surface_tolerance_mm)
     spacing = POLYLINE_SPACING * mesh.mean_edge_3d
-    samples, owner = [], []
-    for j, points in enumerate(polylines):
-        _, _, gap = mesh.locator.locate(points)
-        if (gap > tolerance).any():
-            k = int(np.flatnonzero(gap > tolerance)[0])
-            raise GeodesicError(f"point {k} of polyline {j} is {gap[k]:.4g} mm from the surface "
-                                f"(tolerance {tolerance:.4g} mm)")
-        dense = _resample_polyline(points, spacing)
-        samples.append(dense)
-        owner.append(np.full(len(dense), j))
-    samples = np.concatenate(samples)
-    owner = np.concatenate(owner)
+    # one locate call for the given points of all polylines: every one must lie on the surface
+    counts = np.array([len(points) for points in polylines])
+    _, _, gap = mesh.locator.locate(np.concatenate(polylines))
+    if (gap > tolerance).any():
+        first = int(np.flatnonzero(gap > tolerance)[0])
+        j = int(np.searchsorted(np.cumsum(counts), first, side="right"))
+        k = first - int(counts[:j].sum())
+        raise GeodesicError(f"point {k} of polyline {j} is {gap[first]:.4g} mm from the surface "
+                            f"(tolerance {tolerance:.4g} mm)")
+    samples, owner = resample_polylines(polylines, spacing)
     face, bary, _ = mesh.locator.locate(samples)
     on_surface = np.einsum("ki,kij->kj", bary, mesh.vertices[mesh.faces[face]])
     pair = np.flatnonzero(owner[1:] == owner[:-1])  # piece p runs from sample pair[p] to pair[p] + 1
@@ -331,13 +329,36 @@ def _barycentric(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return np.column_stack([1.0 - l1 - l2, l1, l2])
 
 
-def _resample_polyline(points: np.ndarray, spacing: float) -> np.ndarray:
-    """The polyline (k, 3) with every piece cut into equal parts no longer than spacing (ends kept)."""
-    if len(points) == 1:
-        return points
-    pieces = [points[:1]]
-    for p, q in zip(points[:-1], points[1:]):
-        count = max(1, int(math.ceil(np.linalg.norm(q - p) / spacing)))
-        t = np.arange(1, count + 1)[:, None] / count
-        pieces.append(p + t * (q - p))
-    return np.concatenate(pieces)
+def resample_polylines(polylines, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples (s, 3) and their polyline (s,) int64: every polyline (k_j, 3) with each piece cut into
+    equal parts no longer than spacing (ends kept), all polylines at once.
+
+    A piece p -> q of length L gets count = ceil(L / spacing) (at least 1) parts and the samples
+    p + (i / count) (q - p), i = 1..count, after the polyline's first point.
+    """
+    counts = np.array([len(points) for points in polylines])
+    points = np.concatenate(polylines)
+    line = np.repeat(np.arange(len(polylines)), counts)
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])  # index of each polyline's first point
+    piece = np.flatnonzero(line[1:] == line[:-1])            # piece from point piece[i] to piece[i] + 1
+    p, q = points[piece], points[piece + 1]
+    d = q - p
+    ratio = np.sqrt((d * d).sum(axis=1)) / spacing
+    parts = np.maximum(1, np.ceil(ratio)).astype(np.int64)
+    # the length may round differently from the 1-D np.linalg.norm in the last bit; where that could
+    # move the ceiling (a ratio next to a whole number), take the count from np.linalg.norm per piece
+    close = np.flatnonzero(np.abs(ratio - np.round(ratio)) <= 1e-9 * np.maximum(ratio, 1.0))
+    for i in close.tolist():
+        parts[i] = max(1, int(math.ceil(np.linalg.norm(d[i]) / spacing)))
+    # output rows: each polyline's first point, then the parts of its pieces in order
+    rows = np.zeros(len(points), dtype=np.int64)  # rows after each given point: 1 for a first point,
+    rows[first] = 1                               # else the parts of the piece ending there
+    rows[piece + 1] = parts
+    start = np.cumsum(rows) - rows                # output row of each given point's first sample
+    samples = np.empty((int(rows.sum()), 3))
+    samples[start[first]] = points[first]
+    piece_of = np.repeat(np.arange(len(piece)), parts)
+    offset = np.arange(len(piece_of)) - np.repeat(np.cumsum(parts) - parts, parts)  # 0..parts - 1
+    t = (offset + 1)[:, None] / parts[piece_of][:, None]
+    samples[np.repeat(start[piece + 1], parts) + offset] = p[piece_of] + t * d[piece_of]
+    return samples, np.repeat(line, rows)

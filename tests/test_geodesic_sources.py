@@ -1,0 +1,50 @@
+"""Polyline source seeding (spraytaichi.geodesic.sources): the batched resampling against a piece-by-piece
+cut, and the off-surface error naming the right polyline and point when all polylines are checked at once."""
+
+import math
+
+import numpy as np
+import pytest
+
+from spraytaichi.errors import GeodesicError
+from spraytaichi.geodesic.distance import GeodesicSolver
+from spraytaichi.geodesic.sources import resample_polylines
+from spraytaichi.surface.shapes import make_shape
+
+
+def cut_piece_by_piece(points: np.ndarray, spacing: float) -> np.ndarray:
+    """Reference: a piece p -> q of length L in ceil(L / spacing) (at least 1) equal parts, ends kept."""
+    rows = [points[:1]]
+    for p, q in zip(points[:-1], points[1:]):
+        count = max(1, math.ceil(np.linalg.norm(q - p) / spacing))
+        rows.append(p + (np.arange(1, count + 1)[:, None] / count) * (q - p))
+    return np.concatenate(rows)
+
+
+def test_resampling_all_polylines_at_once_equals_cutting_each_piece():
+    rng = np.random.default_rng(5)
+    spacing = 0.5
+    polylines = [
+        rng.normal(scale=3.0, size=(40, 3)),                       # random pieces
+        np.array([[1.0, 2.0, 3.0]]),                               # one point: kept as it is
+        np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),  # a zero-length piece: one part
+        np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0], [1.5, 2.0, 0.0]]),  # lengths 3 and 4 spacings exactly
+        np.cumsum(rng.uniform(0.0, 0.5, size=(30, 3)), axis=0),    # pieces about one spacing long
+    ]
+    samples, owner = resample_polylines(polylines, spacing)
+    expected = [cut_piece_by_piece(p, spacing) for p in polylines]
+    assert np.array_equal(samples, np.concatenate(expected))
+    assert np.array_equal(owner, np.repeat(np.arange(len(polylines)), [len(e) for e in expected]))
+    # closed form of the exact multiples: 1 + 3 + 4 samples, 0.5 apart
+    exact = samples[owner == 3]
+    assert len(exact) == 8
+    assert np.allclose(np.linalg.norm(np.diff(exact, axis=0), axis=1), spacing, rtol=0, atol=1e-12)
+
+
+def test_off_surface_point_names_its_polyline_and_index(taichi_cpu):
+    shape = make_shape("plane", edge_mm=20.0, size_mm=(100.0, 100.0))  # the plane z = 0
+    solver = GeodesicSolver(shape.vertices, shape.faces)
+    on = np.array([[-20.0, 0.0, 0.0], [20.0, 0.0, 0.0]])
+    off = np.array([[-20.0, 10.0, 0.0], [0.0, 10.0, 0.0], [20.0, 10.0, 5.0], [30.0, 10.0, 7.0]])
+    with pytest.raises(GeodesicError, match=r"point 2 of polyline 2 is 5 mm from the surface"):
+        solver.solve([on, on[:1], off, on])
