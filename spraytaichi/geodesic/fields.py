@@ -42,6 +42,26 @@ def face_gradients(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray) 
     return (d1 * np.cross(unit, v0 - v2) + d2 * np.cross(unit, v1 - v0)) / twice_area[:, None]
 
 
+def tangent_edge_system(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray):
+    """The pieces of the App. A least-squares vertex gradient: every edge both ways once, i (E,) -> j (E,),
+    rotated into the tangent plane of i keeping its length, tangent (E, 3), and the normal matrices
+    system (n, 3, 3) = sum_j t_ij t_ij^T + n_i n_i^T. vertices (n, 3) float64, faces (m, 3) int64,
+    normals (n, 3)."""
+    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    directed = operators.unique_index_pairs(np.concatenate([half, half[:, ::-1]]))  # every edge both ways, once
+    i, j = directed[:, 0], directed[:, 1]
+    edge = vertices[j] - vertices[i]
+    n = normals[i]
+    tangent = edge - np.einsum("ij,ij->i", edge, n)[:, None] * n
+    tangent_length = np.linalg.norm(tangent, axis=1)
+    scale = np.divide(np.linalg.norm(edge, axis=1), tangent_length, out=np.zeros_like(tangent_length),
+                      where=tangent_length > 0)
+    tangent *= scale[:, None]
+    system = np.einsum("pi,pj->pij", normals, normals)
+    np.add.at(system, i, np.einsum("pi,pj->pij", tangent, tangent))
+    return i, j, tangent, system
+
+
 def vertex_gradients(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
                      vertex_normals: np.ndarray | None = None) -> np.ndarray:
     """Gradient of `values` at each vertex by least squares over its 1-ring (App. A).
@@ -55,19 +75,8 @@ def vertex_gradients(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray
     faces = np.asarray(faces, dtype=np.int64)
     values = np.asarray(values, dtype=np.float64)
     normals = operators.vertex_normals(vertices, faces) if vertex_normals is None else np.asarray(vertex_normals, float)
-    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    directed = operators.unique_index_pairs(np.concatenate([half, half[:, ::-1]]))  # every edge both ways, once
-    i, j = directed[:, 0], directed[:, 1]
-    edge = vertices[j] - vertices[i]
-    n = normals[i]
-    tangent = edge - np.einsum("ij,ij->i", edge, n)[:, None] * n
-    tangent_length = np.linalg.norm(tangent, axis=1)
-    scale = np.divide(np.linalg.norm(edge, axis=1), tangent_length, out=np.zeros_like(tangent_length),
-                      where=tangent_length > 0)
-    tangent *= scale[:, None]
+    i, j, tangent, system = tangent_edge_system(vertices, faces, normals)
     count = len(vertices)
-    system = np.einsum("pi,pj->pij", normals, normals)
-    np.add.at(system, i, np.einsum("pi,pj->pij", tangent, tangent))
     rhs = np.zeros((count, 3))
     np.add.at(rhs, i, tangent * (values[j] - values[i])[:, None])
     return np.linalg.solve(system, rhs[:, :, None])[:, :, 0]

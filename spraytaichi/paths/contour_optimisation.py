@@ -50,6 +50,7 @@ from scipy import sparse
 from scipy.sparse.csgraph import shortest_path
 
 from ..errors import GeodesicError
+from ..geodesic.fields import tangent_edge_system
 from ..geodesic.medial_axis import MedialAxis, medial_axis_distance
 from ..surface import operators
 from .isoline_quality import axis_gradient_uniformity, interior_mask, weight_minima_penalty
@@ -399,18 +400,7 @@ def vertex_gradient_operator(vertices: np.ndarray, faces: np.ndarray) -> sparse.
     """(3n x n) sparse: the App. A least-squares vertex gradient (as geodesic.fields.vertex_gradients with
     the angle-weighted normals), g_i = S_i^-1 sum_j t_ij (phi_j - phi_i)."""
     normals = operators.vertex_normals(vertices, faces)
-    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    directed = operators.unique_index_pairs(np.concatenate([half, half[:, ::-1]]))
-    i, j = directed[:, 0], directed[:, 1]
-    edge = vertices[j] - vertices[i]
-    n = normals[i]
-    tangent = edge - np.einsum("ij,ij->i", edge, n)[:, None] * n
-    tangent_length = np.linalg.norm(tangent, axis=1)
-    scale = np.divide(np.linalg.norm(edge, axis=1), tangent_length, out=np.zeros_like(tangent_length),
-                      where=tangent_length > 0)
-    tangent *= scale[:, None]
-    system = np.einsum("pi,pj->pij", normals, normals)
-    np.add.at(system, i, np.einsum("pi,pj->pij", tangent, tangent))
+    i, j, tangent, system = tangent_edge_system(vertices, faces, normals)
     coefficient = np.einsum("pab,pb->pa", np.linalg.inv(system)[i], tangent)  # (E, 3): S_i^-1 t_ij
     count = len(vertices)
     rows = np.concatenate([3 * i + a for a in range(3)] * 2)

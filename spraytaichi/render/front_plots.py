@@ -12,6 +12,21 @@ from spraytaichi.errors import RenderError
 PAIRS = ((0, 1), (0, 2), (1, 2))
 
 
+def _mark_choice(ax, objectives, pair, labels, chosen, reference, reference_label: str, legend: bool) -> None:
+    """On one projection (objectives i, j): the chosen member (red star), the reference (black cross), the
+    axis labels, a grid and (legend) the legend."""
+    i, j = pair
+    if chosen is not None:
+        ax.scatter(objectives[chosen, i], objectives[chosen, j], s=120, c="tab:red", marker="*", label="chosen")
+    if reference is not None:
+        ax.scatter(reference[i], reference[j], s=60, c="k", marker="x", label=reference_label)
+    ax.set_xlabel(labels[i])
+    ax.set_ylabel(labels[j])
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(fontsize=7, loc="best")
+
+
 def plot_front(objectives, pareto, out_png: str | Path, *, title: str, labels: tuple[str, str, str], chosen=None,
                reference=None, reference_label: str = "reference") -> str:
     """All solutions (grey) and the Pareto set (blue) of objectives (k, 3) in three 2-D projections and 3-D.
@@ -35,15 +50,7 @@ def plot_front(objectives, pareto, out_png: str | Path, *, title: str, labels: t
         ax = figure.add_subplot(1, 4, slot + 1)
         ax.scatter(rest[:, i], rest[:, j], s=6, c="0.6", label=f"evaluated ({finite.sum()})")
         ax.scatter(front[:, i], front[:, j], s=16, c="tab:blue", label=f"Pareto set ({len(front)})")
-        if chosen is not None:
-            ax.scatter(objectives[chosen, i], objectives[chosen, j], s=120, c="tab:red", marker="*", label="chosen")
-        if reference is not None:
-            ax.scatter(reference[i], reference[j], s=60, c="k", marker="x", label=reference_label)
-        ax.set_xlabel(labels[i])
-        ax.set_ylabel(labels[j])
-        ax.grid(alpha=0.3)
-        if slot == 0:
-            ax.legend(fontsize=7, loc="best")
+        _mark_choice(ax, objectives, (i, j), labels, chosen, reference, reference_label, legend=slot == 0)
     ax = figure.add_subplot(1, 4, 4, projection="3d")
     ax.scatter(rest[:, 0], rest[:, 1], rest[:, 2], s=4, c="0.6")
     ax.scatter(front[:, 0], front[:, 1], front[:, 2], s=12, c="tab:blue")
@@ -80,15 +87,7 @@ def plot_front_pairs(objectives, out_png: str | Path, *, title: str, labels, cho
         ax = axes.flat[slot]
         ax.scatter(objectives[finite, i], objectives[finite, j], s=10, c="tab:blue",
                    label=f"Pareto set ({finite.sum()})")
-        if chosen is not None:
-            ax.scatter(objectives[chosen, i], objectives[chosen, j], s=120, c="tab:red", marker="*", label="chosen")
-        if reference is not None:
-            ax.scatter(reference[i], reference[j], s=60, c="k", marker="x", label=reference_label)
-        ax.set_xlabel(labels[i])
-        ax.set_ylabel(labels[j])
-        ax.grid(alpha=0.3)
-        if slot == 0:
-            ax.legend(fontsize=7, loc="best")
+        _mark_choice(ax, objectives, (i, j), labels, chosen, reference, reference_label, legend=slot == 0)
     for ax in list(axes.flat)[len(pairs):]:
         ax.axis("off")
     figure.suptitle(title)
