@@ -52,17 +52,42 @@ def sticking_fraction(cos_impact, gun_params: ti.template(), sticking_id):
 
 
 @ti.func
-def flux(gun_pos, spray_dir, point, normal, gun_params: ti.template(), sticking_id, profile_table: ti.template()):
-    """f(p, q) of Eq. 2.1 in 1/mm^2; zero outside the cone or on the back side."""
+def flux_with_pose_gradient(gun_pos, spray_dir, point, normal, gun_params: ti.template(), sticking_id,
+                            profile_table: ti.template()):
+    """f(p, q) of Eq. 2.1 in 1/mm^2 with df/dq (1/mm^3) and df/ds (1/mm^2) w.r.t. the gun position q and the
+    spray direction s (unit; the derivative treats its three components as free). With ray = p - q,
+    r = |ray|, u = ray / r, c_t = ray.s / r, c_i = -ray.n / r:
+
+        dr/dq = -u,  dc_t/dq = -(s - c_t u) / r,  dc_i/dq = (n + c_i u) / r,  dc_t/ds = u,  dc_i/ds = 0,
+        df = [Theta zeta dc_i + c_i Theta' zeta dc_t + c_i Theta zeta' dc_i] / r^2 - 2 f dr / r.
+
+    All zero outside the cone or on the back side."""
     ray = point - gun_pos
     inv_r = 1.0 / ti.sqrt(ray.dot(ray))
     cos_theta = ray.dot(spray_dir) * inv_r
     cos_impact = -ray.dot(normal) * inv_r
     value = 0.0
+    d_pos = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
+    d_dir = ti.Vector([0.0, 0.0, 0.0], dt=ti.f64)
     if cos_impact > 0.0 and cos_theta >= gun_params[0]:
-        theta_density, _ = profile_density(cos_theta, gun_params, profile_table)
-        zeta, _ = sticking_fraction(cos_impact, gun_params, sticking_id)
-        value = cos_impact * theta_density * zeta * inv_r * inv_r
+        theta_density, dtheta = profile_density(cos_theta, gun_params, profile_table)
+        zeta, dzeta = sticking_fraction(cos_impact, gun_params, sticking_id)
+        inv_r2 = inv_r * inv_r
+        value = cos_impact * theta_density * zeta * inv_r2
+        u = ray * inv_r
+        dct_dq = -(spray_dir - cos_theta * u) * inv_r
+        dci_dq = (normal + cos_impact * u) * inv_r
+        d_pos = ((theta_density * zeta + cos_impact * theta_density * dzeta) * dci_dq
+                 + cos_impact * dtheta * zeta * dct_dq) * inv_r2 + 2.0 * value * inv_r * u
+        d_dir = cos_impact * dtheta * zeta * inv_r2 * u
+    return value, d_pos, d_dir
+
+
+@ti.func
+def flux(gun_pos, spray_dir, point, normal, gun_params: ti.template(), sticking_id, profile_table: ti.template()):
+    """f(p, q) of Eq. 2.1 in 1/mm^2; zero outside the cone or on the back side (the value of
+    `flux_with_pose_gradient`; the compiler drops the unused derivatives)."""
+    value, _, _ = flux_with_pose_gradient(gun_pos, spray_dir, point, normal, gun_params, sticking_id, profile_table)
     return value
 
 
@@ -176,6 +201,19 @@ def _pair_flux(sample_ptr: I32_ARRAY, pair_gun: I32_ARRAY, gun_pos: VEC3_ARRAY, 
             j = pair_gun[k]
             values[k] = flux(gun_pos[j], spray_dir[j], sample_pos[i], sample_normal[i], gun_params, sticking_id,
                              profile_table)
+
+
+@ti.kernel
+def _pair_flux_pose_gradient(sample_ptr: I32_ARRAY, pair_gun: I32_ARRAY, gun_pos: VEC3_ARRAY, spray_dir: VEC3_ARRAY,
+                             sample_pos: VEC3_ARRAY, sample_normal: VEC3_ARRAY, gun_params: F64_ARRAY,
+                             sticking_id: ti.i32, profile_table: F64_ARRAY, values: F64_ARRAY, d_pos: VEC3_ARRAY,
+                             d_dir: VEC3_ARRAY):
+    for i in range(sample_pos.shape[0]):
+        for k in range(sample_ptr[i], sample_ptr[i + 1]):
+            j = pair_gun[k]
+            values[k], d_pos[k], d_dir[k] = flux_with_pose_gradient(gun_pos[j], spray_dir[j], sample_pos[i],
+                                                                    sample_normal[i], gun_params, sticking_id,
+                                                                    profile_table)
 
 
 def _vec3(values: np.ndarray) -> np.ndarray:
@@ -304,3 +342,20 @@ def pair_flux(sample_ptr: np.ndarray, pair_gun: np.ndarray, gun_pos: np.ndarray,
                    _vec3(sample_normal), np.ascontiguousarray(gun_params, dtype=np.float64), int(sticking_id),
                    np.ascontiguousarray(profile_table, dtype=np.float64), values)
     return values
+
+
+def pair_flux_pose_gradient(sample_ptr: np.ndarray, pair_gun: np.ndarray, gun_pos: np.ndarray, spray_dir: np.ndarray,
+                            sample_pos: np.ndarray, sample_normal: np.ndarray, gun_params: np.ndarray,
+                            sticking_id: int, profile_table: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """f_ij (P,) 1/mm^2, df_ij/d(gun position) (P, 3) 1/mm^3 and df_ij/d(spray direction) (P, 3) 1/mm^2 of
+    every listed pair, in CSR order (arguments as `pair_flux`)."""
+    ensure_init()
+    values = np.zeros(len(pair_gun), dtype=np.float64)
+    d_pos = np.zeros((len(pair_gun), 3), dtype=np.float64)
+    d_dir = np.zeros((len(pair_gun), 3), dtype=np.float64)
+    if len(pair_gun):
+        _pair_flux_pose_gradient(_i32(sample_ptr), _i32(pair_gun), _vec3(gun_pos), _vec3(spray_dir), _vec3(sample_pos),
+                                 _vec3(sample_normal), np.ascontiguousarray(gun_params, dtype=np.float64),
+                                 int(sticking_id), np.ascontiguousarray(profile_table, dtype=np.float64), values,
+                                 d_pos, d_dir)
+    return values, d_pos, d_dir
