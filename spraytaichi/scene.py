@@ -530,7 +530,10 @@ class RelaxationTask(Strict):
     'path_following' fit at workpiece_pose, then its time line reparametrised (the rate ds/dt a B-spline
     with control values in rate_bounds) to minimise the coating error against the scene's target on the
     interior (coating_band_mm from the boundary; default one footprint radius at the stand-off), poses
-    fixed; pose_scaling: the variable scaling of the combined
+    fixed; then (coating_variables 'path_and_rate', Sec. 5.9.3 in full) the joint path, the rate and,
+    with coating_pose, the workpiece pose together (coating_path_evaluations L-BFGS-B evaluations in
+    coating_rounds runs, the pair list rebuilt between them; lambda_a,wt lowered to
+    coating_path_translation, the thesis's 1e-3); pose_scaling: the variable scaling of the combined
     mode, mm and rad per unit of the pose variables (the thesis's 80 and 0.5). coating_check: simulate the
     coating of the given tool path and of the final path (Fig. 5.13's comparison)."""
 
@@ -556,6 +559,11 @@ class RelaxationTask(Strict):
     rate_bounds: tuple[PositiveFloat, PositiveFloat] = (0.1, 10.0)
     coating_band_mm: NonNegativeFloat | None = None
     coating_max_evaluations: Annotated[int, Field(ge=1, le=1000000)] = 300
+    coating_variables: Literal["rate", "path_and_rate"] = "path_and_rate"
+    coating_pose: bool = False
+    coating_path_translation: NonNegativeFloat = 1e-3
+    coating_path_evaluations: Annotated[int, Field(ge=1, le=1000000)] = 300
+    coating_rounds: Annotated[int, Field(ge=1, le=100)] = 3
     min_height_mm: float = 0.0
     max_tilt_deg: Annotated[float, Field(ge=0, le=180)] = 90.0
     clearance_margin_mm: NonNegativeFloat = 10.0

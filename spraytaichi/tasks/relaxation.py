@@ -156,10 +156,7 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
               "relaxed_deviation_at_mean_pose": outcome.relaxed_deviation,
               "final_pose": pose_facts(outcome.final_pose), "final_sub_objectives": outcome.sub_objectives,
               "timings_s": outcome.timings_s}
-    tcp_axes = robot.tcp_fk(outcome.q)[:, :3, 0]
-    target_axes = (outcome.final_pose @ tp.poses)[:, :3, 0]
-    cosines = np.sum(tcp_axes * target_axes, axis=1)  # the largest angle between gun and target spray axes
-    report["spray_direction_deviation_max_deg"] = float(np.degrees(np.arccos(np.clip(cosines.min(), -1.0, 1.0))))
+    report["spray_direction_deviation_max_deg"] = spray_direction_deviation(robot, outcome, tp.poses)
     if spec.mode == "combined":
         report["combined"] = {"initial_pose": pose_facts(outcome.problem.workpiece_pose),
                               "optimised_pose": pose_facts(outcome.final_pose),
@@ -175,9 +172,20 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
     times, coating_images = tp.times, []
     if spec.mode == "coating":
         with timer.stage("relaxation coating (Sec. 5.9.3)", "time reparametrisation"):
-            facts, times, history_c, coating_images = coating_mode(spec, context, robot, tp, outcome, prefix)
+            facts, times, history_c, coating_images = coating_mode(spec, context, robot, tp, outcome, prefix,
+                                                                    placement)
         report["coating"] = facts
         metrics["coating_before"], metrics["coating_after"] = facts["before"], facts["after"]
+        if "path_and_rate" in facts:  # the path handed on is the coating stage's
+            metrics.update({"collision_free": bool(outcome.collision_free),
+                            "within_limits": bool(outcome.within_limits), **outcome.deviation,
+                            "fitness": float(outcome.fitness)})
+            report.update({"source": outcome.source, "final_pose": pose_facts(outcome.final_pose),
+                           "final_sub_objectives": outcome.sub_objectives,
+                           "spray_direction_deviation_max_deg": spray_direction_deviation(robot, outcome, tp.poses)})
+            tcp = robot.tcp_fk(outcome.q)
+            say(f"  {outcome.source}: deviation max {metrics['deviation_max_mm']:.2f} mm, rms "
+                f"{metrics['deviation_rms_mm']:.2f} mm, fitness {metrics['fitness']:.6g}")
         start = len(outcome.problem.history)
         outcome.problem.history.extend({**row, "evaluation": start + row["evaluation"]} for row in history_c)
     outputs = [history_records(f"{prefix}/objective_history.csv", outcome.problem.history),
@@ -212,6 +220,14 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
         outputs += cell_images(robot, outcome.q, outcome.final_pose, surface.vertices, surface.faces, prefix,
                                context.scene.name)
     return TaskResult(report, handed_on=outcome, outputs=outputs)
+
+
+def spray_direction_deviation(robot, outcome, tool_poses: np.ndarray) -> float:
+    """The largest angle (deg) between the final path's gun axes and the tool path's spray axes."""
+    tcp_axes = robot.tcp_fk(outcome.q)[:, :3, 0]
+    target_axes = (outcome.final_pose @ tool_poses)[:, :3, 0]
+    cosines = np.sum(tcp_axes * target_axes, axis=1)
+    return float(np.degrees(np.arccos(np.clip(cosines.min(), -1.0, 1.0))))
 
 
 def gun_set_from_tcp(local_tcp: np.ndarray, times: np.ndarray):
@@ -279,13 +295,14 @@ def interior_mask(surface, band_mm: float) -> np.ndarray:
     return surface.geodesic_solver.solve(boundary)[0] >= band_mm
 
 
-def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome, prefix: str):
+def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome, prefix: str, placement):
     """Sec. 5.9.3, first version: the end-effector path of the path-following fit drives the gun at its tool
     path's times; the rate ds/dt is optimised (poses fixed) against the scene's target on the interior.
     Returns (facts, new time stamps (N,), history rows, coating error images)."""
     from ..deposition.coating import influence_pairs, pair_fluxes, sample_points_at_vertices
     from ..deposition.metrics import coating_metrics, relative_error_percent
     from ..robot.bspline_path import JointSpline
+    from ..robot.objectives import time_weights
     from ..robot.time_reparametrisation import TimeReparametrisation, influence_matrix, optimise_time, retimed
     from .coating import error_image
 
@@ -315,6 +332,16 @@ def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome,
         return {k: m[k] for k in keep}
 
     rates = retime.G0 @ result.sigma
+    history = list(retime.history)
+    facts_path = None
+    if spec.coating_variables == "path_and_rate":
+        facts_path, q_new, pose_new, sigma, h_path, rows = coating_path_stage(
+            spec, context, robot, tp, outcome, samples, np.where(inside, samples.areas, 0.0), target, result.sigma)
+        history += [{**row, "evaluation": len(retime.history) + row["evaluation"]} for row in rows]
+        facts_path["after_rate_only"] = summary(h_after)
+        h_after, rates = h_path, retime.G0 @ sigma
+        update_outcome(robot, placement, outcome, q_new, pose_new, tp.poses)
+        facts_path["after"] = summary(h_after)
     facts = {"before": summary(h_before), "after": summary(h_after), "band_mm": float(band),
              "interior_vertices": int(inside.sum()), "gun_samples": len(guns), "pairs": len(pairs),
              "objective_before": before_value, "sub_objectives_before": before_terms,
@@ -322,6 +349,11 @@ def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome,
              "evaluations": result.evaluations, "seconds": result.seconds, "message": result.message,
              "spray_time_before_s": retime.spray_time(ones), "spray_time_after_s": retime.spray_time(result.sigma),
              "rate_min": float(rates.min()), "rate_max": float(rates.max())}
+    if facts_path is not None:
+        facts["rate_only"] = {"after": facts_path.pop("after_rate_only"), "objective": result.objective,
+                              "evaluations": result.evaluations, "seconds": result.seconds}
+        facts["path_and_rate"] = facts_path
+        facts["spray_time_after_s"] = float(time_weights(tp.times) @ rates)
     context.say(f"  coating (interior, vs the target): rmse {facts['before']['rmse_percent']:.2f} % -> "
                 f"{facts['after']['rmse_percent']:.2f} %, max {facts['before']['max_percent']:.2f} % -> "
                 f"{facts['after']['max_percent']:.2f} % ({result.evaluations} evaluations, {result.seconds:.1f} s)")
@@ -331,7 +363,68 @@ def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome,
             images.append(error_image(f"{prefix}/coating_error_{label}.png", context,
                                       relative_error_percent(h, target),
                                       title=f"{context.scene.name}: coating error {label} the time reparametrisation"))
-    return facts, retimed(tp.times, rates), retime.history, images
+    return facts, retimed(tp.times, rates), history, images
+
+
+def coating_path_stage(spec: RelaxationTask, context: TaskContext, robot, tp, outcome, samples, areas: np.ndarray,
+                       target: np.ndarray, sigma0: np.ndarray):
+    """Sec. 5.9.3 in full: the joint path (and with coating_pose the workpiece pose) and the rate together,
+    from the 5.9.2 fit and the rate-only result sigma0, with F_coat's pose derivative
+    (robot.coating_path). The coating after is simulated afresh (pairs of the final path).
+    Returns (facts, q (N, 6), pose (4, 4), sigma, heights after (S,) mm, history rows)."""
+    from dataclasses import replace
+
+    from ..deposition.coating import GunSet, coating_heights, influence_pairs
+    from ..robot.bspline_path import JointSpline
+    from ..robot.coating_path import CoatingPathProblem, optimise_coating_path
+
+    gun = context.gun
+    base = outcome.problem
+    C0 = outcome.fallback.control if outcome.fallback is not None else outcome.optimisation.control
+    weights = replace(base.weights, path_translation=spec.coating_path_translation)
+    path = replace(base, mode="combined" if spec.coating_pose else "path_following",
+                   workpiece_pose=outcome.final_pose, weights=weights)
+
+    def rebuild(positions, directions):
+        pairs = influence_pairs(context.bvh, gun, GunSet(positions, directions, np.ones(len(positions))), samples,
+                                visibility=True)
+        return pairs.sample_ptr, pairs.gun
+
+    problem = CoatingPathProblem(path, gun, samples.positions, samples.normals, areas, target, tp.times,
+                                 np.zeros(len(samples.positions) + 1, np.int32), np.zeros(0, np.int32),
+                                 n_rate=spec.control_points, lambda_coat=spec.weights.coating,
+                                 rate_bounds=tuple(spec.rate_bounds))
+    x0 = np.r_[C0.ravel(), np.zeros(path.n_pose), sigma0]
+    C, v, _ = problem.split(x0)
+    problem.set_pairs(*rebuild(*problem.guns(C, v)[:2]))
+    start_value, _, start_terms = problem.evaluate(x0, gradient=False)
+    result = optimise_coating_path(problem, x0, spec.coating_path_evaluations, spec.coating_rounds, rebuild)
+    C, v, sigma = problem.split(result.x)
+    pose = path.pose_at(v)
+    positions, directions = problem.guns(C, v)[:2]
+    guns = GunSet(positions, directions, (problem.G0 @ sigma) * problem.spray_dt)
+    heights = coating_heights(gun, guns, samples, influence_pairs(context.bvh, gun, guns, samples, visibility=True))
+    q = JointSpline(path.knots, C)(tp.times)
+    facts = {"objective_start": start_value, "sub_objectives_start": start_terms, "objective": result.objective,
+             "sub_objectives": result.terms, "evaluations": result.evaluations, "seconds": result.seconds,
+             "rounds": spec.coating_rounds, "messages": result.messages, "pose_free": bool(spec.coating_pose),
+             "path_translation_weight": spec.coating_path_translation, "pose": pose_facts(pose)}
+    context.say(f"  coating path and rate (Sec. 5.9.3): objective {start_value:.6g} -> {result.objective:.6g} "
+                f"({result.evaluations} evaluations, {result.seconds:.1f} s)")
+    return facts, q, pose, sigma, heights, problem.history
+
+
+def update_outcome(robot, placement, outcome, q: np.ndarray, pose: np.ndarray, tool_poses: np.ndarray) -> None:
+    """Hand on the coating stage's joint path q (N, 6) at pose (4, 4), with the final checks (placement: the
+    PlacementProblem) and the deviation from the tool poses (N, 4, 4)."""
+    from ..robot.relaxation import final_checks, path_deviation
+
+    outcome.q, outcome.final_pose = q, pose
+    outcome.source = "coating relaxation (Sec. 5.9.3): joint path and rate" + (", pose" if not np.array_equal(
+        pose, outcome.mean_pose) else "")
+    outcome.collision_free, outcome.within_limits, outcome.fitness, outcome.sub_objectives = \
+        final_checks(robot, placement, q, pose)
+    outcome.deviation = path_deviation(robot, q, pose, tool_poses)
 
 
 def history_images(outcome, prefix: str, scene_name: str) -> list[Image]:
