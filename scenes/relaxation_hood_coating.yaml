@@ -1,11 +1,13 @@
 name: relaxation_hood_coating
 description: >
-  Thesis Sec. 5.9.3 (first version: the time line only, poses fixed): the small hood panel with the
+  Thesis Sec. 5.9.3: the small hood panel with the
   workpiece at the pose of the combined relaxation (relaxation_hood_combined, Sec. 5.9.1), the joint path
   fitted to the tool path there (Sec. 5.9.2, as relaxation_hood_separate), then the rate ds/dt (a cubic
   B-spline with 371 control values in [0.1, 10]) optimised against the target coating on the interior
   (a band of one footprint radius, 66 mm, left out) with lambda_coat = 1e6 and lambda_alpha = 0.1, the
-  coating evaluated at all 3,714 end-effector samples. The target, 0.0116 mm, is the raster's own mean
+  coating evaluated at all 3,714 end-effector samples; then the joint path and the rate together (300
+  L-BFGS-B evaluations in 3 runs, the pair list rebuilt between them, lambda_a,wt lowered to 1e-3 as in
+  the thesis) with the pose derivative of F_coat. The target, 0.0116 mm, is the raster's own mean
   interior coating (its speed is not tuned to a thickness), so the error left is its non-uniformity.
 random_seed: 0
 workpiece: {shape: hood_small, edge_mm: 25}

@@ -134,7 +134,7 @@ def test_relaxation_scene_task_coating_lowers_the_coating_error(tmp_path):
                            "tool_path": {"n_poses": 400, "standoff_mm": 200, "pitch_mm": 50, "speed_mm_s": 500},
                            "control_points": 40, "quadrature_points": 200, "collision_points": 100,
                            "wrist_grid": [3, 3, 3], "max_evaluations": 80, "coating_max_evaluations": 100,
-                           "images": False, "plots": False}}])
+                           "coating_variables": "rate", "images": False, "plots": False}}])
     out = tmp_path / "out"
     assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
     task = json.loads((out / "report.json").read_text())["tasks"][0]
@@ -147,3 +147,35 @@ def test_relaxation_scene_task_coating_lowers_the_coating_error(tmp_path):
     assert coating["sub_objectives_after"]["coating"] < coating["sub_objectives_before"]["coating"]
     rows = (out / "01_relaxation" / "trajectory.csv").read_text().splitlines()
     assert len(rows) == 1 + 400
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pose_free", [False, True])
+def test_relaxation_scene_task_coating_path_and_rate_beats_the_rate_alone(tmp_path, pose_free):
+    """Sec. 5.9.3 in full on the plate of the test above: after the rate alone, the joint path and the rate
+    (and the pose) together with F_coat's pose derivative; the coating (simulated afresh on the final path's
+    pairs) must be better than the rate alone's, and the path handed on is the new one."""
+    import json
+
+    from scene_helpers import base_scene, run_cli, write_scene
+
+    scene = base_scene(workpiece={"shape": "plane", "size_mm": [600, 400], "edge_mm": 25},
+                       target={"kind": "constant", "thickness_mm": 0.015}, tasks=[{"relaxation": {
+                           "mode": "coating", "workpiece_pose": {"xyz_m": [1.3, 0.0, 0.3], "rpy_deg": [0, 0, 90]},
+                           "tool_path": {"n_poses": 400, "standoff_mm": 200, "pitch_mm": 50, "speed_mm_s": 500},
+                           "control_points": 40, "quadrature_points": 200, "collision_points": 100,
+                           "wrist_grid": [3, 3, 3], "max_evaluations": 80, "coating_max_evaluations": 100,
+                           "coating_path_evaluations": 90, "coating_pose": pose_free,
+                           "images": False, "plots": False}}])
+    out = tmp_path / "out"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    task = json.loads((out / "report.json").read_text())["tasks"][0]
+    coating = task["coating"]
+    stage = coating["path_and_rate"]
+    assert stage["pose_free"] is pose_free and stage["evaluations"] >= 90
+    assert stage["sub_objectives"]["coating"] < 0.5 * stage["sub_objectives_start"]["coating"]
+    after, rate_only = task["metrics"]["coating_after"], coating["rate_only"]["after"]
+    assert after == stage["after"]
+    assert after["rmse_percent"] < rate_only["rmse_percent"] < coating["before"]["rmse_percent"]
+    assert task["source"].startswith("coating relaxation")
+    assert task["metrics"]["within_limits"]
