@@ -336,7 +336,7 @@ def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome,
     facts_path = None
     if spec.coating_variables == "path_and_rate":
         facts_path, q_new, pose_new, sigma, h_path, rows = coating_path_stage(
-            spec, context, robot, tp, outcome, samples, np.where(inside, samples.areas, 0.0), target, result.sigma)
+            spec, context, robot, placement, tp, outcome, samples, np.where(inside, samples.areas, 0.0), target, result.sigma)
         history += [{**row, "evaluation": len(retime.history) + row["evaluation"]} for row in rows]
         facts_path["after_rate_only"] = summary(h_after)
         h_after, rates = h_path, retime.G0 @ sigma
@@ -359,18 +359,21 @@ def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome,
                 f"{facts['after']['max_percent']:.2f} % ({result.evaluations} evaluations, {result.seconds:.1f} s)")
     images = []
     if spec.images:
+        stage = "the time reparametrisation" if facts_path is None else "Sec. 5.9.3 (path and rate)"
         for label, h in (("before", h_before), ("after", h_after)):
             images.append(error_image(f"{prefix}/coating_error_{label}.png", context,
                                       relative_error_percent(h, target),
-                                      title=f"{context.scene.name}: coating error {label} the time reparametrisation"))
+                                      title=f"{context.scene.name}: coating error {label} {stage}"))
     return facts, retimed(tp.times, rates), history, images
 
 
-def coating_path_stage(spec: RelaxationTask, context: TaskContext, robot, tp, outcome, samples, areas: np.ndarray,
-                       target: np.ndarray, sigma0: np.ndarray):
+def coating_path_stage(spec: RelaxationTask, context: TaskContext, robot, placement, tp, outcome, samples,
+                       areas: np.ndarray, target: np.ndarray, sigma0: np.ndarray):
     """Sec. 5.9.3 in full: the joint path (and with coating_pose the workpiece pose) and the rate together,
     from the 5.9.2 fit and the rate-only result sigma0, with F_coat's pose derivative
-    (robot.coating_path). The coating after is simulated afresh (pairs of the final path).
+    (robot.coating_path). While the result collides (sphere proxy at every tool pose), lambda_col is raised
+    10x and L-BFGS-B continues (at most three times). The coating after is simulated afresh (pairs of the
+    final path).
     Returns (facts, q (N, 6), pose (4, 4), sigma, heights after (S,) mm, history rows)."""
     from dataclasses import replace
 
@@ -399,6 +402,18 @@ def coating_path_stage(spec: RelaxationTask, context: TaskContext, robot, tp, ou
     problem.set_pairs(*rebuild(*problem.guns(C, v)[:2]))
     start_value, _, start_terms = problem.evaluate(x0, gradient=False)
     result = optimise_coating_path(problem, x0, spec.coating_path_evaluations, spec.coating_rounds, rebuild)
+    evaluations, seconds, raised = result.evaluations, result.seconds, 0
+    for _ in range(3):  # penalty continuation of the soft collision term, as for the 5.9.2 fit
+        C, v, _ = problem.split(result.x)
+        q = JointSpline(path.knots, C)(tp.times)
+        if placement.clearance.first_hit(robot, q, np.linalg.inv(path.pose_at(v))) < 0:
+            break
+        path.weights = replace(path.weights, collision=path.weights.collision * 10.0)
+        raised += 1
+        context.say(f"  the coating path collides: lambda_col -> {path.weights.collision:g}, continuing")
+        result = optimise_coating_path(problem, result.x, max(1, spec.coating_path_evaluations // spec.coating_rounds),
+                                       1, rebuild)
+        evaluations, seconds = evaluations + result.evaluations, seconds + result.seconds
     C, v, sigma = problem.split(result.x)
     pose = path.pose_at(v)
     positions, directions = problem.guns(C, v)[:2]
@@ -406,11 +421,12 @@ def coating_path_stage(spec: RelaxationTask, context: TaskContext, robot, tp, ou
     heights = coating_heights(gun, guns, samples, influence_pairs(context.bvh, gun, guns, samples, visibility=True))
     q = JointSpline(path.knots, C)(tp.times)
     facts = {"objective_start": start_value, "sub_objectives_start": start_terms, "objective": result.objective,
-             "sub_objectives": result.terms, "evaluations": result.evaluations, "seconds": result.seconds,
-             "rounds": spec.coating_rounds, "messages": result.messages, "pose_free": bool(spec.coating_pose),
+             "sub_objectives": result.terms, "evaluations": evaluations, "seconds": seconds,
+             "rounds": spec.coating_rounds, "collision_weight_raised": raised,
+             "collision_weight": path.weights.collision, "messages": result.messages, "pose_free": bool(spec.coating_pose),
              "path_translation_weight": spec.coating_path_translation, "pose": pose_facts(pose)}
     context.say(f"  coating path and rate (Sec. 5.9.3): objective {start_value:.6g} -> {result.objective:.6g} "
-                f"({result.evaluations} evaluations, {result.seconds:.1f} s)")
+                f"({evaluations} evaluations, {seconds:.1f} s)")
     return facts, q, pose, sigma, heights, problem.history
 
 
