@@ -176,7 +176,7 @@ def run(spec: RelaxationTask, context: TaskContext) -> TaskResult:
                                                                     placement)
         report["coating"] = facts
         metrics["coating_before"], metrics["coating_after"] = facts["before"], facts["after"]
-        if "path_and_rate" in facts:  # the path handed on is the coating stage's
+        if facts.get("path_and_rate", {}).get("handed_on"):  # the path handed on is the coating stage's
             metrics.update({"collision_free": bool(outcome.collision_free),
                             "within_limits": bool(outcome.within_limits), **outcome.deviation,
                             "fitness": float(outcome.fitness)})
@@ -303,6 +303,7 @@ def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome,
     from ..deposition.metrics import coating_metrics, relative_error_percent
     from ..robot.bspline_path import JointSpline
     from ..robot.objectives import time_weights
+    from ..robot.relaxation import final_checks
     from ..robot.time_reparametrisation import TimeReparametrisation, influence_matrix, optimise_time, retimed
     from .coating import error_image
 
@@ -339,9 +340,16 @@ def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome,
             spec, context, robot, placement, tp, outcome, samples, np.where(inside, samples.areas, 0.0), target, result.sigma)
         history += [{**row, "evaluation": len(retime.history) + row["evaluation"]} for row in rows]
         facts_path["after_rate_only"] = summary(h_after)
-        h_after, rates = h_path, retime.G0 @ sigma
-        update_outcome(robot, placement, outcome, q_new, pose_new, tp.poses)
-        facts_path["after"] = summary(h_after)
+        facts_path["after"] = summary(h_path)
+        checks = final_checks(robot, placement, q_new, pose_new)
+        facts_path["collision_free"], facts_path["within_limits"] = bool(checks[0]), bool(checks[1])
+        # a colliding coating path is never handed on in place of a collision-free fit
+        facts_path["handed_on"] = bool(checks[0] or not outcome.collision_free)
+        if facts_path["handed_on"]:
+            h_after, rates = h_path, retime.G0 @ sigma
+            update_outcome(outcome, q_new, pose_new, checks, robot, tp.poses)
+        else:
+            context.say("  the coating path collides: the collision-free fit with the rate alone is handed on")
     facts = {"before": summary(h_before), "after": summary(h_after), "band_mm": float(band),
              "interior_vertices": int(inside.sum()), "gun_samples": len(guns), "pairs": len(pairs),
              "objective_before": before_value, "sub_objectives_before": before_terms,
@@ -359,7 +367,7 @@ def coating_mode(spec: RelaxationTask, context: TaskContext, robot, tp, outcome,
                 f"{facts['after']['max_percent']:.2f} % ({result.evaluations} evaluations, {result.seconds:.1f} s)")
     images = []
     if spec.images:
-        stage = "the time reparametrisation" if facts_path is None else "Sec. 5.9.3 (path and rate)"
+        stage = "Sec. 5.9.3 (path and rate)" if facts_path and facts_path["handed_on"] else "the time reparametrisation"
         for label, h in (("before", h_before), ("after", h_after)):
             images.append(error_image(f"{prefix}/coating_error_{label}.png", context,
                                       relative_error_percent(h, target),
@@ -430,16 +438,15 @@ def coating_path_stage(spec: RelaxationTask, context: TaskContext, robot, placem
     return facts, q, pose, sigma, heights, problem.history
 
 
-def update_outcome(robot, placement, outcome, q: np.ndarray, pose: np.ndarray, tool_poses: np.ndarray) -> None:
-    """Hand on the coating stage's joint path q (N, 6) at pose (4, 4), with the final checks (placement: the
-    PlacementProblem) and the deviation from the tool poses (N, 4, 4)."""
-    from ..robot.relaxation import final_checks, path_deviation
+def update_outcome(outcome, q: np.ndarray, pose: np.ndarray, checks: tuple, robot, tool_poses: np.ndarray) -> None:
+    """Hand on the coating stage's joint path q (N, 6) at pose (4, 4), with its final checks (the tuple of
+    `relaxation.final_checks`) and its deviation from the tool poses (N, 4, 4)."""
+    from ..robot.relaxation import path_deviation
 
     outcome.q, outcome.final_pose = q, pose
     outcome.source = "coating relaxation (Sec. 5.9.3): joint path and rate" + (", pose" if not np.array_equal(
         pose, outcome.mean_pose) else "")
-    outcome.collision_free, outcome.within_limits, outcome.fitness, outcome.sub_objectives = \
-        final_checks(robot, placement, q, pose)
+    outcome.collision_free, outcome.within_limits, outcome.fitness, outcome.sub_objectives = checks
     outcome.deviation = path_deviation(robot, q, pose, tool_poses)
 
 
