@@ -11,7 +11,7 @@ from scene_helpers import REPO, run_cli
 
 
 @pytest.mark.slow
-def test_lobed_plate_scene_three_peaks_to_one_within_a_minute(tmp_path, taichi_cpu):
+def test_lobed_plate_scene_three_peaks_to_one(tmp_path, taichi_cpu):
     scene = yaml.safe_load((REPO / "scenes" / "isoline_contour_lobed_plate.yaml").read_text())
     scene["tasks"] = scene["tasks"][:1]  # the optimisation; the spray path after it is not part of the bar
     scene["output"] = {"images": []}
