@@ -148,13 +148,7 @@ def _level_pieces(values, faces, levels, face_edges) -> np.ndarray:
     offset = np.arange(len(face)) - np.repeat(np.cumsum(count) - count, count)
     level_index = order[np.repeat(first, count) + offset].astype(np.int64)
     flags = corner_values[face] > levels[level_index][:, None]  # (c, 3)
-    lone = _lone_corner(flags)
-    rows = np.arange(len(face))
-    outgoing = face_edges[face, lone]
-    incoming = face_edges[face, (lone + 2) % 3]
-    lone_above = flags[rows, lone]
-    entry = np.where(lone_above, outgoing, incoming)
-    exit_ = np.where(lone_above, incoming, outgoing)
+    entry, exit_ = piece_edges(flags, face, face_edges)
     return np.stack([level_index, face, entry, exit_])
 
 
@@ -278,13 +272,7 @@ def walked_level_isolines(vertices, faces, values, level, edges, face_edges, ver
     # edge (k-1, k); around a lone corner below, the other way. This is decided from the signs alone, so
     # pieces of zero length (a level through a vertex) are oriented like their neighbours.
     flags = above[faces[crossed_faces]]  # (c, 3)
-    lone = _lone_corner(flags)
-    rows = np.arange(len(crossed_faces))
-    outgoing = face_edges[crossed_faces, lone]
-    incoming = face_edges[crossed_faces, (lone + 2) % 3]
-    lone_above = flags[rows, lone]
-    entry = np.where(lone_above, outgoing, incoming)
-    exit_ = np.where(lone_above, incoming, outgoing)
+    entry, exit_ = piece_edges(flags, crossed_faces, face_edges)
 
     successor = {int(e): (int(x), int(f)) for e, x, f in zip(entry, exit_, crossed_faces)}
     predecessor = {int(x): (int(e), int(f)) for e, x, f in zip(entry, exit_, crossed_faces)}
@@ -315,6 +303,17 @@ def walked_level_isolines(vertices, faces, values, level, edges, face_edges, ver
         lines.append(_make_isoline(level, np.array(chain), np.array(chain_faces[:len(chain)]), closed, faces, edges,
                                    lam, cut_point, vertex_normals))
     return lines
+
+
+def piece_edges(flags: np.ndarray, crossed: np.ndarray, face_edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Entry and exit edges (c,) of the isoline piece in each crossed face (c,), from flags (c, 3): which
+    corners lie above the level. Around a lone corner above, the piece runs from the corner's outgoing
+    edge to its incoming edge; around a lone corner below, the other way."""
+    lone = _lone_corner(flags)
+    outgoing = face_edges[crossed, lone]
+    incoming = face_edges[crossed, (lone + 2) % 3]
+    lone_above = flags[np.arange(len(crossed)), lone]
+    return np.where(lone_above, outgoing, incoming), np.where(lone_above, incoming, outgoing)
 
 
 def _lone_corner(flags: np.ndarray) -> np.ndarray:
