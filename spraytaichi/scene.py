@@ -305,7 +305,9 @@ class MillingTask(Strict):
     isotropic: isolines `spacing_mm` apart (default: the spacing that meets h_0 by Eq. 3.3 at the most
     convex point). The first isoline lies first_offset intervals from the seed (a spiral from a point
     starts at the point: 0.75 keeps its first turns near one interval apart). The milling is simulated with ball positions every `sample_mm` along the
-    path; the material left is reported up to `cap_mm` (default min(r / 5, 10 h_0)).
+    path; the material left is reported up to `cap_mm` (default min(r / 5, 10 h_0)). `seam_passes`
+    (default true): a pass along each seam of the distance field (where two fronts of isolines meet at
+    an angle and their corners leave holes wider than one interval), after the isolines.
     """
 
     tool_radius_mm: PositiveFloat
@@ -318,6 +320,7 @@ class MillingTask(Strict):
     first_offset: Annotated[float, Field(ge=0, le=1)] = 0.5
     sample_mm: PositiveFloat = 0.5
     cap_mm: PositiveFloat | None = None
+    seam_passes: bool = True
 
     @model_validator(mode="after")
     def _spacing_for_isotropic(self):

@@ -141,3 +141,40 @@ def test_kernel_matches_the_numpy_reference_on_a_mesh():
     reference = material_left_reference(surface.vertices, surface.vertex_normals, centres, r, cap)
     np.testing.assert_allclose(ours, reference, atol=1e-12)
     assert (ours < cap).mean() > 0.95
+
+
+def test_seam_passes_close_the_holes_at_the_corners_of_square_loops(taichi_cpu):
+    """Loops round a square's boundary have corners along its diagonals (the seams: the medial axis of
+    the boundary). Between two corners the diagonal is up to w / (1 + cos 45 deg) from the passes
+    instead of w / 2, a cusp of about 1.38 h_0 (exactly: the two-ball cusp over a plane at that gap).
+    With the seam passes (one along each half diagonal, from the first loop's corner to the last's)
+    the maxima between segments keep the regular cusp."""
+    surface = shape_surface("plane", edge_mm=1.0, size_mm=(60.0, 60.0), jitter=0.3)
+    r, w = 10.0, 3.0  # loops at 1.5, 4.5, ..., 28.5 mm from the boundary: the last one w / 2 from the centre
+    h0 = r - np.sqrt(r * r - w * w / 4)  # the spacing meets h_0 exactly over a plane
+    reports = {}
+    for seams in (False, True):
+        plan = milling.plan_milling_path(surface, tool_radius_mm=r, cusp_height_mm=h0, metric="isotropic", spacing_mm=w,
+                                         pattern="contour_parallel", seed="boundary", seam_passes=seams)
+        cusp = milling.cusp_heights(surface, plan.path, r, 0.25, 1.0, plan.curvature)
+        reports[seams] = (plan, milling.cusp_report(surface, plan, cusp, r, h0, 0.25, 1.0)[0])
+    gap = w / (1 + np.cos(np.pi / 4))
+    hole = (r - np.sqrt(r * r - gap * gap)) / h0  # 1.38
+    plan, report = reports[False]
+    assert plan.n_seam_passes == 0 and report["ridge_max_over_h0"] > 0.97 * hole
+    plan, report = reports[True]
+    assert plan.n_seam_passes == 4
+    assert plan.seam_length_mm == pytest.approx(4 * np.sqrt(2) * (28.5 - 1.5), rel=0.02)
+    assert report["ridge_min_over_h0"] >= 0.7 and report["ridge_max_over_h0"] <= 1.1
+    assert plan.path.impact_length == pytest.approx(reports[False][0].path.impact_length + plan.seam_length_mm)
+
+
+def test_parallel_isolines_get_no_seam_pass():
+    """Straight passes over a plane have no corners: the path is left as it is."""
+    surface = shape_surface("plane", edge_mm=2.0, size_mm=(40.0, 40.0), jitter=0.3)
+    plan = milling.plan_milling_path(surface, tool_radius_mm=10.0, cusp_height_mm=0.1, metric="isotropic",
+                                     seed="boundary_lower")
+    bare = milling.plan_milling_path(surface, tool_radius_mm=10.0, cusp_height_mm=0.1, metric="isotropic",
+                                     seed="boundary_lower", seam_passes=False)
+    assert plan.n_seam_passes == 0 and plan.seam_length_mm == 0.0
+    np.testing.assert_array_equal(plan.path.points, bare.path.points)

@@ -18,6 +18,10 @@
   PathError naming the region (vertex count, bounding box, the smallest concave radius and where).
   Where kappa_t + k_i is positive but tiny the interval is capped at MAX_INTERVAL_FACTOR times the
   interval over a plane.
+- Seams (spraytaichi.paths.milling_seams): where the distance field has a ridge (two fronts meet,
+  e.g. the one over the die part's plateau and the one round its ends) the isolines have corners and
+  leave holes wider than one interval between them; a pass along each such seam closes them
+  (seam_passes, on by default; the thesis does not treat seams).
 - The isotropic alternative: constant spacing; `isotropic_spacing` is the spacing that meets h_0 at
   the most convex point (the largest k1, the smallest Eq. 3.3 interval), the reference the
   cusp-adapted path is compared with.
@@ -36,7 +40,7 @@ import numpy as np
 from ..errors import PathError
 from ..geodesic.fields import face_gradients
 from ..surface.curvature import CurvatureTensors, curvature_tensors
-from . import patterns
+from . import milling_seams, patterns
 
 MAX_INTERVAL_FACTOR = 10.0  # the interval where the surface nearly fits the ball, relative to a plane's
 
@@ -110,7 +114,8 @@ class MillingPlan:
     whose isolines it follows (mm for isotropic, metric units for cusp_adapted); levels (k,): its
     iso-values; spacing: the iso-value increment (mm, or 1 for cusp_adapted); metric: 'isotropic' or
     'cusp_adapted'; interval (n,) mm: the local path interval at each vertex, spacing / |grad d|;
-    curvature: the CurvatureTensors used.
+    curvature: the CurvatureTensors used; n_seam_passes, seam_length_mm: the passes along the
+    distance field's seams at the end of the path and their length (0 without seam passes).
     """
 
     path: patterns.SurfacePath
@@ -120,12 +125,15 @@ class MillingPlan:
     metric: str
     interval: np.ndarray
     curvature: CurvatureTensors
+    n_seam_passes: int = 0
+    seam_length_mm: float = 0.0
 
 
 def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, metric: str = "cusp_adapted",
                       pattern: str = "direction_parallel", seed="boundary_lower", spiral: bool = False,
                       spacing_mm: float | None = None, first_offset: float = 0.5,
-                      curvature: CurvatureTensors | None = None, distances: np.ndarray | None = None) -> MillingPlan:
+                      curvature: CurvatureTensors | None = None, distances: np.ndarray | None = None,
+                      seam_passes: bool = True) -> MillingPlan:
     """Plan a ball-end finishing path (see module docstring).
 
     metric 'isotropic': isolines spacing_mm apart (default: `isotropic_spacing`); 'cusp_adapted': the
@@ -139,6 +147,8 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
     distances (n,): the field whose isolines are the loops instead of the distance to the seed (an
     optimised contour-parallel depth, 0 on the boundary); metric isotropic and pattern contour_parallel
     only. Where its gradient exceeds 1 the loops lie closer than spacing_mm, so the cusp bound still holds.
+    seam_passes: append a pass along every seam of the distance field where the corners of the
+    isolines leave holes (spraytaichi.paths.milling_seams; the path is unchanged where there is none).
     """
     if metric not in ("isotropic", "cusp_adapted"):
         raise PathError(f"unknown milling metric {metric!r}: use 'isotropic' or 'cusp_adapted'")
@@ -173,8 +183,14 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
         path = patterns.contour_parallel(surface, spacing, spiral=spiral, first_offset=first_offset, seed=seed,
                                          distances=dist, closing_weight_min=0.0)
     levels = patterns.iso_levels(dist, spacing, first_offset)
-    return MillingPlan(path=path, distances=dist, levels=levels, spacing=spacing, metric=metric,
-                       interval=vertex_intervals(surface, dist, spacing), curvature=curvature)
+    interval = vertex_intervals(surface, dist, spacing)
+    n_seams, seam_length = 0, 0.0
+    if seam_passes:
+        length = path.impact_length
+        path, n_seams = milling_seams.add_seam_passes(surface, path, dist, spacing, interval)
+        seam_length = path.impact_length - length
+    return MillingPlan(path=path, distances=dist, levels=levels, spacing=spacing, metric=metric, interval=interval,
+                       curvature=curvature, n_seam_passes=n_seams, seam_length_mm=seam_length)
 
 
 def vertex_intervals(surface, distances: np.ndarray, spacing: float) -> np.ndarray:

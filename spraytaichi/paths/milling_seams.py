@@ -11,8 +11,8 @@ right angle. The thesis (Sec. 3.3.3-3.5) does not treat this; the rule here is g
 the path and its distance field:
 
 1. Corners (`corner_tips`): along every segment the turning angle in the tangent plane between the
-   chords CORNER_WINDOW local intervals back and forward; a local maximum above CORNER_TURN_DEG is a
-   corner tip.
+   chords CORNER_WINDOW local intervals back and forward; the largest turning above CORNER_TURN_DEG
+   within TIP_SEPARATION intervals along the line is a corner tip.
 2. Chains (`chain_tips`): each tip is linked to the nearest tip one increment farther from the seed
    (its distance value 0.5-1.5 increments higher) within LINK_FACTOR local intervals.
 3. Holes (`link_gaps`): a link is part of a seam where a point of the chord between its tips, put on
@@ -40,6 +40,10 @@ from .tour import order_segments
 
 CORNER_WINDOW = 0.5  # the turning angle is measured between chords of this many local intervals
 CORNER_TURN_DEG = 30.0  # a corner turns at least this much (a 30 deg corner raises the cusp by 3.5 %)
+# Turning maxima of one line closer than this many local intervals are one corner (marching triangles
+# cut a corner across one or two faces, which can give two maxima); the corners of the smallest loop
+# round a point (a square one interval wide) stay apart.
+TIP_SEPARATION = 0.75
 LINK_FACTOR = 2.5  # consecutive corners lie w / cos(phi) apart: up to 2.5 w for fronts meeting at 132 deg
 SEAM_GAP_RATIO = 1.05  # a hole this many half intervals from every pass raises the cusp by 10 %
 LINK_SAMPLES = 9  # points tested on each link's chord
@@ -66,55 +70,65 @@ def point_values(surface, face: np.ndarray, bary: np.ndarray, values: np.ndarray
     return np.einsum("kc,kc->k", bary, values[surface.faces[face]])
 
 
-def turning_angles(points: np.ndarray, normals: np.ndarray, window: np.ndarray) -> np.ndarray:
+def arc_lengths(points: np.ndarray) -> np.ndarray:
+    """Arc length (k,) mm at each point of a polyline (k, 3), 0 at the first."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+
+
+def turning_angles(points: np.ndarray, normals: np.ndarray, window: np.ndarray, closed: bool = False) -> np.ndarray:
     """Turning angle (k,) deg of a polyline (k, 3) at each point in the tangent plane of its normal (k, 3):
     the angle between the chord from the point window (k,) mm back along the line and the chord to the
-    point window mm forward; NaN where the line ends within the window."""
-    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(step)])
-    keep = np.concatenate([[True], step > 1e-9])  # np.interp needs increasing abscissae
-    at = [lambda q, c=c: np.interp(q, s[keep], points[keep, c]) for c in range(3)]
-    back = np.column_stack([f(s - window) for f in at])
-    ahead = np.column_stack([f(s + window) for f in at])
+    point window mm forward. Open lines: NaN where the line ends within the window; closed (the last
+    point joins the first): measured round the loop."""
+    s = arc_lengths(np.vstack([points, points[:1]]) if closed else points)
+    total = s[-1]
+    if closed:
+        s = s[:-1]
+    keep = np.concatenate([[True], np.diff(s) > 1e-9])  # np.interp needs increasing abscissae
+    period = total if closed else None
+    back = np.column_stack([np.interp(s - window, s[keep], points[keep, c], period=period) for c in range(3)])
+    ahead = np.column_stack([np.interp(s + window, s[keep], points[keep, c], period=period) for c in range(3)])
     incoming, outgoing = points - back, ahead - points
     incoming -= np.einsum("kd,kd->k", incoming, normals)[:, None] * normals
     outgoing -= np.einsum("kd,kd->k", outgoing, normals)[:, None] * normals
     norms = np.linalg.norm(incoming, axis=1) * np.linalg.norm(outgoing, axis=1)
     cosine = np.einsum("kd,kd->k", incoming, outgoing) / np.maximum(norms, 1e-300)
     angle = np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
-    inside = (s - window >= 0) & (s + window <= s[-1]) & (norms > 0)
+    inside = norms > 0
+    if not closed:
+        inside &= (s - window >= 0) & (s + window <= total)
     return np.where(inside, angle, np.nan)
 
 
 def corner_tips(surface, path: patterns.SurfacePath, distances: np.ndarray) -> CornerTips:
-    """The corner tips of every segment of the path (see module docstring, step 1)."""
-    found = []
+    """The corner tips of every segment of the path (see module docstring, step 1). A segment whose
+    last point is its first (a loop run once round) is measured round the loop."""
+    found, turns = [], []
     for number in np.unique(path.segment):
         rows = np.flatnonzero(path.segment == number)
+        closed = len(rows) > 3 and np.linalg.norm(path.points[rows[-1]] - path.points[rows[0]]) < 1e-9
+        rows = rows[:-1] if closed else rows
         if len(rows) < 3:
             continue
         points = path.points[rows]
         window = CORNER_WINDOW * path.interval[rows]
-        turn = turning_angles(points, path.normals[rows], window)
-        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+        turn = turning_angles(points, path.normals[rows], window, closed)
+        s = arc_lengths(points)
+        total = s[-1] + np.linalg.norm(points[-1] - points[0]) if closed else np.inf
         taken = []
         for i in np.argsort(-np.nan_to_num(turn, nan=-1.0)):
             if not turn[i] >= CORNER_TURN_DEG:
                 break
-            # one tip per corner: the largest turning within one interval (two windows) on either side
-            if all(abs(s[i] - s[j]) > 2.0 * window[i] for j in taken):
+            # one tip per corner: the largest turning within TIP_SEPARATION intervals on either side
+            apart = np.abs(s[i] - s[taken])
+            if np.all(np.minimum(apart, total - apart) > TIP_SEPARATION * path.interval[rows[i]]):
                 taken.append(i)
         found.extend(rows[taken])
+        turns.extend(turn[taken])
     rows = np.asarray(found, dtype=np.int64)
-    turn_all = np.zeros(len(rows))
-    if len(rows):  # the turning angle again for the chosen rows, for the record
-        for k, row in enumerate(rows):
-            segment_rows = np.flatnonzero(path.segment == path.segment[row])
-            local = int(np.searchsorted(segment_rows, row))
-            turn_all[k] = turning_angles(path.points[segment_rows], path.normals[segment_rows],
-                                         CORNER_WINDOW * path.interval[segment_rows])[local]
     return CornerTips(points=path.points[rows], normals=path.normals[rows], interval=path.interval[rows],
-                      value=point_values(surface, path.face[rows], path.bary[rows], distances), turn=turn_all)
+                      value=point_values(surface, path.face[rows], path.bary[rows], distances),
+                      turn=np.asarray(turns, dtype=np.float64))
 
 
 def chain_tips(tips: CornerTips, spacing: float) -> np.ndarray:
@@ -228,5 +242,5 @@ def add_seam_passes(surface, path: patterns.SurfacePath, distances: np.ndarray, 
 
 
 __all__ = ["CornerTips", "corner_tips", "chain_tips", "link_gaps", "pass_distances", "seam_passes", "surface_pass",
-           "add_seam_passes", "turning_angles", "point_values", "CORNER_WINDOW", "CORNER_TURN_DEG", "LINK_FACTOR",
+           "add_seam_passes", "turning_angles", "arc_lengths", "point_values", "CORNER_WINDOW", "CORNER_TURN_DEG", "LINK_FACTOR",
            "SEAM_GAP_RATIO"]
