@@ -44,18 +44,18 @@ def test_fig_3_10_saddle_spiral(tmp_path, taichi_cpu):
 
 @pytest.mark.slow
 def test_fig_3_11_die_part(tmp_path, taichi_cpu):
-    """The die part at 1.5 mm edges (the scene has 1 mm). Known shortfall, reported rather than hidden:
-    on the cut locus of the distance field, where the front that went round the ends of the part meets
-    the front that came over the plateau, the isolines have corners and the next pass's corner lies
-    farther than one interval from the ridge; there the cusp maxima reach 1.68 h_0 (1.58 h_0 in the
-    1 mm scene; the isotropic path reaches 1.36 h_0 and 1.29 h_0 there), on about 2 % of the part.
-    Everywhere else they stay within [0.7, 1.1] h_0."""
+    """The die part scene (1 mm edges). The distance from the lower side has two seams, one at each end
+    of the part on the far wall and flange, where the front that went round the end meets the front
+    that came over the plateau: the isolines have right-angled corners there and leave holes (1.56
+    h_0 adapted, 1.29 h_0 isotropic, without seam passes). A seam pass along each closes them."""
     scene = yaml.safe_load((REPO / "scenes" / "milling_die_part.yaml").read_text())
-    scene["workpiece"]["edge_mm"] = 1.5
     scene["output"] = {"images": []}
     isotropic, adapted = run_scene(tmp_path, scene)
     iso, ada, h0 = isotropic["metrics"], adapted["metrics"], 0.1
-    # the isotropic path meets h_0 except on the same cut locus (1.36 h_0 there at 1.5 mm edges)
+    check_pair(isotropic, adapted, h0)
+    assert iso["n_seam_passes"] == 2 and ada["n_seam_passes"] == 2
+    # the isotropic path meets h_0 on its seams too
+    assert iso["ridge_max_mm"] < 1.05 * h0
     assert iso["ridge_p95_mm"] < 1.02 * h0
     assert ada["path_length_mm"] < 0.8 * iso["path_length_mm"]
     assert ada["ridge_min_mm"] >= 0.7 * h0
@@ -63,6 +63,34 @@ def test_fig_3_11_die_part(tmp_path, taichi_cpu):
     assert ada["ridge_fraction_in_0.7_1.1_h0"] > 0.95
     # the isotropic path is finer than needed away from the convex fillet
     assert iso["ridge_p5_mm"] < 0.3 * h0
+
+
+@pytest.mark.slow
+def test_saddle_loops_with_seams(tmp_path, taichi_cpu):
+    """A part and seed nobody tuned the seam passes on: loops round the boundary of the Fig. 3.10 saddle
+    with the cusp-adapted metric. Their corners lie along the four half diagonals (1.57 h_0 there
+    without seam passes); with them the maxima between segments stay within the bar, and the path
+    (seam passes included) is shorter than the isotropic one with its seam passes. (The isotropic
+    loops leave a hole round the centre, where the last loop stops short of the distance maximum:
+    not a seam, not asserted here.)"""
+    task = {"tool_radius_mm": 25, "cusp_height_mm": 0.1, "pattern": "contour_parallel", "seed_curve": "boundary"}
+    scene = {"name": "milling-saddle-loops", "workpiece": {"shape": "saddle", "size_mm": [200, 200], "edge_mm": 1.25,
+                                                           "jitter": 0.3},
+             "target": {"kind": "constant", "thickness_mm": 0.02},
+             "tasks": [{"milling": {**task, "metric": "isotropic"}},
+                       {"milling": {**task, "metric": "cusp_adapted", "seam_passes": False}},
+                       {"milling": {**task, "metric": "cusp_adapted"}}],
+             "output": {"images": []}}
+    isotropic, bare, adapted = (entry["metrics"] for entry in run_scene(tmp_path, scene))
+    h0 = 0.1
+    assert bare["n_seam_passes"] == 0 and bare["ridge_max_mm"] > 1.3 * h0
+    assert adapted["n_seam_passes"] == 4
+    # the four half diagonals (100 sqrt(2) mm each, flat on this saddle) from the first loop's corner
+    # (half an interval from the sides) to the last loop's (at most two intervals from the centre)
+    interval = 4.62  # the largest adapted interval here, across the concave direction
+    assert 4 * np.sqrt(2) * (100 - 2.5 * interval) < adapted["seam_length_mm"] < 4 * np.sqrt(2) * 100
+    assert adapted["ridge_min_mm"] >= 0.7 * h0 and adapted["ridge_max_mm"] <= 1.1 * h0
+    assert adapted["path_length_mm"] < isotropic["path_length_mm"]
 
 
 def wavy_height(x, y):
