@@ -178,3 +178,27 @@ def test_parallel_isolines_get_no_seam_pass():
                                      seed="boundary_lower", seam_passes=False)
     assert plan.n_seam_passes == 0 and plan.seam_length_mm == 0.0
     np.testing.assert_array_equal(plan.path.points, bare.path.points)
+
+
+def test_turning_angles_in_closed_form():
+    from spraytaichi.paths.milling_seams import turning_angles
+
+    # an L: 90 deg at the corner, straight (0 deg) a window away from it, NaN within a window of the ends
+    s = np.linspace(0.0, 10.0, 101)
+    points = np.vstack([np.column_stack([s - 10.0, np.zeros_like(s), np.zeros_like(s)])[:-1],
+                        np.column_stack([np.zeros_like(s), s, np.zeros_like(s)])])
+    normals = np.tile([0.0, 0.0, 1.0], (len(points), 1))
+    turn = turning_angles(points, normals, np.full(len(points), 1.0))
+    assert turn[100] == pytest.approx(90.0)
+    assert np.nanmax(np.abs(turn[np.r_[11:89, 112:189]])) < 1e-3
+    assert np.isnan(turn[:10]).all() and np.isnan(turn[-10:]).all()
+    # a circle of radius R: chords of arc length L either side turn by L / R (rad), round the closed loop
+    R, L = 20.0, 1.5
+    angle = np.linspace(0.0, 2 * np.pi, 2000, endpoint=False)
+    circle = R * np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
+    turn = turning_angles(circle, np.tile([0.0, 0.0, 1.0], (2000, 1)), np.full(2000, L), closed=True)
+    np.testing.assert_allclose(turn, np.degrees(L / R), rtol=2e-3)
+    # the turning is measured in the tangent plane: a line over a cylinder across its axis turns in 3-D only
+    cylinder = 30.0 * np.column_stack([np.sin(angle / 4), np.zeros_like(angle), np.cos(angle / 4)])
+    radial = cylinder / 30.0
+    assert np.nanmax(turning_angles(cylinder, radial, np.full(2000, L))) < 1e-3

@@ -15,12 +15,12 @@ the path and its distance field:
    within TIP_SEPARATION intervals along the line is a corner tip.
 2. Chains (`chain_tips`): each tip is linked to the nearest tip one increment farther from the seed
    (its distance value 0.5-1.5 increments higher) within LINK_FACTOR local intervals.
-3. Holes (`link_gaps`): a link is part of a seam where a point of the chord between its tips, put on
-   the surface, is more than SEAM_GAP_RATIO half local intervals from every pass (a cusp more than
-   SEAM_GAP_RATIO^2 times the regular one). Corners of a smooth bend (concentric arcs round a point)
-   leave no hole and get no pass.
-4. Passes (`seam_passes`): each run of consecutive seam links becomes one pass through its tips, put
-   on the surface, visited after the path (`add_seam_passes`).
+3. Holes (`link_gaps`): for each link the largest distance from a point of the chord between its
+   tips, put on the surface, to every pass, in half local intervals.
+4. Passes (`seam_passes`): a chain of linked tips is a seam where the median of its links' ratios
+   exceeds SEAM_GAP_RATIO (a cusp more than SEAM_GAP_RATIO^2 times the regular one); it becomes one
+   pass through its tips, put on the surface and visited after the path (`add_seam_passes`). Corners
+   of a smooth bend (concentric arcs round a point) leave no hole and get no pass.
 
 Points on the seam then lie on a pass, and the region between the seam and the arms of the corners is
 split by the midlines of the arms as elsewhere, so the maxima between segments keep the regular cusp.
