@@ -192,13 +192,13 @@ def test_pareto_set_is_non_dominated_and_improves_each_objective():
     surface = lobed_plate(33, lobes=2)
     axis = medial_axis(surface, pruning=MedialAxisPruning())
     problem = contour_problem(surface, axis)
-    result = pareto_contour(problem, kernels=8, max_evaluations=200, seed=0)
+    result = pareto_contour(problem, population=8, max_evaluations=200, seed=0)
     assert result.evaluations <= 200 and len(result.weights) == len(result.objectives) >= 2
     F = result.objectives
     for i in range(len(F)):
         dominated = np.all(F <= F[i], axis=1) & np.any(F < F[i], axis=1)
         assert not dominated.any()
-    # the kernels start around the distance weighting: each objective's best is at least as good as it
+    # the population starts around the distance weighting: each objective's best is at least as good as it
     # was there or close to it, and f_top (the start has two peaks) improves
     assert F[:, 1].min() < result.start_objectives[1]
     for row in (result.extremal(k) for k in range(4)):

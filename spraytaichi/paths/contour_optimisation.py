@@ -32,7 +32,7 @@ Pieces (one function or class each):
   once as sparse matrices (an evaluation is two sparse products instead of rebuilding the cotangents,
   normals and 3 x 3 solves; tests check both agree to round-off).
 - `combined_objective` (Eq. 4.9, default c = 100 / 30 / 300 / 1), `optimise_contour` (CMA-ES, `cma`),
-  `pareto_contour` (MO-CMA-ES, `comocma`).
+  `pareto_contour` (the MO-CMA-ES of `paths.mo_cma_es`).
 - `persistent_peaks(faces, values, min_prominence)`: the number of peaks of a function, counting only
   maxima that rise more than min_prominence (mm) above the saddle where they join a higher one; a
   distance function's flat ridges make many one-vertex maxima of round-off size, which the plain count
@@ -312,6 +312,46 @@ class ContourProblem:
         iso = axis_gradient_uniformity(weights, self.nodes.edges, self.nodes.lengths, contour)
         return ContourObjectives(kg=kg, top=float(top), grad=grad, iso=float(iso))
 
+    def objectives_batch(self, weights, chunk: int = 16) -> np.ndarray:
+        """(b, 4) [f_kg, f_top, f_grad, f_iso] for node weightings (b, N): objectives() row by row (the same
+        numbers up to round-off), with the sparse operators applied to `chunk` depths at a time (one sparse
+        times dense product each: about twice as fast per weighting; larger chunks fall out of cache)."""
+        W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+        if W.ndim != 2 or W.shape[1] != self.nodes.count or not np.isfinite(W).all():
+            raise GeodesicError(f"node weights must be (b, {self.nodes.count}) finite numbers, got shape {W.shape}")
+        if len(W) > chunk:
+            return np.vstack([self.objectives_batch(W[s:s + chunk], chunk) for s in range(0, len(W), chunk)])
+        depth = self.depth_batch(W)  # (n, b)
+        b, n = len(W), len(self.boundary_distance)
+        g = (self.face_gradient @ depth).reshape(-1, 3, b)
+        gradient = np.sqrt(np.einsum("mab,mab->mb", g, g))  # (m, b)
+        scale = np.where(gradient > 0.0, 1.0 / (2.0 * np.maximum(gradient, 1e-300)), 0.0)
+        terms = (self.curvature_terms @ depth).reshape(-1, 3, b) * scale[:, None, :]
+        kappa = (self.corner_sum @ terms.reshape(-1, b)) / np.maximum(self.areas, 1e-300)[:, None]
+        a = self.areas[self.region]
+        kg = (a[:, None] * kappa[self.region] ** 2).sum(axis=0) / max(a.sum(), 1e-300)
+        g = (self.vertex_gradient @ depth).reshape(n, 3, b)[self.gradient_region]
+        length = np.sqrt(np.einsum("mab,mab->mb", g, g))
+        excess = np.maximum(0.0, np.maximum(length - 2.0, 1.0 - length))
+        a = self.areas[self.gradient_region]
+        grad = (a[:, None] * excess ** 2).sum(axis=0) / max(a.sum(), 1e-300)
+        contour = self.axis.distance[self.nodes.point]
+        top = [weight_minima_penalty(w, self.nodes.edges, self.nodes.lengths, contour) for w in W]
+        iso = [axis_gradient_uniformity(w, self.nodes.edges, self.nodes.lengths, contour) for w in W]
+        return np.column_stack([kg, top, grad, iso])
+
+    def depth_batch(self, W: np.ndarray, chunk: int = 16) -> np.ndarray:
+        """depth (n, b) for node weightings W (b, N), as depth() column by column (axis-graph Eq. 4.4);
+        `chunk` weightings at a time keep the (chunk, k, k) maximum small."""
+        v = np.empty((len(W), self.axis.count))
+        for start in range(0, len(W), chunk):
+            w = (W[start:start + chunk, self.nodes.point_nodes] * self.nodes.point_mix).sum(axis=2)  # (c, k)
+            v[start:start + chunk] = (w[:, None, :] - self.axis_distance[None]).max(axis=2)
+        m = np.maximum(self.nearest, 0)
+        ratio = np.where((self.nearest >= 0)[:, None], v[:, m].T / np.maximum(self.axis.distance[m], 1e-300)[:, None],
+                         1.0)
+        return self.boundary_distance[:, None] * ratio
+
     def full_weights(self, free: np.ndarray) -> np.ndarray:
         """Node weights (N,) from the free ones (the nodes not fixed, in order)."""
         weights = self.initial_weights
@@ -539,14 +579,21 @@ def optimise_contour(problem: ContourProblem, *, weights: ObjectiveWeights = Obj
 @dataclass
 class ContourPareto:
     """Result of pareto_contour: weights (p, N) and objectives (p, 4) [f_kg, f_top, f_grad, f_iso] of the
-    non-dominated evaluations; start_objectives (4,); evaluations; seconds; kernels."""
+    non-dominated evaluations; start_objectives (4,); evaluations; seconds; population (mu);
+    population_weights (mu, N) and population_objectives (mu, 4): the final generation (the thesis's
+    Fig. 4.6 front); generations; selection_seconds: the optimiser's own time (sorting, selection, the
+    archive), without the evaluations."""
 
     weights: np.ndarray
     objectives: np.ndarray
     start_objectives: np.ndarray
     evaluations: int
     seconds: float
-    kernels: int
+    population: int
+    population_weights: np.ndarray | None = None
+    population_objectives: np.ndarray | None = None
+    generations: int = 0
+    selection_seconds: float = 0.0
 
     def extremal(self, objective: int) -> int:
         """Row of the Pareto set with the lowest objective `objective` (0..3; ties: the lowest sum)."""
@@ -560,63 +607,44 @@ class ContourPareto:
         return int(np.argmin(scaled.sum(axis=1)))
 
 
-def pareto_contour(problem: ContourProblem, *, kernels: int = 250, max_evaluations: int = 50_000, sigma: float = 1.0,
-                   start="distance", seed: int = 0, timer=None) -> ContourPareto:
-    """Pareto set of (f_kg, f_top, f_grad, f_iso) over the free node weights by MO-CMA-ES (comocma's
-    Sofomore, one CMA-ES kernel per individual; the thesis: population 250, 50,000 evaluations). The
-    kernels start at `start` (see start_weights) moved by N(0, sigma^2) (the thesis: sigma 1); the
-    reference point of the hypervolume is 1.1 times the worst objectives of the first kernels, plus 1e-9."""
-    import comocma
+def pareto_contour(problem: ContourProblem, *, population: int = 250, max_evaluations: int = 50_000,
+                   sigma: float = 1.0, start="distance", seed: int = 0, selection: str = "hypervolume",
+                   timer=None) -> ContourPareto:
+    """Pareto set of (f_kg, f_top, f_grad, f_iso) over the free node weights by the (mu + mu) MO-CMA-ES of
+    Igel, Hansen and Roth (paths.mo_cma_es; the thesis: Shark's MO-CMA-ES, population 250, 50,000
+    evaluations). The population starts at `start` (see start_weights) moved by N(0, sigma^2) (the
+    thesis: sigma 1), every individual with step size sigma; the hypervolume's reference point is 1.1
+    times the starts' worst objectives, plus 1e-9; selection: "hypervolume" (least contributor, Monte
+    Carlo estimate in four objectives) or "crowding". Each generation's offspring are evaluated in one
+    ContourProblem.objectives_batch call. The result's set is every non-dominated evaluation."""
+    from .mo_cma_es import mo_cma_es
 
-    from ..robot.pareto import pareto_mask
-
-    if kernels < 2 or max_evaluations < kernels:
-        raise GeodesicError(f"pareto_contour needs kernels >= 2 and max_evaluations >= kernels, got {kernels}, "
-                            f"{max_evaluations}")
+    if population < 2 or max_evaluations < population:
+        raise GeodesicError(f"pareto_contour needs population >= 2 and max_evaluations >= population, got "
+                            f"{population}, {max_evaluations}")
     begin = time.perf_counter()
     x0 = start_weights(problem, start)
     free = ~problem.fixed
+    if not free.any():
+        raise GeodesicError("every node is fixed: nothing to optimise")
     rng = np.random.default_rng(seed)
-    starts = x0[free] + rng.normal(0.0, sigma, (kernels, int(free.sum())))
-    X_all, F_all = [], []
+    starts = x0[free] + rng.normal(0.0, sigma, (population, int(free.sum())))
 
-    def evaluate(X: np.ndarray) -> np.ndarray:
-        F = []
-        for x in X:
-            full = x0.copy()
-            full[free] = x
-            F.append(problem.objectives(full).as_array())
-        F = np.asarray(F)
-        X_all.append(np.asarray(X))
-        F_all.append(F)
-        return F
+    def full(X: np.ndarray) -> np.ndarray:
+        W = np.repeat(x0[None], len(X), axis=0)
+        W[:, free] = X
+        return W
 
-    first = evaluate(starts)
-    reference = 1.1 * first.max(axis=0) + 1e-9
-    cmas = comocma.get_cmas([list(x) for x in starts], sigma, {"verbose": -9, "seed": seed + 1})
-    moes = comocma.Sofomore(cmas, reference_point=list(reference), opts={"verb_disp": 0})
-    try:
-        from moarchiving import MOArchive4obj
+    def progress(evaluations: int, archived: int) -> None:
+        if timer is not None and (evaluations // population) % 10 == 0:
+            timer.say(f"contour Pareto: {evaluations}/{max_evaluations} evaluations, {archived} non-dominated")
 
-        moes.NDA = MOArchive4obj  # faster than comocma's exact-fraction hypervolumes (see robot.evolution_strategies)
-    except ImportError:  # pragma: no cover - moarchiving comes with comocma
-        pass
-    evaluations, iteration = kernels, 0
-    while evaluations < max_evaluations and not moes.stop():
-        X = np.asarray(moes.ask("all"))
-        if evaluations + len(X) > max_evaluations:
-            break
-        F = evaluate(X)
-        moes.tell(list(X), [list(row) for row in F])
-        evaluations += len(X)
-        iteration += 1
-        if timer is not None and iteration % 10 == 0:
-            timer.say(f"contour Pareto: {evaluations}/{max_evaluations} evaluations")
-    X, F = np.concatenate(X_all), np.concatenate(F_all)
-    keep = pareto_mask(F)
-    weights = np.repeat(x0[None], int(keep.sum()), axis=0)
-    weights[:, free] = X[keep]
+    result = mo_cma_es(lambda X: problem.objectives_batch(full(X)), starts, sigma, max_evaluations=max_evaluations,
+                       selection=selection, seed=seed + 1, progress=progress)
     if timer is not None:
-        timer.say(f"contour Pareto: {evaluations} evaluations, {int(keep.sum())} non-dominated")
-    return ContourPareto(weights, F[keep], problem.objectives(x0).as_array(), evaluations,
-                         time.perf_counter() - begin, kernels)
+        timer.say(f"contour Pareto: {result.evaluations} evaluations in {result.generations} generations, "
+                  f"{len(result.archive_F)} non-dominated; selection and archive {result.selection_seconds:.1f} s "
+                  f"of {result.seconds:.1f} s")
+    return ContourPareto(full(result.archive_X), result.archive_F, problem.objectives(x0).as_array(),
+                         result.evaluations, time.perf_counter() - begin, population, full(result.X), result.F,
+                         result.generations, result.selection_seconds)

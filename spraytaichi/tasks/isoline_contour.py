@@ -10,7 +10,8 @@ of the start (the boundary distance) and of the chosen weights, their peaks (per
 one mean edge length), evaluations, seconds. Outputs: weights.csv (the control nodes, their start and
 chosen weights), axis.csv (the pruned axis), isolines.csv (the optimised isolines), front.csv (the Pareto
 set, when pareto), front.png (its pairwise projections, Fig. 4.6), original_isolines.png and isolines.png
-(Fig. 4.7-4.8), medial_axis.png (the axis and its nodes over the boundary distance). Hands on an
+(Fig. 4.7-4.8; with pareto also pareto_f_kg.png, ... pareto_f_iso.png, the extremal members of Fig. 4.7
+(a)-(d)), medial_axis.png (the axis and its nodes over the boundary distance). Hands on an
 OptimisedContour; a later contour_parallel spray_path (method constant or velocity) or milling task (metric
 isotropic) with `seed_curve: from_optimisation` follows the isolines of its depth.
 """
@@ -70,8 +71,8 @@ def run_contour(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResu
             problem = contour_problem(surface, axis)
         context.say(f"  {problem.nodes.count} control nodes (deviation {problem.nodes.deviation:.3g} mm)")
         if spec.pareto:
-            with timer.stage("MO-CMA-ES", f"{spec.population} kernels, {spec.budget:,} evaluations"):
-                front = pareto_contour(problem, kernels=spec.population, max_evaluations=spec.budget,
+            with timer.stage("MO-CMA-ES", f"population {spec.population}, {spec.budget:,} evaluations"):
+                front = pareto_contour(problem, population=spec.population, max_evaluations=spec.budget,
                                        seed=context.seed, timer=timer)
             chosen_row = front.balanced()
             weights, evaluations, seconds = front.weights[chosen_row], front.evaluations, front.seconds
@@ -99,6 +100,11 @@ def run_contour(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResu
         metrics["pareto_size"] = len(front.objectives)
         metrics["pareto_extremes"] = {name: objective_dict(front.objectives[front.extremal(k)])
                                       for k, name in enumerate(OBJECTIVE_NAMES)}
+        metrics["pareto_extreme_peaks"] = {
+            name: persistent_peaks(surface.faces, problem.depth(front.weights[front.extremal(k)]), h)
+            for k, name in enumerate(OBJECTIVE_NAMES)}
+        metrics["generations"] = front.generations
+        metrics["selection_seconds"] = front.selection_seconds
     facts = {"mode": spec.mode, "choice": "balanced Pareto member" if spec.pareto else "CMA-ES on Eq. 4.9",
              "objective_weights": combine.as_array().tolist(), "budget": spec.budget,
              "population": spec.population if spec.pareto else None,
@@ -137,6 +143,16 @@ def contour_outputs(context: TaskContext, prefix: str, spec, problem, start_dept
                                      f"{name}: boundary distance, {peaks[0]} peak(s)"))
         outputs.append(isoline_image(f"{prefix}/isolines.png", context, depth, lines, axis_lines,
                                      f"{name}: optimised contour-parallel depth, {peaks[1]} peak(s)"))
+        if front is not None:  # Fig. 4.7 (a)-(d): the extremal members beside the balanced one and the original
+            h = surface.mean_edge_length
+            for k, objective in enumerate(OBJECTIVE_NAMES):
+                row = front.extremal(k)
+                extreme = problem.depth(front.weights[row])
+                outputs.append(isoline_image(
+                    f"{prefix}/pareto_{objective}.png", context, extreme,
+                    depth_isolines(surface, extreme, spec.spacing_mm), axis_lines,
+                    f"{name}: Pareto member of least {objective} ({front.objectives[row, k]:.4g}), "
+                    f"{persistent_peaks(surface.faces, extreme, h)} peak(s)"))
         nodes = problem.axis.points[problem.nodes.point]
         outputs.append(field_image(f"{prefix}/medial_axis.png", context, problem.boundary_distance,
                                    title=f"{name}: pruned medial axis ({problem.axis.count} points, "
