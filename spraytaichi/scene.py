@@ -374,7 +374,7 @@ class IsolineOptimisationTask(Strict):
     member of the Pareto set. A later spray_path or milling task takes it with `seed_curve: from_optimisation`.
     Mode contour (Sec. 4.4): the boundary's medial axis (pruned by `pruning`) carries node weights that
     shape a contour-parallel depth function; CMA-ES minimises Eq. 4.9 with `objective_weights` in `budget`
-    evaluations, or with `pareto: true` MO-CMA-ES of `population` kernels finds the Pareto set of
+    evaluations, or with `pareto: true` MO-CMA-ES with `population` individuals finds the Pareto set of
     (f_kg, f_top, f_grad, f_iso) in `budget` evaluations and its balanced member is chosen; isolines are
     drawn `spacing_mm` apart. A later contour_parallel spray_path with `seed_curve: from_optimisation`
     follows the isolines of the optimised depth."""
@@ -407,10 +407,10 @@ class IsolineOptimisationTask(Strict):
                              f"{'weights' if self.mode == 'contour' else 'seed'}) or pareto: true (the balanced "
                              "member of the Pareto set), not both")
         if self.mode == "contour" and "population" in given and not self.pareto:
-            raise ValueError("key 'population' (MO-CMA-ES kernels) only applies with pareto: true")
+            raise ValueError("key 'population' (the MO-CMA-ES population) only applies with pareto: true")
         if self.mode == "contour" and self.pareto and self.budget < self.population:
             raise ValueError(f"budget ({self.budget}) must be at least the population ({self.population}): "
-                             "every kernel is evaluated once at the start")
+                             "every individual is evaluated once at the start")
         return self
 
 

@@ -134,6 +134,17 @@ def test_fast_operators_match_the_reference_functions():
                                             rel=1e-9, abs=1e-15)
 
 
+def test_batched_objectives_match_one_by_one(rectangle):
+    _, _, problem = rectangle
+    rng = np.random.default_rng(4)
+    W = problem.initial_weights + rng.normal(0.0, 3.0, (21, problem.nodes.count))  # 21: two chunks of 16
+    one_by_one = np.array([problem.objectives(w).as_array() for w in W])
+    assert np.allclose(problem.objectives_batch(W), one_by_one, rtol=1e-12, atol=1e-15)
+    assert np.allclose(problem.depth_batch(W).T, [problem.depth(w) for w in W], rtol=1e-14, atol=1e-12)
+    with pytest.raises(GeodesicError, match="node weights"):
+        problem.objectives_batch(W[:, 1:])
+
+
 def test_bad_input_is_named(rectangle):
     _, _, problem = rectangle
     with pytest.raises(GeodesicError, match="node weights"):

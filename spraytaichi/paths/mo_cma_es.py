@@ -122,19 +122,27 @@ def drop_least_contributors_2d(F: np.ndarray, reference: np.ndarray, drop: int) 
 def drop_least_contributors_sampled(F: np.ndarray, reference: np.ndarray, drop: int, rng: np.random.Generator,
                                     samples: int) -> np.ndarray:
     """Indices kept after removing the least hypervolume contributor of F's rows (k, m) drop times, the
-    contributions estimated by `samples` uniform points in the box between the rows' minimum and the
-    reference (m,): a row's contribution is the number of samples it alone dominates. Samples are drawn
-    once; after a removal the counts are updated exactly. Ties (e.g. rows beyond the reference, which
-    dominate no sample) go to the smaller crowding distance."""
-    k = len(F)
+    contributions (the volume a row alone dominates, below the reference (m,)) estimated by Monte Carlo:
+    `samples` points, half uniform in the box from the rows' minimum to the reference and half in the
+    tighter box up to the rows' maximum (where the small contributions are), each weighted by the inverse
+    of that mixture's density, so the estimate stays unbiased. Samples are drawn once; after a removal the
+    counts are updated exactly. Ties (e.g. rows beyond the reference, which dominate no sample) go to the
+    smaller crowding distance."""
+    k, m = F.shape
     low = F.min(axis=0)
     if not np.all(low < reference):
         return drop_most_crowded(F, drop)
-    points = low + (reference - low) * rng.random((samples, F.shape[1]))
+    high = np.minimum(F.max(axis=0), reference)
+    wide, tight = samples - samples // 2, samples // 2
+    points = np.vstack([low + (reference - low) * rng.random((wide, m)), low + (high - low) * rng.random((tight, m))])
+    inside = np.all(points <= high, axis=1)
+    density = wide / np.prod(reference - low) + inside * (tight / max(float(np.prod(high - low)), 1e-300))
+    weight = 1.0 / density
     covered = no_worse_matrix(F, points)  # (k, s): row i dominates sample s
-    covered = covered[:, covered.any(axis=0)]
+    used = covered.any(axis=0)
+    covered, weight = covered[:, used], weight[used]
     count = covered.sum(axis=0)
-    alone = covered[:, count == 1].sum(axis=1).astype(np.int64)
+    alone = covered[:, count == 1] @ weight[count == 1]
     crowding = crowding_distance(F)
     alive = np.ones(k, dtype=bool)
     for _ in range(drop):
@@ -146,7 +154,7 @@ def drop_least_contributors_sampled(F: np.ndarray, reference: np.ndarray, drop: 
         count[columns] -= 1
         now_alone = columns[count[columns] == 1]
         if len(now_alone):
-            alone += np.bincount(np.argmax(covered[:, now_alone], axis=0), minlength=k)
+            alone += np.bincount(np.argmax(covered[:, now_alone], axis=0), weights=weight[now_alone], minlength=k)
     return np.flatnonzero(alive)
 
 
