@@ -105,9 +105,10 @@ def main(pareto_evaluations: int = 2500):
     fig.savefig(out, dpi=110)
     print(f"wrote {out}")
     if pareto_evaluations > 0:
-        kernels = 50
-        front = pareto_contour(plate_problem, kernels=kernels, max_evaluations=pareto_evaluations, seed=0, timer=timer)
-        print(f"Pareto: {kernels} kernels, {front.evaluations} evaluations, {front.seconds:.1f} s, "
+        population = 50
+        front = pareto_contour(plate_problem, population=population, max_evaluations=pareto_evaluations, seed=0,
+                               timer=timer)
+        print(f"Pareto: population {population}, {front.evaluations} evaluations, {front.seconds:.1f} s, "
               f"{len(front.objectives)} non-dominated; min {np.round(front.objectives.min(axis=0), 5).tolist()}")
         fig, axes = plt.subplots(2, 3, figsize=(11, 6.5))
         pairs = [(i, j) for i in range(4) for j in range(i + 1, 4)]
