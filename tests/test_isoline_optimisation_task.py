@@ -166,6 +166,12 @@ def test_contour_mode_pareto_front(tmp_path, taichi_cpu):
     chosen = metrics["chosen"]
     assert [chosen[k] for k in ("f_kg", "f_top", "f_grad", "f_iso")] == pytest.approx(f[front["chosen"] == 1][0])
     assert (out / "01_isoline_optimisation" / "front.png").stat().st_size > 10_000
+    # 24 evaluations with a population of 4: the 4 starts and 5 generations of 4 offspring
+    assert metrics["evaluations"] == 24 and metrics["generations"] == 5 and metrics["selection_seconds"] >= 0
+    extremes = metrics["pareto_extremes"]
+    for k, name in enumerate(("f_kg", "f_top", "f_grad", "f_iso")):
+        assert extremes[name][name] == pytest.approx(f[:, k].min())
+        assert metrics["pareto_extreme_peaks"][name] >= 1
 
 
 @pytest.mark.parametrize("follower, pattern", [
