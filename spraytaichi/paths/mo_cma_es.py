@@ -18,8 +18,10 @@ c_p = p_target / (2 + p_target), path learning rate c_c = 2 / (n + 2), covarianc
 c_cov = 2 / (n^2 + 6), and threshold p_thresh = 0.44 above which the path is not fed (the step size
 then grows anyway).
 
-Public: `mo_cma_es`, `MOCMAResult`, `non_dominated_ranks`, `crowding_distance`, `hypervolume_2d`,
-`select`, `NonDominatedArchive`.
+Public: `mo_cma_es`, `MOCMAResult`; the selection pieces `select`, `non_dominated_ranks`,
+`dominance_matrix`, `no_worse_matrix`, `crowding_distance`, `hypervolume_2d`, `contributions_2d`,
+`drop_least_contributors_2d`, `drop_least_contributors_sampled`, `drop_most_crowded`; `NonDominatedArchive`
+(every non-dominated evaluation); `cholesky` (batched, with an eigenvalue floor for round-off).
 """
 
 from __future__ import annotations
