@@ -134,6 +134,17 @@ def test_fast_operators_match_the_reference_functions():
                                             rel=1e-9, abs=1e-15)
 
 
+def test_batched_objectives_match_one_by_one(rectangle):
+    _, _, problem = rectangle
+    rng = np.random.default_rng(4)
+    W = problem.initial_weights + rng.normal(0.0, 3.0, (21, problem.nodes.count))  # 21: two chunks of 16
+    one_by_one = np.array([problem.objectives(w).as_array() for w in W])
+    assert np.allclose(problem.objectives_batch(W), one_by_one, rtol=1e-12, atol=1e-15)
+    assert np.allclose(problem.depth_batch(W).T, [problem.depth(w) for w in W], rtol=1e-14, atol=1e-12)
+    with pytest.raises(GeodesicError, match="node weights"):
+        problem.objectives_batch(W[:, 1:])
+
+
 def test_bad_input_is_named(rectangle):
     _, _, problem = rectangle
     with pytest.raises(GeodesicError, match="node weights"):
@@ -192,13 +203,13 @@ def test_pareto_set_is_non_dominated_and_improves_each_objective():
     surface = lobed_plate(33, lobes=2)
     axis = medial_axis(surface, pruning=MedialAxisPruning())
     problem = contour_problem(surface, axis)
-    result = pareto_contour(problem, kernels=8, max_evaluations=200, seed=0)
+    result = pareto_contour(problem, population=8, max_evaluations=200, seed=0)
     assert result.evaluations <= 200 and len(result.weights) == len(result.objectives) >= 2
     F = result.objectives
     for i in range(len(F)):
         dominated = np.all(F <= F[i], axis=1) & np.any(F < F[i], axis=1)
         assert not dominated.any()
-    # the kernels start around the distance weighting: each objective's best is at least as good as it
+    # the population starts around the distance weighting: each objective's best is at least as good as it
     # was there or close to it, and f_top (the start has two peaks) improves
     assert F[:, 1].min() < result.start_objectives[1]
     for row in (result.extremal(k) for k in range(4)):
