@@ -112,6 +112,17 @@ def _error_figures(d, exact, vertices, faces, source) -> dict:
             "max_rel_error": float(rel.max()), "below_chord": int((d < chord * (1.0 - 1e-9)).sum())}
 
 
+def work_figures(solver, n_faces: int) -> dict:
+    """What the solver's last solve did, per face: windows processed and offered, heap pushes, and the share of
+    heap entries that were stale when popped (a vertex improved or a slot given to another window since)."""
+    counters = solver.work_counters
+    pushes = max(counters["heap_pushes"], 1)
+    return {"windows_per_face": counters["windows_processed"] / n_faces,
+            "offered_per_face": counters["windows_offered"] / n_faces,
+            "heap_pushes_per_face": counters["heap_pushes"] / n_faces,
+            "stale_pop_share": (counters["stale_vertex_pops"] + counters["stale_window_pops"]) / pushes}
+
+
 def saddle_rich_rows(repeats: int) -> list[dict]:
     """Error and time of this solver, fast marching, the heat method and the exact solver."""
     import igl
@@ -150,6 +161,7 @@ def saddle_rich_rows(repeats: int) -> list[dict]:
         rows[-3]["reference"] = fmm_time
         rows[-3]["ratio"] = rows[-3]["taichi"]["median_s"] / fmm_time["median_s"]
         rows[-3]["cpu_ratio_to_fmm"] = rows[-3]["cpu_min_s"] / fmm_time["cpu_min_s"]
+        rows[-3].update(work_figures(solver, len(faces)))
         rows.append(_row(f"saddle-rich: {name}, libigl exact (MMP)", size,
                          {"median_s": exact_s, "min_s": exact_s, "first_call_s": exact_s, "runs_s": [exact_s],
                           "cpu_min_s": exact_cpu}))
@@ -201,6 +213,7 @@ if __name__ == "__main__":
     print_table(rows)
     for row in rows:
         extras = {k: v for k, v in row.items() if k in ("cpu_min_s", "cpu_ratio_to_fmm", "setup_s", "windows_per_face",
+                                                         "offered_per_face", "heap_pushes_per_face", "stale_pop_share",
                                                          "mean_rel_difference_to_reference",
                                                          "split_rounds", "work_vertices", "mean_rel_error",
                                                          "p99_rel_error", "max_rel_error", "below_chord")}

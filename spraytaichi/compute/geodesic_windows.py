@@ -55,10 +55,11 @@ SeedPack = ti.types.argpack(n_vertex=ti.i32, vertex=I32_1D, vertex_value=F64_1D,
 # (3m, 4), corner vertices (3m,), and the corners around every vertex as CSR: vc_start (n + 1,), vc_corner (3m,)),
 MeshPack = ti.types.argpack(lay=F64_2D, elen=F64_1D, twin=I32_1D, unfold=F64_2D, corner_vertex=I32_1D,
                             vc_start=I32_1D, vc_corner=I32_1D)
-# and the solve's state: window slots, their ids, versions, edge samples (and whether computed), vertex distances and ids,
+# and the solve's state: window slots, their ids, versions, edge samples (and whether computed), the slots filled since
+# they were last emptied (touched, and their number n_touched (1,)), vertex distances and ids,
 # the pending windows of one step, the heap, the counters.
-StatePack = ti.types.argpack(win=F64_2D, win_id=I32_1D, win_ver=I32_1D, samples=F64_2D, sampled=I32_1D, dist=F64_1D,
-                             dist_id=I32_1D,
+StatePack = ti.types.argpack(win=F64_2D, win_id=I32_1D, win_ver=I32_1D, samples=F64_2D, sampled=I32_1D,
+                             touched=I32_1D, n_touched=I32_1D, dist=F64_1D, dist_id=I32_1D,
                              pending=F64_2D, pending_edge=I32_1D, pending_id=I32_1D, heap_key=F64_1D,
                              heap_item=I32_1D, heap_ver=I32_1D, counters=I32_1D)
 
@@ -68,7 +69,10 @@ MERGE = 1e-6       # point-source windows whose sources agree within this many e
 COLLINEAR = 1e-6   # segment sources merge when on one line within this many edge lengths
 WINDOW_WIDTH = 8   # sigma, source segment s0x, s0y, s1x, s1y, interval t0, t1, seeded (1) or not (0)
 INF = math.inf
-COUNTERS = 7       # heap size, overflow flag, windows processed, vertices processed, windows offered, stored, dropped at pop
+COUNTER_NAMES = ("heap_size", "heap_overflow", "windows_processed", "vertices_processed", "windows_offered",
+                 "windows_stored", "windows_dropped_at_pop", "heap_pushes", "vertex_pushes", "stale_vertex_pops",
+                 "stale_window_pops")
+COUNTERS = len(COUNTER_NAMES)  # what one solve did (WindowMesh.last_counters), for profiling
 
 
 @ti.func
@@ -248,6 +252,7 @@ def _heap_push(key: ti.f64, item: ti.i32, version: ti.i32, heap_key: A, heap_ite
     if size >= heap_key.shape[0]:
         counters[1] = 1  # overflow: the caller runs again with a larger heap
     else:
+        counters[7] += 1
         i = size
         counters[0] = size + 1
         while i > 0:
@@ -300,6 +305,7 @@ def _set_vertex(v: ti.i32, value: ti.f64, sid: ti.i32, dist: A, dist_id: A, heap
     if value < dist[v] - tol and value <= max_distance:
         dist[v] = value
         dist_id[v] = sid
+        counters[8] += 1
         _heap_push(value, -(v + 1), 0, heap_key, heap_item, heap_ver, counters)
 
 
@@ -364,7 +370,7 @@ def _merge_sources(win: A, s: ti.i32, c: ti.i32, gap: ti.f64, line_gap: ti.f64) 
 
 @ti.func
 def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, win_ver: A, samples: A, sampled: A,
-           lay: A,
+           touched: A, n_touched: A, lay: A,
            elen: A, dist: A, corner_vertex: A, heap_key: A, heap_item: A, heap_ver: A, counters: A,
            max_distance: ti.f64, tol: ti.f64, eps: ti.f64):
     """A window arrives on half-edge h: drop it where an end vertex of the edge already does at least as well
@@ -422,6 +428,8 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
                 sampled[target] = 1
         else:
             sampled[target] = 0
+            touched[n_touched[0]] = target  # a free slot taken: emptied again before the next solve
+            n_touched[0] += 1
         if target >= 0:
             for k in ti.static(range(WINDOW_WIDTH)):
                 win[target, k] = win[scratch, k]
@@ -509,6 +517,16 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
     """The whole solve on one thread: seed, then process the heap until it is empty. Windows produced by
     one step wait in `pending` and are offered in one loop (one copy of the offer code in the kernel)."""
     for _one in range(1):
+        # empty the slots the last solve filled (only sigma marks a slot as used; the other columns, the samples,
+        # ids and versions are written before they are read), every vertex and the counters
+        for i in range(state.n_touched[0]):
+            state.win[state.touched[i], 0] = INF
+        state.n_touched[0] = 0
+        for v in range(state.dist.shape[0]):
+            state.dist[v] = INF
+            state.dist_id[v] = -1
+        for q in range(COUNTERS):
+            state.counters[q] = 0
         for i in range(seeds.n_vertex):
             _set_vertex(seeds.vertex[i], seeds.vertex_value[i], seeds.vertex_id[i], state.dist, state.dist_id,
                         state.heap_key, state.heap_item, state.heap_ver, state.counters, max_distance, tol)
@@ -522,7 +540,7 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
             if n_pending > 0:
                 for i in range(n_pending):
                     _offer(state.pending_edge[i], i, state.pending, state.pending_id[i], state.win, state.win_id,
-                           state.win_ver, state.samples, state.sampled, mesh.lay, mesh.elen, state.dist, mesh.corner_vertex,
+                           state.win_ver, state.samples, state.sampled, state.touched, state.n_touched, mesh.lay, mesh.elen, state.dist, mesh.corner_vertex,
                            state.heap_key, state.heap_item,
                            state.heap_ver, state.counters, max_distance, tol, eps)
                 n_pending = 0
@@ -530,6 +548,8 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                 key, item, version = _heap_pop(state.heap_key, state.heap_item, state.heap_ver, state.counters)
                 if item < 0:  # a vertex: its edges, and a pseudo-source for the edges opposite it
                     v = -item - 1
+                    if key > state.dist[v]:
+                        state.counters[9] += 1  # the vertex was improved after this entry was pushed
                     if key <= state.dist[v]:
                         state.counters[3] += 1
                         for c in range(mesh.vc_start[v], mesh.vc_start[v + 1]):
@@ -559,7 +579,9 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                                 state.pending[n_pending, 6] = mesh.elen[across]
                                 state.pending[n_pending, 7] = 0.0
                                 n_pending += 1
-                elif version == state.win_ver[item]:
+                elif version != state.win_ver[item]:
+                    state.counters[10] += 1  # the slot was given to another window after this entry was pushed
+                else:
                     s = item
                     h = s // SLOTS
                     d0, d1 = _interval_end_values(h, state.win, s, mesh.lay, mesh.elen)
@@ -613,16 +635,10 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                                     n_pending += 1
 
 @ti.kernel
-def _reset(win: F64_2D, dist: F64_1D, dist_id: I32_1D, counters: I32_1D):
-    """Empty every window slot (only sigma marks a slot as used; the other columns, the samples, ids and
-    versions are written before they are read) and every vertex."""
+def _empty_slots(win: F64_2D):
+    """Mark every window slot empty (once, for a new mesh; each solve then empties only the slots it filled)."""
     for s in range(win.shape[0]):
         win[s, 0] = INF
-    for v in range(dist.shape[0]):
-        dist[v] = INF
-        dist_id[v] = -1
-    for q in range(COUNTERS):
-        counters[q] = 0
 
 
 def _device(values: np.ndarray, dtype) -> ti.Ndarray:
@@ -670,20 +686,37 @@ class WindowMesh:
         self.win_ver = ti.ndarray(ti.i32, shape=n_slots)
         self.samples = ti.ndarray(ti.f64, shape=(n_slots, SAMPLES))
         self.sampled = ti.ndarray(ti.i32, shape=n_slots)  # are a slot's samples computed?
+        self.touched = ti.ndarray(ti.i32, shape=n_slots)
+        self.n_touched = ti.ndarray(ti.i32, shape=1)
+        self.n_touched.from_numpy(np.zeros(1, dtype=np.int32))
+        _empty_slots(self.win)
         self.dist = ti.ndarray(ti.f64, shape=max(self.n, 1))
         self.dist_id = ti.ndarray(ti.i32, shape=max(self.n, 1))
         self.counters = ti.ndarray(ti.i32, shape=COUNTERS)
         self.heap_capacity = 16 * 3 * m + 1024
         self._heap = None
         self._pending = None
+        self._state = None  # the StatePack, rebuilt only when the heap or the pending rows are replaced
         self.last_windows = 0   # windows processed in the last solve (work measure)
         self.last_vertices = 0  # vertices processed
+        self.last_counters = {}  # COUNTER_NAMES -> what the last solve did
 
-    def _heap_arrays(self):
+    def _state_pack(self):
+        """The solve's state as one argument pack, built again only when the heap has grown or the pending rows
+        were replaced (building a pack costs about a millisecond)."""
         if self._heap is None or self._heap[0].shape[0] != self.heap_capacity:
             self._heap = (ti.ndarray(ti.f64, shape=self.heap_capacity), ti.ndarray(ti.i32, shape=self.heap_capacity),
                           ti.ndarray(ti.i32, shape=self.heap_capacity))
-        return self._heap
+            self._state = None
+        if self._state is None:
+            heap_key, heap_item, heap_ver = self._heap
+            pending, pending_edge, pending_id = self._pending
+            self._state = StatePack(win=self.win, win_id=self.win_id, win_ver=self.win_ver, samples=self.samples,
+                                    sampled=self.sampled, touched=self.touched, n_touched=self.n_touched,
+                                    dist=self.dist, dist_id=self.dist_id, pending=pending, pending_edge=pending_edge,
+                                    pending_id=pending_id, heap_key=heap_key, heap_item=heap_item, heap_ver=heap_ver,
+                                    counters=self.counters)
+        return self._state
 
     def solve(self, vertex_seeds, window_seeds, max_distance: float = INF, on_source=None):
         """Distances (n,) and source ids (n,) (-1 where unreached) from the seeds.
@@ -712,22 +745,16 @@ class WindowMesh:
         if self._pending is None or self._pending[1].shape[0] < n_pending:
             self._pending = (ti.ndarray(ti.f64, shape=(n_pending, WINDOW_WIDTH)), ti.ndarray(ti.i32, shape=n_pending),
                              ti.ndarray(ti.i32, shape=n_pending))
-        pending, pending_edge, pending_id = self._pending
+            self._state = None
         while True:
-            _reset(self.win, self.dist, self.dist_id, self.counters)
-            heap_key, heap_item, heap_ver = self._heap_arrays()
-            state = StatePack(win=self.win, win_id=self.win_id, win_ver=self.win_ver, samples=self.samples,
-                              sampled=self.sampled,
-                              dist=self.dist, dist_id=self.dist_id, pending=pending, pending_edge=pending_edge,
-                              pending_id=pending_id, heap_key=heap_key, heap_item=heap_item, heap_ver=heap_ver,
-                              counters=self.counters)
-            _propagate(seeds, self.mesh_pack, state, float(max_distance), tol, 1e-9)
+            _propagate(seeds, self.mesh_pack, self._state_pack(), float(max_distance), tol, 1e-9)
             counters = self.counters.to_numpy()
             if counters[1] == 0:
                 break
             self.heap_capacity *= 2  # rare: a heap overflow restarts the solve with twice the room
         self.last_windows = int(counters[2])
         self.last_vertices = int(counters[3])
+        self.last_counters = {name: int(value) for name, value in zip(COUNTER_NAMES, counters)}
         return self.dist.to_numpy()[: self.n], self.dist_id.to_numpy()[: self.n]
 
 

@@ -178,6 +178,12 @@ class GeodesicSolver:
         """Windows processed in the last solve (a work measure)."""
         return self._mesh.last_windows
 
+    @property
+    def work_counters(self) -> dict:
+        """What the last solve did (spraytaichi.compute.geodesic_windows.COUNTER_NAMES -> count): windows
+        offered, stored, processed, heap pushes, stale pops, ... (for profiling)."""
+        return dict(self._mesh.last_counters)
+
     # ----------------------------------------------------------------------------------------------
     def solve(self, sources, weights=None, *, max_distance: float | None = None,
               surface_tolerance_mm: float | None = None) -> tuple[np.ndarray, np.ndarray]:
