@@ -26,7 +26,7 @@ Surazhsky et al. 2005), with at most three windows kept on each half-edge:
 - Windows and vertices are processed in the order of their smallest distance (a binary heap in one
   serial Taichi kernel; Dijkstra order keeps late corrections rare).
 - A solve empties only the window slots the solve before it filled (a list kept in the kernel), so a
-  local solve (max_distance) costs what it touches, not the 9 slots of every edge of the mesh.
+  local solve (max_distance) costs what it touches, not the 3 slots of every half-edge of the mesh.
 
 The error left (about 0.03 % mean on saddle-rich meshes, too long, never too short) comes from the
 windows a half-edge cannot keep, not from the edge length: it stays flat under refinement at SLOTS = 3
