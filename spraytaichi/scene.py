@@ -536,7 +536,11 @@ class RobotSpeedField(Strict):
     poses of the first isotropic path (the cover's poses) as a tool path of about n_poses poses, turned
     by roll_deg about the spray axis, carried into the robot's base frame by workpiece_pose; the speed
     at each path point is its Eq. 3.8 speed clipped to [min, min(max, the robot's joint-speed limit
-    there)] of speed_range_mm_s. tool: a 4x4 flange->TCP file (m) or the robot's default gun."""
+    there)] of speed_range_mm_s. tool: a 4x4 flange->TCP file (m) or the robot's default gun.
+    envelope_radius_mm: the robot's limits enter as their smooth lower envelope over balls of this
+    radius (paths.interval.speed_lower_envelope; none: clipped as they are, with their jumps);
+    rounds: that many times the limits are measured again along the path planned from the field and
+    the field lowered where that path asks more than the robot can do."""
 
     robot: Literal["irb4600"] = "irb4600"
     workpiece_pose: WorkpiecePose
@@ -544,6 +548,8 @@ class RobotSpeedField(Strict):
     roll_deg: float = 0.0
     speed_range_mm_s: tuple[PositiveFloat, PositiveFloat]
     n_poses: Annotated[int, Field(ge=2, le=200000)] = 3714
+    envelope_radius_mm: PositiveFloat | None = None
+    rounds: Annotated[int, Field(ge=0, le=10)] = 0
 
     @model_validator(mode="after")
     def _range(self):

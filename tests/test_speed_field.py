@@ -156,3 +156,61 @@ def test_speed_field_keys_are_checked(keys, pattern):
 
     with pytest.raises(ValidationError, match=pattern):
         SprayPathTask(**keys)
+
+
+def test_the_lower_envelope_of_a_step_is_closed_form_and_never_above_the_field():
+    """A speed step 900 -> 300 mm/s at x = 0 on a 1 mm grid: the erosion over radius r is 300 from x = -r on,
+    so the envelope is 300 on x >= 0 (every ball there sees only eroded 300s), 900 for x < -2r (nothing slow
+    within 2r), monotone in between, and nowhere above the field; a constant field stays itself."""
+    x, y = np.meshgrid(np.arange(-100.0, 101.0), np.arange(-20.0, 21.0))
+    vertices = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    speed = np.where(vertices[:, 0] < 0, 900.0, 300.0)
+    radius = 15.0
+    envelope = planner.speed_lower_envelope(vertices, speed, radius)
+    assert (envelope <= speed).all()
+    at = vertices[:, 0]
+    np.testing.assert_allclose(envelope[at >= 0], 300.0, rtol=1e-12)
+    np.testing.assert_allclose(envelope[at < -2 * radius], 900.0, rtol=1e-12)
+    row = envelope[np.abs(vertices[:, 1]) < 0.5]  # y = 0, x = -100..100
+    assert (np.diff(row) <= 1e-9).all()
+    between = row[(np.arange(-100, 101) > -2 * radius) & (np.arange(-100, 101) < -1)]
+    assert (between < 900.0).all() and (between > 300.0).all()
+    np.testing.assert_allclose(planner.speed_lower_envelope(vertices, np.full(len(vertices), 640.0), radius), 640.0,
+                               rtol=1e-12)
+    # a random field: still never above it, and with weights by area too
+    rng = np.random.default_rng(3)
+    noisy = rng.uniform(100.0, 1000.0, len(vertices))
+    assert (planner.speed_lower_envelope(vertices, noisy, 7.0, rng.uniform(0.5, 2.0, len(vertices))) <= noisy).all()
+    with pytest.raises(PathError, match="radius must be a positive length"):
+        planner.speed_lower_envelope(vertices, speed, 0.0)
+
+
+def test_the_enveloped_field_equals_a_constant_limit_and_stays_below_a_varying_one(plate_path):
+    plate, _, first, _ = plate_path
+    wanted = np.full(len(first), 1000.0)
+    # a constant robot limit below the range: the field is that limit, as without the envelope
+    speed = planner.enveloped_speed_field(first, wanted, plate, (200.0, 2000.0), np.full(len(first), 600.0), 20.0)
+    np.testing.assert_allclose(speed, 600.0, rtol=1e-12)
+    # a step in the limit: never above the limits carried to the vertices, and equal to them far from the step
+    upper = np.where(first.points[:, 0] > 0, 400.0, 5000.0)
+    speed = planner.enveloped_speed_field(first, wanted, plate, (200.0, 2000.0), upper, 20.0)
+    carried = planner.carry_to_vertices(first, np.minimum(np.minimum(upper, 2000.0), 1000.0), plate.vertices)
+    assert (speed <= carried * (1 + 1e-12)).all()
+    x = plate.vertices[:, 0]
+    np.testing.assert_allclose(speed[x > 10], 400.0, rtol=1e-9)
+    np.testing.assert_allclose(speed[x < -60], 1000.0, rtol=1e-9)
+
+
+def test_over_limit_is_the_share_of_the_sprayed_length_above_the_limit(plate_path):
+    from spraytaichi.tasks.speed_field import impact_length_per_point, over_limit
+
+    plate, _, first, spray = plate_path
+    planned = spray.speed * first.spray_weight  # 1000 mm/s in field units
+    upper = np.where(first.points[:, 0] > 0, 0.5 * planned, 2.0 * planned)
+    facts = over_limit(first, spray, upper)
+    share = impact_length_per_point(first) * first.on_surface
+    expected = share[first.on_surface & (first.points[:, 0] > 0)].sum() / share.sum()
+    assert facts["over_limit_fraction"] == pytest.approx(expected, rel=1e-12)
+    assert 0.4 < facts["over_limit_fraction"] < 0.6
+    assert facts["lowest_limit_to_speed"] == pytest.approx(0.5)
+    assert over_limit(first, spray, 2.0 * planned)["over_limit_fraction"] == 0.0

@@ -88,6 +88,75 @@ def speed_field_from_limits(path: SurfacePath, path_speed: np.ndarray, vertices:
     return np.einsum("nk,nk->n", weight, speed[near]) / weight.sum(axis=1)
 
 
+def ball_neighbours(points: np.ndarray, radius_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every point's neighbours within radius_mm (Euclidean, itself included) as CSR arrays: row starts
+    (n + 1,), neighbour indices (m,) and their distances (m,) mm."""
+    points = np.asarray(points, dtype=np.float64)
+    lists = cKDTree(points).query_ball_point(points, radius_mm)
+    counts = np.fromiter((len(item) for item in lists), dtype=np.int64, count=len(points))
+    starts = np.r_[0, np.cumsum(counts)]
+    indices = np.concatenate([np.asarray(item, dtype=np.int64) for item in lists])
+    rows = np.repeat(np.arange(len(points)), counts)
+    gaps = np.linalg.norm(points[indices] - points[rows], axis=1)
+    return starts, indices, gaps
+
+
+def speed_lower_envelope(vertices: np.ndarray, speed_mm_s: np.ndarray, radius_mm: float,
+                         areas: np.ndarray | None = None) -> np.ndarray:
+    """A smooth lower envelope (n,) mm/s of a speed field (n,) at the vertices (n, 3) mm: the minimum over
+    each vertex's ball of radius_mm (an erosion), then the mean of those minima over the same ball,
+    weighted by vertex area (areas (n,), or 1) and the kernel (1 - d / radius)^2.
+
+    It never exceeds speed_mm_s: every ball around v holds only vertices whose own balls contain v, so
+    each minimum averaged at v is at most speed(v) (a last np.minimum removes rounding). It equals
+    speed_mm_s where the field is constant within 2 radius_mm, and it changes by at most about
+    (max - min) / radius per mm, so the interval 1 / (v t_M) cannot jump where a limit does. Balls are
+    Euclidean: across a narrow gap of a folded part they reach further than geodesic ones, which only
+    lowers the envelope."""
+    speed = np.asarray(speed_mm_s, dtype=np.float64)
+    if not (np.isfinite(radius_mm) and radius_mm > 0):
+        raise PathError(f"the speed envelope's radius must be a positive length in mm, got {radius_mm}")
+    if speed.shape != (len(vertices),):
+        raise PathError(f"the speed field must have one value per vertex ({len(vertices)}), got shape {speed.shape}")
+    weight_of = np.ones(len(vertices)) if areas is None else np.asarray(areas, dtype=np.float64)
+    starts, indices, gaps = ball_neighbours(vertices, radius_mm)
+    eroded = np.minimum.reduceat(speed[indices], starts[:-1])
+    weight = weight_of[indices] * (1.0 - gaps / radius_mm) ** 2
+    smooth = np.add.reduceat(weight * eroded[indices], starts[:-1]) / np.add.reduceat(weight, starts[:-1])
+    return np.minimum(smooth, speed)
+
+
+def carry_to_vertices(path: SurfacePath, values: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Values (k,) at the path points carried to the vertices (n, 3) by inverse-distance weighting over the
+    SPEED_NEIGHBOURS nearest points of the path that lie on the surface, as speed_field_from_limits does."""
+    on = path.on_surface
+    points = path.points[on]
+    k = min(SPEED_NEIGHBOURS, len(points))
+    gap, near = cKDTree(points).query(vertices, k=k)
+    gap, near = gap.reshape(len(vertices), k), near.reshape(len(vertices), k)
+    weight = 1.0 / np.maximum(gap, 1e-9) ** 2
+    return np.einsum("nk,nk->n", weight, np.asarray(values, dtype=np.float64)[on][near]) / weight.sum(axis=1)
+
+
+def limit_envelope(path: SurfacePath, upper_mm_s: np.ndarray, surface, high_mm_s: float,
+                   radius_mm: float) -> np.ndarray:
+    """The robot's per-point limits upper_mm_s (k,) along path (capped at the range's max high_mm_s)
+    carried to the vertices and replaced by their smooth lower envelope over radius_mm (n,) mm/s."""
+    limit = np.minimum(np.asarray(upper_mm_s, dtype=np.float64), float(high_mm_s))
+    return speed_lower_envelope(surface.vertices, carry_to_vertices(path, limit, surface.vertices), radius_mm,
+                                surface.vertex_areas)
+
+
+def enveloped_speed_field(path: SurfacePath, path_speed: np.ndarray, surface, limits_mm_s: tuple[float, float],
+                          upper_mm_s: np.ndarray, radius_mm: float) -> np.ndarray:
+    """speed_field_from_limits with a smooth robot limit: the range-clipped speeds path_speed (k,) carried
+    to the vertices, then the minimum with limit_envelope of the per-point limits upper_mm_s (k,) (n,) mm/s.
+    Both are smooth, so their minimum has kinks but no jumps (clipping first and carrying after keeps the
+    limit's jumps in the field)."""
+    wanted = speed_field_from_limits(path, path_speed, surface.vertices, limits_mm_s)
+    return np.minimum(wanted, limit_envelope(path, upper_mm_s, surface, limits_mm_s[1], radius_mm))
+
+
 def gun_arc_length(spray: SprayPath) -> np.ndarray:
     """The gun's arc length (k,) mm at each point of a SprayPath (as spray_tool_path measures it)."""
     step = np.linalg.norm(np.diff(spray.gun_position, axis=0), axis=1)

@@ -63,7 +63,7 @@ def impact_length_per_point(path) -> np.ndarray:
 
 
 def robot_speed_field(field: RobotSpeedField, context: TaskContext, first, first_spray, wanted: np.ndarray,
-                      prefix: str, where: str):
+                      prefix: str, where: str, plan=None):
     """The speed field (n,) mm/s, facts for the report and the outputs (speed_limits.csv).
 
     first: the first isotropic SurfacePath (k points); first_spray: it with the cover's poses; wanted
@@ -74,7 +74,13 @@ def robot_speed_field(field: RobotSpeedField, context: TaskContext, first, first
     started = time.perf_counter()
     tool_path, limits = robot_pose_limits(field, context, first_spray, where)
     upper = planner.path_speed_limit(first, first_spray, tool_path.arc_mm, limits.speed_mm_s)
-    speed = planner.speed_field_from_limits(first, wanted, context.surface.vertices, field.speed_range_mm_s, upper)
+    if field.envelope_radius_mm is None:
+        speed = planner.speed_field_from_limits(first, wanted, context.surface.vertices, field.speed_range_mm_s,
+                                                upper)
+    else:
+        speed = planner.enveloped_speed_field(first, wanted, context.surface, field.speed_range_mm_s, upper,
+                                              field.envelope_radius_mm)
+    speed, rounds = lowering_rounds(field, context, speed, plan, where)
     low, high = field.speed_range_mm_s
     by_range = np.clip(wanted, low, high)
     chosen = np.minimum(by_range, upper)
@@ -98,6 +104,7 @@ def robot_speed_field(field: RobotSpeedField, context: TaskContext, first, first
              "lowest_limit_at_mm": first.points[lowest].round(2).tolist(),
              "robot_limit_median_mm_s": float(np.median(upper[on])),
              "eq38_speed_range_mm_s": [float(wanted[on].min()), float(wanted[on].max())],
+             "envelope_radius_mm": field.envelope_radius_mm, "rounds": rounds,
              "seconds": time.perf_counter() - started}
     outputs = []
     if context.scene.output.csv:
@@ -105,3 +112,70 @@ def robot_speed_field(field: RobotSpeedField, context: TaskContext, first, first
                                 limited.astype(float), joint.astype(float)])
         outputs.append(Table(f"{prefix}/speed_limits.csv", SPEED_LIMITS_CSV_HEADER, rows))
     return speed, facts, outputs
+
+
+def path_limit(field: RobotSpeedField, context: TaskContext, path, spray, where: str) -> np.ndarray:
+    """The robot's limits (k,) on the speed field at the points of path run as spray (field units)."""
+    tool_path, limits = robot_pose_limits(field, context, spray, where)
+    return planner.path_speed_limit(path, spray, tool_path.arc_mm, limits.speed_mm_s)
+
+
+def over_limit(path, spray, upper: np.ndarray) -> dict:
+    """Where the planned path asks more than the robot's limits upper (k,) (field units): the share of
+    the sprayed length on the part, that length (mm), and the lowest ratio limit / planned speed."""
+    planned = spray.speed * path.spray_weight
+    over = path.on_surface & (planned > upper * (1.0 + 1e-9))
+    share = impact_length_per_point(path) * path.on_surface
+    total = share.sum()
+    ratio = upper[path.on_surface] / planned[path.on_surface]
+    return {"over_limit_fraction": float(share[over].sum() / total) if total > 0 else 0.0,
+            "over_limit_length_mm": float(share[over].sum()),
+            "lowest_limit_to_speed": float(ratio.min()) if len(ratio) else 1.0}
+
+
+def lowering_rounds(field: RobotSpeedField, context: TaskContext, speed: np.ndarray, plan, where: str):
+    """field.rounds times: plan the path from speed (n,), measure the robot's limits along it, and lower
+    the field to its smooth envelope of them (or, without envelope_radius_mm, to the limits carried to
+    the vertices). The field only goes down, so the rounds converge. Returns the field and a record per
+    round (the share of the planned path over the limits before that round's lowering)."""
+    if field.rounds == 0:
+        return speed, []
+    if plan is None:
+        raise SceneError(f"{where}: rounds need the interval path planner")
+    high = field.speed_range_mm_s[1]
+    vertices = context.surface.vertices
+    records = []
+    for _ in range(field.rounds):
+        path, spray = plan(speed)
+        upper = path_limit(field, context, path, spray, where)
+        records.append(over_limit(path, spray, upper))
+        if field.envelope_radius_mm is None:
+            lowered = planner.carry_to_vertices(path, np.minimum(upper, high), vertices)
+        else:
+            lowered = planner.limit_envelope(path, upper, context.surface, high, field.envelope_radius_mm)
+        speed = np.minimum(speed, lowered)
+        context.timer.say(f"  round {len(records)}: {100 * records[-1]['over_limit_fraction']:.1f} % of the path over "
+                          f"the robot's limits; field lowered to {speed.min():.0f}..{speed.max():.0f} mm/s")
+    return speed, records
+
+
+def interval_planner(spec, context: TaskContext, vertex_guns, cover, standoff_mm: float):
+    """speed field (n,) -> (SurfacePath, SprayPath): the interval method's path from a speed field, as
+    spray_interval.interval_plan builds it (for the rounds)."""
+    from .spray_interval import adapted_surface_path  # that module imports this one
+
+    def plan(speed: np.ndarray):
+        interval = planner.interval_from_speed(speed, vertex_guns.time_density)
+        path, _, _ = adapted_surface_path(spec, context.surface, interval, context.gun, standoff_mm)
+        return path, planner.speed_field_path(path, context.surface, vertex_guns, speed, cover)
+
+    return plan
+
+
+def final_path_check(field: RobotSpeedField, context: TaskContext, path, spray, where: str) -> dict:
+    """over_limit of the planned path against the robot's limits measured along that path itself ({"note":
+    why} where the robot cannot follow it: the check reports, it does not fail the task)."""
+    try:
+        return over_limit(path, spray, path_limit(field, context, path, spray, where))
+    except SceneError as error:
+        return {"over_limit_fraction": None, "note": str(error)}

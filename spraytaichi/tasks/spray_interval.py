@@ -77,13 +77,15 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
         speed = planner.speed_field_from_limits(first, wanted, surface.vertices, spec.speed_limits_mm_s)
         source = f"Eq. 3.8 speeds of the isotropic path clipped to {list(spec.speed_limits_mm_s)} mm/s"
     elif spec.speed_field is not None:
-        from .speed_field import robot_speed_field
+        from .speed_field import final_path_check, interval_planner, robot_speed_field
 
         field = spec.speed_field
         with timer.stage("robot speed limits", f"{field.robot} along the first path, {field.n_poses} poses"):
             speed, robot_facts, outputs = robot_speed_field(field, context, first, first_spray, wanted,
                                                             context.prefix("spray_path"),
-                                                            f"tasks.{context.index}.spray_path.speed_field")
+                                                            f"tasks.{context.index}.spray_path.speed_field",
+                                                            interval_planner(spec, context, vertex_guns, cover,
+                                                                             standoff))
         source = (f"Eq. 3.8 speeds of the isotropic path clipped to {list(field.speed_range_mm_s)} mm/s and to "
                   f"the {field.robot}'s joint-speed limits along it")
         timer.say(f"  robot limits the speed on {100 * robot_facts['robot_limited_fraction']:.1f} % of the impact "
@@ -105,6 +107,7 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
              "speed_field": source, "vertex_interval_min_mm": float(interval.min()),
              "vertex_interval_max_mm": float(interval.max())}
     if robot_facts is not None:
+        robot_facts["final_path"] = final_path_check(spec.speed_field, context, path, spray, "the final path")
         facts["robot_speed_limits"] = robot_facts
     if outputs:
         facts["outputs"] = outputs  # taken out by spray_path.run
