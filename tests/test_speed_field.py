@@ -214,3 +214,28 @@ def test_over_limit_is_the_share_of_the_sprayed_length_above_the_limit(plate_pat
     assert 0.4 < facts["over_limit_fraction"] < 0.6
     assert facts["lowest_limit_to_speed"] == pytest.approx(0.5)
     assert over_limit(first, spray, 2.0 * planned)["over_limit_fraction"] == 0.0
+
+
+@pytest.mark.slow
+def test_cad_panel_robot_speed_field_with_the_envelope_meets_the_interior_bar_at_two_placements(tmp_path, taichi_cpu):
+    """scenes/cell_cad_panel_speed_field.yaml's robot tasks (the limits as their 100 mm lower envelope), at the
+    scene's placement and at a second one nobody tuned for: issue 12's bar, interior rmse within 0.5 %.
+    Measured 2026-12-18: 0.382 % / 1.221 % and 0.319 % / 1.086 % inside, 2.0 % and 1.8 % of the final path
+    over the limits measured along it (clipped as they are, the same tasks gave 2.51 % / 9.54 % and 1.43 % /
+    7.55 %, with 13.8 % and 10.4 % of the path over the limits)."""
+    import yaml
+    from scene_helpers import REPO
+
+    from spraytaichi.runner import run_scene
+
+    scene = yaml.safe_load((REPO / "scenes" / "cell_cad_panel_speed_field.yaml").read_text())
+    scene["output"] = {"images": [], "csv": False}
+    cover, _, here, there = scene["tasks"]
+    scene["tasks"] = [cover, here, there]
+    report = run_scene(REPO / "scenes" / "cell_cad_panel_speed_field.yaml", tmp_path / "out", quiet=True,
+                       scene_data=scene)
+    for task in report["tasks"][1:]:
+        facts = task["path"]["robot_speed_limits"]
+        assert facts["envelope_radius_mm"] == 100.0
+        assert task["metrics"]["interior"]["rmse_percent"] <= 0.5, task["metrics"]["interior"]
+        assert facts["final_path"]["over_limit_fraction"] < 0.03, facts["final_path"]
