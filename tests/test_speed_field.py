@@ -239,3 +239,12 @@ def test_cad_panel_robot_speed_field_with_the_envelope_meets_the_interior_bar_at
         assert facts["envelope_radius_mm"] == 100.0
         assert task["metrics"]["interior"]["rmse_percent"] <= 0.5, task["metrics"]["interior"]
         assert facts["final_path"]["over_limit_fraction"] < 0.03, facts["final_path"]
+
+
+def test_the_envelope_does_not_depend_on_the_query_chunks(monkeypatch):
+    rng = np.random.default_rng(5)
+    vertices = np.column_stack([rng.uniform(0, 200, 1500), rng.uniform(0, 100, 1500), np.zeros(1500)])
+    speed = rng.uniform(200.0, 900.0, 1500)
+    whole = planner.speed_lower_envelope(vertices, speed, 25.0)
+    monkeypatch.setattr(planner, "ENVELOPE_CHUNK", 97)
+    np.testing.assert_array_equal(planner.speed_lower_envelope(vertices, speed, 25.0), whole)

@@ -88,16 +88,19 @@ def speed_field_from_limits(path: SurfacePath, path_speed: np.ndarray, vertices:
     return np.einsum("nk,nk->n", weight, speed[near]) / weight.sum(axis=1)
 
 
-def ball_neighbours(points: np.ndarray, radius_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every point's neighbours within radius_mm (Euclidean, itself included) as CSR arrays: row starts
-    (n + 1,), neighbour indices (m,) and their distances (m,) mm."""
-    points = np.asarray(points, dtype=np.float64)
-    lists = cKDTree(points).query_ball_point(points, radius_mm)
+# Vertices per chunk of the envelope's ball queries (bounds the memory of large balls on fine meshes).
+ENVELOPE_CHUNK = 2048
+
+
+def ball_neighbours(tree: cKDTree, points: np.ndarray, radius_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The neighbours within radius_mm (Euclidean, a point itself included) of each of points (c, 3) among
+    the tree's points, as CSR arrays: row starts (c + 1,), neighbour indices (m,) and distances (m,) mm."""
+    lists = tree.query_ball_point(points, radius_mm)
     counts = np.fromiter((len(item) for item in lists), dtype=np.int64, count=len(points))
     starts = np.r_[0, np.cumsum(counts)]
     indices = np.concatenate([np.asarray(item, dtype=np.int64) for item in lists])
     rows = np.repeat(np.arange(len(points)), counts)
-    gaps = np.linalg.norm(points[indices] - points[rows], axis=1)
+    gaps = np.linalg.norm(tree.data[indices] - points[rows], axis=1)
     return starts, indices, gaps
 
 
@@ -112,17 +115,26 @@ def speed_lower_envelope(vertices: np.ndarray, speed_mm_s: np.ndarray, radius_mm
     speed_mm_s where the field is constant within 2 radius_mm, and it changes by at most about
     (max - min) / radius per mm, so the interval 1 / (v t_M) cannot jump where a limit does. Balls are
     Euclidean: across a narrow gap of a folded part they reach further than geodesic ones, which only
-    lowers the envelope."""
+    lowers the envelope. The balls are queried ENVELOPE_CHUNK vertices at a time."""
     speed = np.asarray(speed_mm_s, dtype=np.float64)
     if not (np.isfinite(radius_mm) and radius_mm > 0):
         raise PathError(f"the speed envelope's radius must be a positive length in mm, got {radius_mm}")
     if speed.shape != (len(vertices),):
         raise PathError(f"the speed field must have one value per vertex ({len(vertices)}), got shape {speed.shape}")
+    vertices = np.asarray(vertices, dtype=np.float64)
     weight_of = np.ones(len(vertices)) if areas is None else np.asarray(areas, dtype=np.float64)
-    starts, indices, gaps = ball_neighbours(vertices, radius_mm)
-    eroded = np.minimum.reduceat(speed[indices], starts[:-1])
-    weight = weight_of[indices] * (1.0 - gaps / radius_mm) ** 2
-    smooth = np.add.reduceat(weight * eroded[indices], starts[:-1]) / np.add.reduceat(weight, starts[:-1])
+    tree = cKDTree(vertices)
+    chunks = [slice(start, start + ENVELOPE_CHUNK) for start in range(0, len(vertices), ENVELOPE_CHUNK)]
+    eroded = np.empty(len(vertices))
+    for chunk in chunks:
+        starts, indices, _ = ball_neighbours(tree, vertices[chunk], radius_mm)
+        eroded[chunk] = np.minimum.reduceat(speed[indices], starts[:-1])
+    smooth = np.empty(len(vertices))
+    for chunk in chunks:
+        starts, indices, gaps = ball_neighbours(tree, vertices[chunk], radius_mm)
+        weight = weight_of[indices] * (1.0 - gaps / radius_mm) ** 2
+        smooth[chunk] = (np.add.reduceat(weight * eroded[indices], starts[:-1])
+                         / np.add.reduceat(weight, starts[:-1]))
     return np.minimum(smooth, speed)
 
 
