@@ -240,7 +240,9 @@ class SprayPathTask(Strict):
     then `error_control.iterations` updates of its interval by the coating error. The moving gun is
     simulated in steps of `sample_mm`. Metrics are reported for the whole part and for the vertices at
     least `error_band_mm` (default: the footprint radius) from the boundary. `seed_curve: from_optimisation`
-    takes the seed curve chosen by an earlier isoline_optimisation task.
+    takes the seed curve chosen by an earlier isoline_optimisation task. `rim_blend: true` sets the spray
+    weights of the overruns and edge passes beside the part by the coverage the part already gets
+    (least squares against the target over the whole part; see spraytaichi.paths.rim_blend).
     """
 
     class ErrorControl(Strict):
@@ -272,6 +274,7 @@ class SprayPathTask(Strict):
     smoothing_radius_mm: PositiveFloat | None = None
     visibility: bool = True
     error_band_mm: NonNegativeFloat | None = None
+    rim_blend: bool = False
 
     @model_validator(mode="after")
     def _method_keys(self):

@@ -260,10 +260,9 @@ def velocity_adapted_path(path: SurfacePath, surface, vertex_guns: VertexGuns, c
                      interval=path.interval, time_density=time_density * path.spray_weight)
 
 
-def path_guns(spray: SprayPath, sample_mm: float = 1.0) -> GunSet:
-    """Gun configurations that simulate the moving gun: impact moves cut into pieces of at most
-    sample_mm, each piece a gun at the piece's midpoint (pose interpolated linearly) spraying for the
-    time the gun spends on it (piece length over the speed interpolated linearly)."""
+def gun_samples(spray: SprayPath, sample_mm: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Where `path_guns` puts its guns: for each gun (g,) the row a of the path point its impact move
+    starts at (the move runs from a to a + 1) and its parameter s (g,) in (0, 1) along that move."""
     if not (np.isfinite(sample_mm) and sample_mm > 0):
         raise PathError(f"the path sampling step must be a positive number of mm, got {sample_mm}")
     starts = np.flatnonzero(spray.impact_move)
@@ -273,11 +272,20 @@ def path_guns(spray: SprayPath, sample_mm: float = 1.0) -> GunSet:
     pieces = np.maximum(np.ceil(length / sample_mm).astype(np.int64), 1)
     move = np.repeat(np.arange(len(starts)), pieces)
     within = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-    s = ((within + 0.5) / pieces[move])[:, None]
-    a, b = starts[move], starts[move] + 1
-    position = (1.0 - s) * spray.gun_position[a] + s * spray.gun_position[b]
-    direction = (1.0 - s) * spray.gun_direction[a] + s * spray.gun_direction[b]
+    return starts[move], (within + 0.5) / pieces[move]
+
+
+def path_guns(spray: SprayPath, sample_mm: float = 1.0) -> GunSet:
+    """Gun configurations that simulate the moving gun: impact moves cut into pieces of at most
+    sample_mm, each piece a gun at the piece's midpoint (pose interpolated linearly) spraying for the
+    time the gun spends on it (piece length over the speed interpolated linearly)."""
+    a, s = gun_samples(spray, sample_mm)
+    b = a + 1
+    length = np.linalg.norm(spray.points[b] - spray.points[a], axis=1)
+    pieces = np.maximum(np.ceil(length / sample_mm).astype(np.int64), 1)
+    position = (1.0 - s)[:, None] * spray.gun_position[a] + s[:, None] * spray.gun_position[b]
+    direction = (1.0 - s)[:, None] * spray.gun_direction[a] + s[:, None] * spray.gun_direction[b]
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    speed = (1.0 - s[:, 0]) * spray.speed[a] + s[:, 0] * spray.speed[b]
-    times = (length / pieces)[move] / speed
+    speed = (1.0 - s) * spray.speed[a] + s * spray.speed[b]
+    times = (length / pieces) / speed
     return GunSet(position, direction, times)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..deposition.coating import GunSet, coating_heights, influence_pairs, sample_points_at_vertices
+from ..deposition.coating import GunSet, coating_heights, influence_pairs, pair_fluxes, sample_points_at_vertices
 from ..deposition.metrics import coating_metrics, relative_error_percent
 from ..errors import MeshError
 from ..render.legend import error_summary
@@ -38,6 +38,15 @@ def simulate_coating(guns: GunSet, context: TaskContext, visibility: bool = True
     timer.say(f"  rmse {metrics['rmse_percent']:.3f} %, max {metrics['max_percent']:.3f} %, "
               f"mean |error| {metrics['mean_percent']:.3f} % of the mean target {metrics['target_mean_mm']:.4g} mm")
     return heights, metrics
+
+
+def pair_heights(guns: GunSet, context: TaskContext, visibility: bool = True):
+    """The (vertex, gun) pairs of the guns that deposit and what each deposits, as simulate_coating
+    sums them: pair vertex (P,), pair gun (P,), height (P,) mm."""
+    samples = sample_points_at_vertices(context.surface)
+    pairs = influence_pairs(context.bvh, context.gun, guns, samples, visibility=visibility)
+    heights = context.gun.flow * pair_fluxes(context.gun, guns, samples, pairs) * guns.times[pairs.gun]
+    return pairs.sample, pairs.gun, heights
 
 
 def coating_table(name: str, context: TaskContext, target: np.ndarray, heights: np.ndarray) -> Table:

@@ -100,8 +100,11 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
         path, passes, overrun = adapted_surface_path(spec, surface, interval, gun, standoff)
     timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
               f"non-impact {path.travel_length:,.0f} mm")
-    spray = planner.speed_field_path(path, surface, vertex_guns, speed, cover)
-    facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun,
+    from .spray_path import blend_rim
+
+    path, spray, blended = blend_rim(spec, context, path,
+                                     lambda path: planner.speed_field_path(path, surface, vertex_guns, speed, cover))
+    facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun, **blended,
              "speed_field": source, "vertex_interval_min_mm": float(interval.min()),
              "vertex_interval_max_mm": float(interval.max())}
     if robot_facts is not None:
@@ -114,7 +117,7 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
 def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str):
     """Method error_controlled: the constant path and its updates. Returns (path, spray, heights,
     metrics, facts, outputs) of the last iteration, facts holding the per-iteration records."""
-    from .spray_path import build_surface_path  # the task module imports this one
+    from .spray_path import blend_rim, build_surface_path  # the task module imports this one
 
     surface, gun, target, timer = context.surface, context.gun, context.target, context.timer
     control = spec.error_control
@@ -145,7 +148,8 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
             else:
                 interval, factor = planner.interval_update(interval, heights, target, inside, surface, smoother)
                 path, passes, overrun = adapted_surface_path(spec, surface, interval, gun, standoff)
-            spray = constant_speed_path(path, standoff_mm=standoff, speed_mm_s=speed)
+            path, spray, blended = blend_rim(spec, context, path, lambda path: constant_speed_path(
+                path, standoff_mm=standoff, speed_mm_s=speed))
         path_seconds = time.perf_counter() - started
         started = time.perf_counter()
         heights, metrics = simulate_coating(path_guns(spray, spec.sample_mm), context, spec.visibility)
@@ -160,7 +164,7 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
                         "interior": interior, "interval_min_mm": float(interval.min()),
                         "interval_max_mm": float(interval.max()), "path_s": path_seconds,
                         "simulation_s": simulation_seconds, "segments": path.n_segments,
-                        "impact_length_mm": path.impact_length})
+                        "impact_length_mm": path.impact_length, **blended})
         folder = f"{prefix}/iteration_{iteration}"
         outputs += iteration_outputs(folder, context, path, spray, heights, metrics, iteration)
         if iteration == 0 and measured is not None:

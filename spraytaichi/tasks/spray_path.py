@@ -17,16 +17,17 @@ import numpy as np
 
 from ..deposition.metrics import coating_metrics, relative_error_percent
 from ..errors import GeodesicError, PathError, SceneError, ThicknessTableError
-from ..paths import patterns
+from ..paths import patterns, rim_blend
 from ..paths.spray_path import (
     add_overruns,
     constant_speed_path,
     cover_at_vertices,
+    gun_samples,
     path_guns,
     speed_for_height,
     velocity_adapted_path,
 )
-from .coating import coating_map_images, coating_table, error_image, simulate_coating
+from .coating import coating_map_images, coating_table, error_image, pair_heights, simulate_coating
 from .context import Table, TaskContext, TaskResult
 
 if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
@@ -71,11 +72,40 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover, distances=None)
               f"non-impact {path.travel_length:,.0f} mm")
     if spec.method == "constant":
         speed = spec.speed_mm_s or speed_for_height(gun, float(np.mean(context.target)), spec.spacing_mm)
-        spray = constant_speed_path(path, standoff_mm=spec.standoff_mm, speed_mm_s=speed)
+
+        def make_spray(path):
+            return constant_speed_path(path, standoff_mm=spec.standoff_mm, speed_mm_s=speed)
     else:
-        spray = velocity_adapted_path(path, surface, cover_at_vertices(cover, surface.vertices), cover)
-    facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun}
+        vertex_guns = cover_at_vertices(cover, surface.vertices)
+
+        def make_spray(path):
+            return velocity_adapted_path(path, surface, vertex_guns, cover)
+    path, spray, blended = blend_rim(spec, context, path, make_spray)
+    facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun, **blended}
     return path, spray, standoff, facts
+
+
+def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray):
+    """With spec.rim_blend: the path with the spray weights of its overruns and edge passes chosen by the
+    coverage the part gets (paths.rim_blend), its spray path (make_spray(path) -> SprayPath) and facts;
+    without: the path, make_spray(path) and {}."""
+    if not spec.rim_blend:
+        return path, make_spray(path), {}
+    path, piece = rim_blend.separate_pieces(path, rim_blend.off_part_pieces(path, spec.spacing_mm))
+    spray = make_spray(path)
+    guns = path_guns(spray, spec.sample_mm)
+    gun_row, gun_s = gun_samples(spray, spec.sample_mm)
+    pair_vertex, pair_gun, heights = pair_heights(guns, context, spec.visibility)
+    blend = rim_blend.blend_weights(piece, gun_row, gun_s, pair_vertex, pair_gun, heights, context.target,
+                                    context.surface.vertex_areas)
+    blended = rim_blend.apply_blend(path, blend)
+    used = blend.weight[blend.weight > 0]
+    facts = {"rim_blend_pieces": blend.n_pieces, "rim_blend_off": blend.n_off,
+             "rim_blend_weight_min": float(used.min()) if len(used) else 0.0,
+             "rim_blend_weight_max": float(used.max()) if len(used) else 0.0}
+    context.say(f"  rim blend: {blend.n_pieces} pieces beside the part, {blend.n_off} switched off, weights "
+                f"{facts['rim_blend_weight_min']:.2f}..{facts['rim_blend_weight_max']:.2f}")
+    return blended, make_spray(blended), facts
 
 
 def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:

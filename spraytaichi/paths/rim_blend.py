@@ -1,0 +1,196 @@
+"""Spray weights for the parts of a path beside the part, chosen by the coverage the part already gets.
+
+The boundary band of a spray path is coated by three things at once: the isolines themselves, their
+overruns past the rim and the edge passes beside the part (`patterns.open_side_passes`). Where the
+isolines meet the rim at a shallow angle, or where the passes of two arms of a V meet, these overlap and
+the rim gets up to twice its coating; where passes are cut short it gets too little. The thesis leaves
+this band out of its evaluation and says the data there are "extrapolated from the relevant region"
+(Sec. 3.6.3); a real part needs the band coated too.
+
+`blend_weights` treats the off-surface points of the path (overruns and edge passes) as pieces of about
+piece_mm of path each and chooses one spray weight per piece, w in [0, WEIGHT_MAX], so that the coating
+of the whole path - the fixed on-surface part plus w times each piece's own coating, from one deposition
+of the path's guns - is nearest the target in the area-weighted least-squares sense (a bounded, slightly
+damped linear least-squares problem). Pieces whose weight comes out below WEIGHT_DROP are switched off (the gun is
+off there: `apply_blend` removes their points and splits the segment) and the rest are solved again.
+A weight scales the spray per unit length: the gun runs at speed / w over the piece.
+
+`separate_pieces` first puts a copy of a point between every two consecutive points of one segment that
+belong to different pieces (or to a piece and the part), so that every move of non-zero length lies in
+one piece or on the part: the linear model is then exact (a piece's guns all spray w times as long).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import PathError
+from .patterns import SurfacePath
+
+WEIGHT_MAX = 2.0  # at most twice the spray per unit length (half the speed) beside the part
+WEIGHT_DROP = 0.15  # a piece asked for less than this is switched off
+REGULARISATION = 1e-2  # the pull of each weight towards 1 (see solve_weights)
+
+
+@dataclass
+class BlendResult:
+    """piece (k,) int64: each path point's piece (-1 for points on the surface); weight (p,): each piece's
+    spray weight (0 for pieces switched off); predicted (n,) mm: the coating the linear model expects."""
+
+    piece: np.ndarray
+    weight: np.ndarray
+    predicted: np.ndarray
+
+    @property
+    def n_pieces(self) -> int:
+        return len(self.weight)
+
+    @property
+    def n_off(self) -> int:
+        return int((self.weight == 0).sum())
+
+
+def off_part_pieces(path: SurfacePath, piece_mm: float) -> np.ndarray:
+    """(k,) int64: runs of consecutive off-surface points of one segment cut into pieces of about
+    piece_mm of arc length, numbered 0, 1, ...; -1 for points on the surface."""
+    if not (np.isfinite(piece_mm) and piece_mm > 0):
+        raise PathError(f"the blend piece length must be a positive number of mm, got {piece_mm}")
+    off = ~np.asarray(path.on_surface, dtype=bool)
+    step = np.r_[0.0, np.linalg.norm(np.diff(path.points, axis=0), axis=1)]
+    new_run = off & ~np.r_[False, off[:-1] & (path.segment[1:] == path.segment[:-1])]
+    piece = np.full(len(path), -1, dtype=np.int64)
+    number, travelled = -1, 0.0
+    for row in np.flatnonzero(off):
+        travelled += step[row]
+        if new_run[row] or travelled >= piece_mm:
+            number, travelled = number + 1, 0.0
+        piece[row] = number
+    return piece
+
+
+def separate_pieces(path: SurfacePath, piece: np.ndarray) -> tuple[SurfacePath, np.ndarray]:
+    """The path with a copy of a point inserted in every move of a segment whose ends belong to
+    different pieces (piece (k,), -1 on the part), and the pieces (k',) of the new rows.
+
+    The copy is of the move's start, given to the end's piece (or, where the move ends on the part, of the
+    end, given to the start's piece), and is off the surface: the move of non-zero length is then the
+    piece's alone, and the zero-length move beside it sprays nothing.
+    """
+    same_segment = path.segment[1:] == path.segment[:-1]
+    starts = np.flatnonzero(same_segment & (piece[1:] != piece[:-1]))  # moves starts -> starts + 1
+    copy_of = np.where(piece[starts + 1] >= 0, starts, starts + 1)
+    copy_piece = np.where(piece[starts + 1] >= 0, piece[starts + 1], piece[starts])
+    # row order: every original row, and after row `start` its copy
+    rows = np.concatenate([np.arange(len(path)), copy_of])
+    key = np.concatenate([np.arange(len(path)) * 2.0, starts * 2.0 + 1.0])
+    order = np.argsort(key, kind="stable")
+    result = path.take(rows[order])
+    result.on_surface = np.concatenate([path.on_surface, np.zeros(len(starts), dtype=bool)])[order]
+    return result, np.concatenate([piece, copy_piece])[order]
+
+
+def blend_weights(piece: np.ndarray, gun_row: np.ndarray, gun_s: np.ndarray, pair_sample: np.ndarray,
+                  pair_gun: np.ndarray, pair_height: np.ndarray, target: np.ndarray, areas: np.ndarray) -> BlendResult:
+    """The spray weights of the pieces piece (k,) of a path made by separate_pieces (module docstring).
+
+    gun_row, gun_s (g,): each simulated gun's move start row and parameter (spray_path.gun_samples);
+    pair_sample, pair_gun (P,): the (vertex, gun) pairs that deposit; pair_height (P,) mm: what each pair
+    deposits at weight 1 (flow * flux * time); target (n,) mm and areas (n,) mm^2 at the vertices.
+    """
+    n = len(target)
+    count = int(piece.max()) + 1
+    if count == 0:
+        fixed = np.bincount(pair_sample, weights=pair_height, minlength=n)
+        return BlendResult(piece, np.zeros(0), fixed)
+    # per gun first (there are far fewer guns than pairs): the pieces of its move's ends and their shares
+    gun_a, gun_b = piece[gun_row], piece[gun_row + 1]
+    gun_fixed = (1.0 - gun_s) * (gun_a < 0) + gun_s * (gun_b < 0)
+    fixed = np.bincount(pair_sample, weights=pair_height * gun_fixed[pair_gun], minlength=n)
+    mine = ((gun_a >= 0) | (gun_b >= 0))[pair_gun]  # the pairs of guns beside the part
+    pair_sample, pair_gun, pair_height = pair_sample[mine], pair_gun[mine], pair_height[mine]
+    rows, cols, data = [], [], []
+    for pieces, share in ((gun_a, 1.0 - gun_s), (gun_b, gun_s)):
+        own = pieces[pair_gun] >= 0
+        rows.append(pair_sample[own])
+        cols.append(pieces[pair_gun][own])
+        data.append((pair_height * share[pair_gun])[own])
+    matrix = sp.csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(n, count))
+    weight = solve_weights(matrix, fixed, target, areas)
+    return BlendResult(piece, weight, fixed + matrix @ weight)
+
+
+def solve_weights(matrix: sp.csr_matrix, fixed: np.ndarray, target: np.ndarray, areas: np.ndarray) -> np.ndarray:
+    """min sum_v areas_v (fixed_v + (matrix w)_v - target_v)^2 + lambda |w - 1|^2 over w in [0, WEIGHT_MAX]
+    (p,), lambda = REGULARISATION times the mean squared column norm (neighbouring passes beside the part
+    are nearly parallel, so the problem alone is ill-conditioned; the term keeps a piece at its full
+    spray unless the coating asks otherwise). Pieces below WEIGHT_DROP are then switched off (0) and the
+    others solved again; only the vertices some piece reaches enter the problem."""
+    reached = np.flatnonzero(np.asarray(abs(matrix).sum(axis=1)).ravel() > 0)
+    scale = np.sqrt(areas[reached])
+    a = sp.csr_matrix(matrix[reached].multiply(scale[:, None]))
+    b = (target[reached] - fixed[reached]) * scale
+    gram, rhs = (a.T @ a).toarray(), a.T @ b  # the normal equations A^T A w = A^T b
+    weight = np.zeros(matrix.shape[1])
+    active = np.diag(gram) > 0  # a piece that deposits nothing keeps weight 0
+    for _ in range(2):
+        if not active.any():
+            break
+        columns = np.flatnonzero(active)
+        damping = REGULARISATION * np.mean(np.diag(gram)[columns])
+        system = gram[np.ix_(columns, columns)] + damping * np.eye(len(columns))
+        # |A w - b|^2 + damping |w - 1|^2 = w^T (A^T A + damping I) w - 2 (A^T b + damping 1)^T w + const
+        solution = box_quadratic_minimum(system, rhs[columns] + damping, WEIGHT_MAX)
+        weight[:] = 0.0
+        weight[columns] = solution
+        if (weight[columns] >= WEIGHT_DROP).all():
+            break
+        active = weight >= WEIGHT_DROP
+    weight[weight < WEIGHT_DROP] = 0.0
+    return weight
+
+
+def box_quadratic_minimum(matrix: np.ndarray, rhs: np.ndarray, upper: float, tolerance: float = 1e-7,
+                          max_steps: int = 20000) -> np.ndarray:
+    """argmin 1/2 w^T M w - rhs^T w over w in [0, upper]^p for a positive definite M (p, p): accelerated
+    projected gradient (FISTA with restarts), from w = 1 clipped to the box, until no weight moves by
+    more than tolerance (relative to upper) in a step. A few hundred matrix-vector products for the
+    blend's problems, where a dense least-squares solver spends seconds in threaded BLAS calls on a
+    loaded machine."""
+    lipschitz = float(np.abs(matrix).sum(axis=1).max())  # >= the largest eigenvalue (Gershgorin)
+    weight = np.clip(np.ones(len(rhs)), 0.0, upper)
+    previous, momentum = weight.copy(), 1.0
+    look = weight.copy()
+    for _ in range(max_steps):
+        step = np.clip(look - (matrix @ look - rhs) / lipschitz, 0.0, upper)
+        if np.abs(step - weight).max() <= tolerance * upper:
+            return step
+        previous, weight = weight, step
+        following = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * momentum ** 2))
+        look = weight + (momentum - 1.0) / following * (weight - previous)
+        momentum = following
+        if np.dot(weight - previous, matrix @ weight - rhs) > 0:  # the objective went up: restart the momentum
+            look, momentum = weight.copy(), 1.0
+    return weight
+
+
+def apply_blend(path: SurfacePath, blend: BlendResult) -> SurfacePath:
+    """The path with each off-surface point's spray weight multiplied by its piece's weight; points of
+    pieces switched off are removed, and a segment is split where points were removed from it (the gun
+    is off over the gap)."""
+    weight = np.ones(len(path))
+    off = blend.piece >= 0
+    weight[off] = blend.weight[blend.piece[off]]
+    keep = weight > 0
+    # a new segment starts where the segment changes or a removed point comes just before
+    starts = np.r_[True, (path.segment[1:] != path.segment[:-1]) | ~keep[:-1]]
+    result = path.take(np.flatnonzero(keep))
+    result.segment = (np.cumsum(starts) - 1)[keep]
+    result.spray_weight = path.spray_weight[keep] * weight[keep]
+    return result
+
+
+__all__ = ["BlendResult", "REGULARISATION", "WEIGHT_DROP", "WEIGHT_MAX", "apply_blend", "blend_weights", "box_quadratic_minimum", "off_part_pieces",
+           "separate_pieces", "solve_weights"]

@@ -1,0 +1,99 @@
+"""Spray weights of the overruns and edge passes beside the part (spraytaichi.paths.rim_blend)."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from spraytaichi.compute.bvh import TriangleBVH
+from spraytaichi.deposition.coating import coating_heights, influence_pairs, pair_fluxes, sample_points_at_vertices
+from spraytaichi.deposition.gun import GunModel
+from spraytaichi.paths import rim_blend
+from spraytaichi.paths.patterns import SurfacePath, direction_parallel
+from spraytaichi.paths.spray_path import add_overruns, constant_speed_path, gun_samples, path_guns, speed_for_height
+from spraytaichi.surface.mesh import Surface
+from spraytaichi.surface.shapes import make_shape
+
+
+@pytest.fixture(scope="module")
+def plate(taichi_cpu):
+    shape = make_shape("plane", edge_mm=4.0)
+    return Surface(shape.vertices, shape.faces, given_normals=shape.normals, boundary_sides=shape.boundary_sides,
+                   name="plane")
+
+
+def plate_path(plate, gun):
+    return add_overruns(direction_parallel(plate, "boundary_lower", 10.0, edge_passes=4), gun.footprint_radius(100.0),
+                        plate)
+
+
+def simulate(plate, gun, spray, bvh):
+    guns = path_guns(spray)
+    samples = sample_points_at_vertices(plate)
+    pairs = influence_pairs(bvh, gun, guns, samples)
+    return guns, samples, pairs, coating_heights(gun, guns, samples, pairs)
+
+
+def test_separated_path_has_every_move_in_one_piece_and_sprays_the_same(plate):
+    gun, bvh = GunModel(), TriangleBVH(plate.vertices, plate.faces)
+    path = plate_path(plate, gun)
+    piece = rim_blend.off_part_pieces(path, 10.0)
+    assert (piece[path.on_surface] == -1).all() and (piece[~path.on_surface] >= 0).all()
+    separated, new_piece = rim_blend.separate_pieces(path, piece)
+    step = np.linalg.norm(np.diff(separated.points, axis=0), axis=1)
+    moves = np.flatnonzero(separated.impact_move & (step > 0))
+    assert (new_piece[moves] == new_piece[moves + 1]).all()
+    assert len(separated) > len(path)  # the joins got their copies
+    speed = speed_for_height(gun, 0.02, 10.0)
+    before = simulate(plate, gun, constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed), bvh)
+    after = simulate(plate, gun, constant_speed_path(separated, standoff_mm=100.0, speed_mm_s=speed), bvh)
+    assert after[0].total_time == pytest.approx(before[0].total_time, rel=1e-12)
+    np.testing.assert_allclose(after[3], before[3], rtol=1e-9, atol=1e-15)
+
+
+def test_blend_predicts_the_coating_of_the_blended_path_and_lowers_the_error(plate):
+    gun, bvh = GunModel(), TriangleBVH(plate.vertices, plate.faces)
+    target = np.full(plate.n_vertices, 0.02)
+    speed = speed_for_height(gun, 0.02, 10.0)
+    path, piece = rim_blend.separate_pieces(*(lambda p: (p, rim_blend.off_part_pieces(p, 10.0)))(plate_path(plate, gun)))
+    spray = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed)
+    guns, samples, pairs, unblended = simulate(plate, gun, spray, bvh)
+    gun_row, gun_s = gun_samples(spray)
+    heights = gun.flow * pair_fluxes(gun, guns, samples, pairs) * guns.times[pairs.gun]
+    blend = rim_blend.blend_weights(piece, gun_row, gun_s, pairs.sample, pairs.gun, heights, target, plate.vertex_areas)
+    assert blend.n_pieces == piece.max() + 1 and 0 < blend.n_off < blend.n_pieces
+    assert ((blend.weight == 0) | (blend.weight >= rim_blend.WEIGHT_DROP)).all()
+    assert (blend.weight <= rim_blend.WEIGHT_MAX).all()
+    blended = rim_blend.apply_blend(path, blend)
+    result = simulate(plate, gun, constant_speed_path(blended, standoff_mm=100.0, speed_mm_s=speed), bvh)[3]
+    np.testing.assert_allclose(result, blend.predicted, rtol=1e-9, atol=1e-12)  # the linear model is exact
+
+    def squared_error(h):
+        return float(np.dot(plate.vertex_areas, (h - target) ** 2))
+
+    assert squared_error(result) < squared_error(unblended)
+
+
+def test_two_identical_passes_share_the_coating_they_both_lay():
+    # fixed + a w1 + a w2 with target fixed + a: min |a (w1 + w2 - 1)|^2 + l ((w1 - 1)^2 + (w2 - 1)^2),
+    # l = REGULARISATION |a|^2, gives w1 = w2 = (1 + REGULARISATION) / (2 + REGULARISATION)
+    rng = np.random.default_rng(3)
+    column = rng.uniform(0.0, 1.0, 50)
+    matrix = sp.csr_matrix(np.column_stack([column, column]))
+    fixed = rng.uniform(0.0, 1.0, 50)
+    weight = rim_blend.solve_weights(matrix, fixed, fixed + column, np.ones(50))
+    share = (1 + rim_blend.REGULARISATION) / (2 + rim_blend.REGULARISATION)
+    np.testing.assert_allclose(weight, [share, share], rtol=1e-6)
+
+
+def test_apply_blend_removes_pieces_switched_off_and_splits_their_segment():
+    points = np.column_stack([np.arange(6.0), np.zeros(6), np.zeros(6)])
+    path = SurfacePath(points=points, face=np.zeros(6, dtype=np.int64), bary=np.full((6, 3), 1 / 3),
+                       normals=np.tile([0.0, 0.0, 1.0], (6, 1)), segment=np.zeros(6, dtype=np.int64),
+                       interval=np.full(6, 10.0), iso_value=np.zeros(6),
+                       on_surface=np.array([False, False, False, True, False, False]))
+    piece = np.array([0, 1, 1, -1, 2, 2])
+    blend = rim_blend.BlendResult(piece=piece, weight=np.array([0.5, 0.0, 2.0]), predicted=np.zeros(1))
+    result = rim_blend.apply_blend(path, blend)
+    np.testing.assert_array_equal(result.points[:, 0], [0, 3, 4, 5])
+    np.testing.assert_array_equal(result.spray_weight, [0.5, 1.0, 2.0, 2.0])
+    np.testing.assert_array_equal(result.impact_move, [False, True, True])  # the gun is off over the gap
