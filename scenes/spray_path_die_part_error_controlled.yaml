@@ -10,6 +10,9 @@
 # With the default 5 mm fillets (workpiece {shape: die_part, edge_mm: 5.5}, seed x from -116 to 116) the
 # fillets turn 80 degrees within one path interval and the method converges more slowly: constant 12.25 /
 # 36.85, without smoothing iteration 1 6.41 / 22.37, 5 3.85 / 13.81; with smoothing iteration 5 4.85 / 19.74.
+# rim_blend (paths/rim_blend.py), measured 2026-12-18: whole part, iteration 5, without smoothing rmse
+# 4.19 -> 1.37 %, max 29.9 -> 5.03 %; with smoothing 5.36 -> 1.39 %, 42.0 -> 5.31 % (inside: the same
+# without smoothing, max 3.62 -> 3.59 % with it).
 name: spray-path-die-part-error-controlled
 workpiece: {shape: die_part, edge_mm: 5.0, fillet_mm: 16, corner_radius_mm: 17}
 target: {kind: constant, thickness_mm: 0.2}
@@ -22,6 +25,7 @@ tasks:
       method: error_controlled
       standoff_mm: 100
       error_control: {iterations: 5}
+      rim_blend: true
   - spray_path:
       pattern: direction_parallel
       seed_curve: {polyline: [[-98, -70, 0], [98, -70, 0]]}
@@ -29,4 +33,5 @@ tasks:
       method: error_controlled
       standoff_mm: 100
       error_control: {iterations: 5, smoothing_radius_mm: 10}
+      rim_blend: true
 output: {images: [coating_error, path, convergence]}

@@ -5,6 +5,9 @@
 # Thesis: iteration 1 rmse 0.93 % / max 1.73 %, iteration 2 rmse 0.11 % / max 0.66 % (inside the band).
 # The mesh is the thesis's size (22,686 triangles at edge 2.05 mm; thesis 22,440). No visibility test: the
 # saddle cannot shadow itself from guns along its normals (with it: the same coating, 0 pairs blocked).
+# rim_blend: the overruns and edge passes beside the part spray by the coverage the part already gets
+# (paths/rim_blend.py); it changes nothing inside the band. Measured 2026-12-18: whole part, iteration 2,
+# rmse 3.71 -> 1.27 %, max 36.0 -> 3.23 % (the V-shaped last isolines' passes met at the far edge's middle).
 name: spray-path-saddle-error-controlled
 workpiece: {shape: saddle, size_mm: [200, 200], edge_mm: 2.05}
 target: {kind: gaussian, base_mm: 0.1, peak_mm: 0.05, sigma_mm: 40}
@@ -18,4 +21,5 @@ tasks:
       standoff_mm: 100
       visibility: false
       error_control: {iterations: 2}
+      rim_blend: true
 output: {images: [coating_error, path, convergence]}

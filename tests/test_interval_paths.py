@@ -283,6 +283,8 @@ def test_saddle_error_controlled_iterations_reproduce_fig_3_15_a_b(tmp_path, tai
     assert rmse <= 0.93 and worst <= 1.73, (rmse, worst)
     rmse, worst = interior(second)
     assert rmse <= 0.12 and worst <= 0.66, (rmse, worst)
+    # the whole part with the rim blend (issue 12 part 4: within 10 %): 3.23 % (36.0 % without, 2026-12-18)
+    assert second["max_percent"] <= 10.0
 
 
 @pytest.mark.slow
@@ -298,6 +300,8 @@ def test_die_part_error_controlled_iterations_fig_3_16_to_3_18(tmp_path, taichi_
     assert interior(plain[1])[0] <= 3.87 and interior(plain[1])[1] <= 9.2
     assert interior(plain[5])[0] <= 1.94 and interior(plain[5])[1] <= 5.7
     assert interior(smoothed[5])[0] <= 1.94 and interior(smoothed[5])[1] <= 5.7
+    # the whole part with the rim blend (issue 12 part 4: within 10 %): 5.03 / 5.31 % (29.9 / 42.0 % without)
+    assert plain[5]["max_percent"] <= 10.0 and smoothed[5]["max_percent"] <= 10.0
     # each iteration improves on the one before inside the band
     for records in (plain, smoothed):
         assert all(interior(b)[0] < interior(a)[0] for a, b in zip(records[:-1], records[1:]))
