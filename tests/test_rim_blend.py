@@ -16,14 +16,16 @@ from spraytaichi.surface.shapes import make_shape
 
 @pytest.fixture(scope="module")
 def plate(taichi_cpu):
-    shape = make_shape("plane", edge_mm=4.0)
+    shape = make_shape("plane", edge_mm=4.0, size_mm=(90.0, 90.0))
     return Surface(shape.vertices, shape.faces, given_normals=shape.normals, boundary_sides=shape.boundary_sides,
                    name="plane")
 
 
-def plate_path(plate, gun):
-    return add_overruns(direction_parallel(plate, "boundary_lower", 10.0, edge_passes=4), gun.footprint_radius(100.0),
-                        plate)
+@pytest.fixture(scope="module")
+def plate_path(plate):
+    """Isolines 10 mm apart from the lower side with 4 edge passes and overruns of a footprint radius."""
+    return add_overruns(direction_parallel(plate, "boundary_lower", 10.0, edge_passes=4),
+                        GunModel().footprint_radius(100.0), plate)
 
 
 def simulate(plate, gun, spray, bvh):
@@ -33,9 +35,9 @@ def simulate(plate, gun, spray, bvh):
     return guns, samples, pairs, coating_heights(gun, guns, samples, pairs)
 
 
-def test_separated_path_has_every_move_in_one_piece_and_sprays_the_same(plate):
+def test_separated_path_has_every_move_in_one_piece_and_sprays_the_same(plate, plate_path):
     gun, bvh = GunModel(), TriangleBVH(plate.vertices, plate.faces)
-    path = plate_path(plate, gun)
+    path = plate_path
     piece = rim_blend.off_part_pieces(path, 10.0)
     assert (piece[path.on_surface] == -1).all() and (piece[~path.on_surface] >= 0).all()
     separated, new_piece = rim_blend.separate_pieces(path, piece)
@@ -50,11 +52,11 @@ def test_separated_path_has_every_move_in_one_piece_and_sprays_the_same(plate):
     np.testing.assert_allclose(after[3], before[3], rtol=1e-9, atol=1e-15)
 
 
-def test_blend_predicts_the_coating_of_the_blended_path_and_lowers_the_error(plate):
+def test_blend_predicts_the_coating_of_the_blended_path_and_lowers_the_error(plate, plate_path):
     gun, bvh = GunModel(), TriangleBVH(plate.vertices, plate.faces)
     target = np.full(plate.n_vertices, 0.02)
     speed = speed_for_height(gun, 0.02, 10.0)
-    path, piece = rim_blend.separate_pieces(*(lambda p: (p, rim_blend.off_part_pieces(p, 10.0)))(plate_path(plate, gun)))
+    path, piece = rim_blend.separate_pieces(plate_path, rim_blend.off_part_pieces(plate_path, 10.0))
     spray = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed)
     guns, samples, pairs, unblended = simulate(plate, gun, spray, bvh)
     gun_row, gun_s = gun_samples(spray)
