@@ -59,9 +59,13 @@ def test_blend_predicts_the_coating_of_the_blended_path_and_lowers_the_error(pla
     path, piece = rim_blend.separate_pieces(plate_path, rim_blend.off_part_pieces(plate_path, 10.0))
     spray = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed)
     guns, samples, pairs, unblended = simulate(plate, gun, spray, bvh)
-    gun_row, gun_s = gun_samples(spray)
+    gun_piece = rim_blend.gun_pieces(piece, gun_samples(spray)[0])
+    pair_piece = gun_piece[pairs.gun]
     heights = gun.flow * pair_fluxes(gun, guns, samples, pairs) * guns.times[pairs.gun]
-    blend = rim_blend.blend_weights(piece, gun_row, gun_s, pairs.sample, pairs.gun, heights, target, plate.vertex_areas)
+    beside = pair_piece >= 0
+    fixed = np.bincount(pairs.sample[~beside], weights=heights[~beside], minlength=plate.n_vertices)
+    blend = rim_blend.blend_weights(piece, pairs.sample[beside], pair_piece[beside], heights[beside], fixed, target,
+                                    plate.vertex_areas)
     assert blend.n_pieces == piece.max() + 1 and 0 < blend.n_off < blend.n_pieces
     assert ((blend.weight == 0) | (blend.weight >= rim_blend.WEIGHT_DROP)).all()
     assert (blend.weight <= rim_blend.WEIGHT_MAX).all()

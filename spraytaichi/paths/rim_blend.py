@@ -92,32 +92,27 @@ def separate_pieces(path: SurfacePath, piece: np.ndarray) -> tuple[SurfacePath, 
     return result, np.concatenate([piece, copy_piece])[order]
 
 
-def blend_weights(piece: np.ndarray, gun_row: np.ndarray, gun_s: np.ndarray, pair_sample: np.ndarray,
-                  pair_gun: np.ndarray, pair_height: np.ndarray, target: np.ndarray, areas: np.ndarray) -> BlendResult:
+def gun_pieces(piece: np.ndarray, gun_row: np.ndarray) -> np.ndarray:
+    """(g,) the piece each simulated gun sprays for (-1: the part's own path), from the pieces (k,) of a
+    path made by separate_pieces and each gun's move start row gun_row (g,) (spray_path.gun_samples): a
+    move of non-zero length there has one piece at both ends (a zero-length join sprays for no time)."""
+    start, end = piece[gun_row], piece[gun_row + 1]
+    return np.where(start >= 0, start, end)
+
+
+def blend_weights(piece: np.ndarray, pair_sample: np.ndarray, pair_piece: np.ndarray, pair_height: np.ndarray,
+                  fixed: np.ndarray, target: np.ndarray, areas: np.ndarray) -> BlendResult:
     """The spray weights of the pieces piece (k,) of a path made by separate_pieces (module docstring).
 
-    gun_row, gun_s (g,): each simulated gun's move start row and parameter (spray_path.gun_samples);
-    pair_sample, pair_gun (P,): the (vertex, gun) pairs that deposit; pair_height (P,) mm: what each pair
-    deposits at weight 1 (flow * flux * time); target (n,) mm and areas (n,) mm^2 at the vertices.
+    pair_sample, pair_piece (P,): the (vertex, piece) of each depositing pair of a gun beside the part;
+    pair_height (P,) mm: what the pair deposits at weight 1 (flow * flux * time); fixed (n,) mm: the
+    coating of the guns on the part; target (n,) mm and areas (n,) mm^2 at the vertices.
     """
     n = len(target)
     count = int(piece.max()) + 1
     if count == 0:
-        fixed = np.bincount(pair_sample, weights=pair_height, minlength=n)
-        return BlendResult(piece, np.zeros(0), fixed)
-    # per gun first (there are far fewer guns than pairs): the pieces of its move's ends and their shares
-    gun_a, gun_b = piece[gun_row], piece[gun_row + 1]
-    gun_fixed = (1.0 - gun_s) * (gun_a < 0) + gun_s * (gun_b < 0)
-    fixed = np.bincount(pair_sample, weights=pair_height * gun_fixed[pair_gun], minlength=n)
-    mine = ((gun_a >= 0) | (gun_b >= 0))[pair_gun]  # the pairs of guns beside the part
-    pair_sample, pair_gun, pair_height = pair_sample[mine], pair_gun[mine], pair_height[mine]
-    rows, cols, data = [], [], []
-    for pieces, share in ((gun_a, 1.0 - gun_s), (gun_b, gun_s)):
-        own = pieces[pair_gun] >= 0
-        rows.append(pair_sample[own])
-        cols.append(pieces[pair_gun][own])
-        data.append((pair_height * share[pair_gun])[own])
-    matrix = sp.csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(n, count))
+        return BlendResult(piece, np.zeros(0), np.asarray(fixed, dtype=np.float64).copy())
+    matrix = sp.csr_matrix((pair_height, (pair_sample, pair_piece)), shape=(n, count))  # duplicates are summed
     weight = solve_weights(matrix, fixed, target, areas)
     return BlendResult(piece, weight, fixed + matrix @ weight)
 
@@ -192,5 +187,5 @@ def apply_blend(path: SurfacePath, blend: BlendResult) -> SurfacePath:
     return result
 
 
-__all__ = ["BlendResult", "REGULARISATION", "WEIGHT_DROP", "WEIGHT_MAX", "apply_blend", "blend_weights", "box_quadratic_minimum", "off_part_pieces",
+__all__ = ["BlendResult", "REGULARISATION", "WEIGHT_DROP", "WEIGHT_MAX", "apply_blend", "blend_weights", "box_quadratic_minimum", "gun_pieces", "off_part_pieces",
            "separate_pieces", "solve_weights"]

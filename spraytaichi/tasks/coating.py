@@ -40,6 +40,13 @@ def simulate_coating(guns: GunSet, context: TaskContext, visibility: bool = True
     return heights, metrics
 
 
+def deposited_heights(guns: GunSet, context: TaskContext, visibility: bool = True) -> np.ndarray:
+    """The coating (n_vertices,) mm of the guns, as simulate_coating computes it, without its metrics."""
+    samples = sample_points_at_vertices(context.surface)
+    pairs = influence_pairs(context.bvh, context.gun, guns, samples, visibility=visibility)
+    return coating_heights(context.gun, guns, samples, pairs)
+
+
 def pair_heights(guns: GunSet, context: TaskContext, visibility: bool = True):
     """The (vertex, gun) pairs of the guns that deposit and what each deposits, as simulate_coating
     sums them: pair vertex (P,), pair gun (P,), height (P,) mm."""

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..deposition.coating import GunSet
 from ..deposition.metrics import coating_metrics, relative_error_percent
 from ..errors import GeodesicError, PathError, SceneError, ThicknessTableError
 from ..paths import patterns, rim_blend
@@ -27,7 +28,7 @@ from ..paths.spray_path import (
     speed_for_height,
     velocity_adapted_path,
 )
-from .coating import coating_map_images, coating_table, error_image, pair_heights, simulate_coating
+from .coating import coating_map_images, coating_table, deposited_heights, error_image, pair_heights, simulate_coating
 from .context import Table, TaskContext, TaskResult
 
 if TYPE_CHECKING:  # the spec models live in the scene schema, a layer above
@@ -94,10 +95,15 @@ def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray):
     path, piece = rim_blend.separate_pieces(path, rim_blend.off_part_pieces(path, spec.spacing_mm))
     spray = make_spray(path)
     guns = path_guns(spray, spec.sample_mm)
-    gun_row, gun_s = gun_samples(spray, spec.sample_mm)
-    pair_vertex, pair_gun, heights = pair_heights(guns, context, spec.visibility)
-    blend = rim_blend.blend_weights(piece, gun_row, gun_s, pair_vertex, pair_gun, heights, context.target,
-                                    context.surface.vertex_areas)
+    gun_row, _ = gun_samples(spray, spec.sample_mm)
+    gun_piece = rim_blend.gun_pieces(piece, gun_row)
+    # the guns on the part deposit once; only those beside it need their pairs one by one
+    on, beside = (GunSet(guns.positions[rows], guns.directions[rows], guns.times[rows], normalise_directions=False)
+                  for rows in (gun_piece < 0, gun_piece >= 0))
+    fixed = deposited_heights(on, context, spec.visibility) if len(on) else np.zeros(context.surface.n_vertices)
+    pair_vertex, pair_gun, heights = pair_heights(beside, context, spec.visibility)
+    blend = rim_blend.blend_weights(piece, pair_vertex, gun_piece[gun_piece >= 0][pair_gun], heights, fixed,
+                                    context.target, context.surface.vertex_areas)
     blended = rim_blend.apply_blend(path, blend)
     used = blend.weight[blend.weight > 0]
     facts = {"rim_blend_pieces": blend.n_pieces, "rim_blend_off": blend.n_off,
