@@ -103,3 +103,26 @@ def test_apply_blend_removes_pieces_switched_off_and_splits_their_segment():
     np.testing.assert_array_equal(result.points[:, 0], [0, 3, 4, 5])
     np.testing.assert_array_equal(result.spray_weight, [0.5, 1.0, 2.0, 2.0])
     np.testing.assert_array_equal(result.impact_move, [False, True, True])  # the gun is off over the gap
+
+
+@pytest.mark.slow
+def test_rim_blend_scene_key_lowers_the_whole_part_error_and_reports_its_pieces(tmp_path, taichi_cpu):
+    import json
+
+    from scene_helpers import base_scene, run_cli, write_scene
+
+    task = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "method": "constant",
+            "standoff_mm": 100}
+    reports = []
+    for blend in (False, True):
+        scene = base_scene(tasks=[{"spray_path": {**task, "rim_blend": blend}}], output={"images": [], "csv": False})
+        out = tmp_path / f"blend_{blend}"
+        assert run_cli(["run", write_scene(tmp_path, scene, f"scene_{blend}.yaml"), "--out", out, "--quiet"]) == 0
+        reports.append(json.loads((out / "report.json").read_text())["tasks"][0])
+    plain, blended = reports
+    assert "rim_blend_pieces" not in plain["path"]
+    assert blended["path"]["rim_blend_pieces"] > blended["path"]["rim_blend_off"] >= 0
+    assert blended["metrics"]["rmse_percent"] < plain["metrics"]["rmse_percent"]
+    # the blend acts beside the part only: a footprint radius inside, the coat is the same
+    assert blended["metrics"]["interior"]["rmse_percent"] == pytest.approx(plain["metrics"]["interior"]["rmse_percent"],
+                                                                           rel=1e-9)
