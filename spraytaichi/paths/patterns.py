@@ -303,15 +303,36 @@ def off_part_where(surface, points: list[np.ndarray], masks: list[np.ndarray], s
 def off_part(surface, points: np.ndarray, spacing_mm: float) -> np.ndarray:
     """(k,) bool: the points (k, 3) lie beside the part, not over it: the offset from their nearest surface
     point has a tangential part of more than OFF_PART_FRACTION * spacing_mm (a point over the part is
-    offset along the normal; a point past the rim is offset along the surface)."""
+    offset along the normal; a point past the rim is offset along the surface), or that nearest point
+    lies within OFF_PART_FRACTION * spacing_mm of the rim: a copy that lands on the rim itself is the
+    pass along it (the last line was just under a spacing from the rim), not a second spray of the part."""
     face, bary, _ = locate_points(surface, points)
     nearest = np.einsum("kc,kcd->kd", bary, surface.vertices[surface.faces[face]])
+    at_rim = distance_to_rim(surface, nearest) <= OFF_PART_FRACTION * spacing_mm
     corners = surface.vertices[surface.faces[face]]
     normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
     offset = points - nearest
     tangential = offset - np.einsum("kd,kd->k", offset, normal)[:, None] * normal
-    return np.linalg.norm(tangential, axis=1) > OFF_PART_FRACTION * spacing_mm
+    return (np.linalg.norm(tangential, axis=1) > OFF_PART_FRACTION * spacing_mm) | at_rim
+
+
+def distance_to_rim(surface, points: np.ndarray) -> np.ndarray:
+    """Distance (k,) mm from points (k, 3) to the nearest boundary edge of the surface (inf if it has none)."""
+    segments = [np.stack([loop, np.roll(loop, -1)], axis=1) for loop in surface.boundary_loops]
+    if not segments:
+        return np.full(len(points), np.inf)
+    edges = np.concatenate(segments)
+    a, b = surface.vertices[edges[:, 0]], surface.vertices[edges[:, 1]]  # (e, 3)
+    ab = b - a
+    ab_squared = np.maximum(np.einsum("ed,ed->e", ab, ab), 1e-300)
+    result = np.empty(len(points))
+    chunk = max(1, 2_000_000 // len(edges))  # bounds the (chunk, e, 3) temporaries
+    for start in range(0, len(points), chunk):
+        p = points[start:start + chunk, None, :]
+        t = np.clip(np.einsum("ked,ed->ke", p - a[None], ab) / ab_squared, 0.0, 1.0)
+        result[start:start + chunk] = np.linalg.norm(p - (a[None] + t[..., None] * ab[None]), axis=2).min(axis=1)
+    return result
 
 
 def _runs(mask: np.ndarray, whole_loop: bool) -> list[np.ndarray]:
@@ -677,4 +698,5 @@ def _visit_order(count: int, is_closed: bool, step: TourStep) -> np.ndarray:
 
 
 __all__ = ["SurfacePath", "direction_parallel", "contour_parallel", "seed_sources", "locate_points", "loop_stacks",
+           "distance_to_rim",
            "travel_length"]

@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from ..deposition.coating import GunSet
 from ..errors import PathError
-from .patterns import SurfacePath
+from .patterns import SurfacePath, distance_to_rim
 
 # Guns of the cover used for each vertex in `cover_at_vertices`.
 COVER_NEIGHBOURS = 6
@@ -114,7 +114,7 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
     ends = np.union1d(np.flatnonzero(change[:-1]), np.flatnonzero(change[1:]))  # first and last rows of segments
     leaves_part = np.zeros(len(path), dtype=bool)
     source = np.einsum("kc,kcd->kd", path.bary[ends], surface.vertices[surface.faces[path.face[ends]]])
-    leaves_part[ends] = _distance_to_boundary(surface, source) <= 1e-3 * surface.mean_edge_length
+    leaves_part[ends] = distance_to_rim(surface, source) <= 1e-3 * surface.mean_edge_length
     reach = np.full(len(path), float(overrun_mm))
     reach[ends] = np.minimum(overrun_mm, _gap_to_same_level(path, ends, overrun_mm))
     rows, points = [], []
@@ -155,24 +155,6 @@ def _gap_to_same_level(path: SurfacePath, ends: np.ndarray, reach_mm: float) -> 
             near = near[path.segment[near] != path.segment[end]]
             if len(near):
                 result[number] = np.linalg.norm(path.points[near] - path.points[end], axis=1).min()
-    return result
-
-
-def _distance_to_boundary(surface, points: np.ndarray) -> np.ndarray:
-    """Distance (k,) mm from points (k, 3) to the nearest boundary edge of the surface (inf if it has none)."""
-    segments = [np.stack([loop, np.roll(loop, -1)], axis=1) for loop in surface.boundary_loops]
-    if not segments:
-        return np.full(len(points), np.inf)
-    edges = np.concatenate(segments)
-    a, b = surface.vertices[edges[:, 0]], surface.vertices[edges[:, 1]]  # (e, 3)
-    ab = b - a
-    ab_squared = np.maximum(np.einsum("ed,ed->e", ab, ab), 1e-300)
-    result = np.empty(len(points))
-    chunk = max(1, 2_000_000 // len(edges))  # bounds the (chunk, e, 3) temporaries
-    for start in range(0, len(points), chunk):
-        p = points[start:start + chunk, None, :]
-        t = np.clip(np.einsum("ked,ed->ke", p - a[None], ab) / ab_squared, 0.0, 1.0)
-        result[start:start + chunk] = np.linalg.norm(p - (a[None] + t[..., None] * ab[None]), axis=2).min(axis=1)
     return result
 
 
