@@ -126,3 +126,15 @@ def test_rim_blend_scene_key_lowers_the_whole_part_error_and_reports_its_pieces(
     # the blend acts beside the part only: a footprint radius inside, the coat is the same
     assert blended["metrics"]["interior"]["rmse_percent"] == pytest.approx(plain["metrics"]["interior"]["rmse_percent"],
                                                                            rel=1e-9)
+
+
+def test_a_pass_copy_on_the_rim_counts_as_beside_the_part(plate):
+    # the 90 mm plate's rim is at x = 45; spacing 10 mm: within 0.5 mm of the rim (either side) is the
+    # pass along the rim, farther inside is over the part, past the rim is beside it
+    from spraytaichi.paths.patterns import OFF_PART_FRACTION, distance_to_rim, off_part
+
+    points = np.array([[45.0, 0.0, 0.0], [44.8, 0.0, 0.0], [45.3, 0.0, 0.0], [40.0, 0.0, 0.0], [50.0, 0.0, 0.0],
+                       [0.0, 0.0, 3.0]])
+    np.testing.assert_allclose(distance_to_rim(plate, points[:2]), [0.0, 0.2], atol=1e-9)
+    assert OFF_PART_FRACTION * 10.0 == pytest.approx(0.5)
+    np.testing.assert_array_equal(off_part(plate, points, 10.0), [True, True, True, False, True, False])
