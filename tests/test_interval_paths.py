@@ -300,7 +300,7 @@ def test_die_part_error_controlled_iterations_fig_3_16_to_3_18(tmp_path, taichi_
     assert interior(plain[1])[0] <= 3.87 and interior(plain[1])[1] <= 9.2
     assert interior(plain[5])[0] <= 1.94 and interior(plain[5])[1] <= 5.7
     assert interior(smoothed[5])[0] <= 1.94 and interior(smoothed[5])[1] <= 5.7
-    # the whole part with the rim blend (issue 12 part 4: within 10 %): 5.03 / 5.44 % (29.9 / 42.0 % without)
+    # the whole part with the rim blend (issue 12 part 4: within 10 %): 5.03 / 5.32 % (29.9 / 42.0 % without)
     assert plain[5]["max_percent"] <= 10.0 and smoothed[5]["max_percent"] <= 10.0
     # each iteration improves on the one before inside the band
     for records in (plain, smoothed):
