@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from ..deposition.coating import GunSet
 from ..errors import PathError
-from .patterns import SurfacePath
+from .patterns import SurfacePath, distance_to_rim
 
 # Guns of the cover used for each vertex in `cover_at_vertices`.
 COVER_NEIGHBOURS = 6
@@ -114,7 +114,7 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
     ends = np.union1d(np.flatnonzero(change[:-1]), np.flatnonzero(change[1:]))  # first and last rows of segments
     leaves_part = np.zeros(len(path), dtype=bool)
     source = np.einsum("kc,kcd->kd", path.bary[ends], surface.vertices[surface.faces[path.face[ends]]])
-    leaves_part[ends] = _distance_to_boundary(surface, source) <= 1e-3 * surface.mean_edge_length
+    leaves_part[ends] = distance_to_rim(surface, source) <= 1e-3 * surface.mean_edge_length
     reach = np.full(len(path), float(overrun_mm))
     reach[ends] = np.minimum(overrun_mm, _gap_to_same_level(path, ends, overrun_mm))
     rows, points = [], []
@@ -155,24 +155,6 @@ def _gap_to_same_level(path: SurfacePath, ends: np.ndarray, reach_mm: float) -> 
             near = near[path.segment[near] != path.segment[end]]
             if len(near):
                 result[number] = np.linalg.norm(path.points[near] - path.points[end], axis=1).min()
-    return result
-
-
-def _distance_to_boundary(surface, points: np.ndarray) -> np.ndarray:
-    """Distance (k,) mm from points (k, 3) to the nearest boundary edge of the surface (inf if it has none)."""
-    segments = [np.stack([loop, np.roll(loop, -1)], axis=1) for loop in surface.boundary_loops]
-    if not segments:
-        return np.full(len(points), np.inf)
-    edges = np.concatenate(segments)
-    a, b = surface.vertices[edges[:, 0]], surface.vertices[edges[:, 1]]  # (e, 3)
-    ab = b - a
-    ab_squared = np.maximum(np.einsum("ed,ed->e", ab, ab), 1e-300)
-    result = np.empty(len(points))
-    chunk = max(1, 2_000_000 // len(edges))  # bounds the (chunk, e, 3) temporaries
-    for start in range(0, len(points), chunk):
-        p = points[start:start + chunk, None, :]
-        t = np.clip(np.einsum("ked,ed->ke", p - a[None], ab) / ab_squared, 0.0, 1.0)
-        result[start:start + chunk] = np.linalg.norm(p - (a[None] + t[..., None] * ab[None]), axis=2).min(axis=1)
     return result
 
 
@@ -260,10 +242,9 @@ def velocity_adapted_path(path: SurfacePath, surface, vertex_guns: VertexGuns, c
                      interval=path.interval, time_density=time_density * path.spray_weight)
 
 
-def path_guns(spray: SprayPath, sample_mm: float = 1.0) -> GunSet:
-    """Gun configurations that simulate the moving gun: impact moves cut into pieces of at most
-    sample_mm, each piece a gun at the piece's midpoint (pose interpolated linearly) spraying for the
-    time the gun spends on it (piece length over the speed interpolated linearly)."""
+def gun_samples(spray: SprayPath, sample_mm: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Where `path_guns` puts its guns: for each gun (g,) the row a of the path point its impact move
+    starts at (the move runs from a to a + 1) and its parameter s (g,) in (0, 1) along that move."""
     if not (np.isfinite(sample_mm) and sample_mm > 0):
         raise PathError(f"the path sampling step must be a positive number of mm, got {sample_mm}")
     starts = np.flatnonzero(spray.impact_move)
@@ -273,11 +254,20 @@ def path_guns(spray: SprayPath, sample_mm: float = 1.0) -> GunSet:
     pieces = np.maximum(np.ceil(length / sample_mm).astype(np.int64), 1)
     move = np.repeat(np.arange(len(starts)), pieces)
     within = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
-    s = ((within + 0.5) / pieces[move])[:, None]
-    a, b = starts[move], starts[move] + 1
-    position = (1.0 - s) * spray.gun_position[a] + s * spray.gun_position[b]
-    direction = (1.0 - s) * spray.gun_direction[a] + s * spray.gun_direction[b]
+    return starts[move], (within + 0.5) / pieces[move]
+
+
+def path_guns(spray: SprayPath, sample_mm: float = 1.0) -> GunSet:
+    """Gun configurations that simulate the moving gun: impact moves cut into pieces of at most
+    sample_mm, each piece a gun at the piece's midpoint (pose interpolated linearly) spraying for the
+    time the gun spends on it (piece length over the speed interpolated linearly)."""
+    a, s = gun_samples(spray, sample_mm)
+    b = a + 1
+    length = np.linalg.norm(spray.points[b] - spray.points[a], axis=1)
+    pieces = np.maximum(np.ceil(length / sample_mm).astype(np.int64), 1)
+    position = (1.0 - s)[:, None] * spray.gun_position[a] + s[:, None] * spray.gun_position[b]
+    direction = (1.0 - s)[:, None] * spray.gun_direction[a] + s[:, None] * spray.gun_direction[b]
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    speed = (1.0 - s[:, 0]) * spray.speed[a] + s[:, 0] * spray.speed[b]
-    times = (length / pieces)[move] / speed
+    speed = (1.0 - s) * spray.speed[a] + s * spray.speed[b]
+    times = (length / pieces) / speed
     return GunSet(position, direction, times)
