@@ -32,6 +32,29 @@ WORKER_ENV = {"SPRAYTAICHI_ARCH": "cpu", "SPRAYTAICHI_CPU_THREADS": "1", "OMP_NU
 DASK_LOGGERS = ("distributed", "dask", "tornado", "bokeh")
 CONNECT_TIMEOUT_S = 20
 PROGRESS_EVERY_S = 30.0
+# dask settings for the clusters started here (the scheduler and nannies in this process, the spawned workers);
+# an existing cluster keeps its own. Measured on the placement evaluation (docs/dask.md):
+LOCAL_CONFIG = {
+    "distributed.worker.multiprocessing-method": "spawn",
+    # one 300-placement chunk, thread CPU time: dask's default MALLOC_TRIM_THRESHOLD_=65536 for its workers makes
+    # numpy's temporaries go back to the system and costs about 40 %, its 10 ms statistical profiler about 10 %
+    # more; both off: as fast as a plain process
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+    # the periodic callbacks of the event loops (a loop-health tick every 20 ms in the scheduler, each nanny and
+    # each worker, memory checks every 100 ms, system monitors every 500 ms) took about 8 % of a core per wall
+    # second on two workers, and each wake-up of a worker's loop takes the GIL from its compute thread; ticks
+    # every 1 s, memory checks every 1 s, the system monitor every 5 s: about 2 %
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    # the active memory manager drops the replicas a broadcast scatter makes (every 2 s, whenever no queued task
+    # waits for them), so that every batch fetched the shared placement problem again on all but one worker
+    "distributed.scheduler.active-memory-manager.start": False,
+    # one task per worker thread at a time, the next handed to whichever worker frees first (the default 1.1
+    # sends each one-thread worker a second task ahead, which can leave another idle at the end of a batch)
+    "distributed.scheduler.worker-saturation": 1.0,
+}
 
 
 def default_workers() -> int:
@@ -63,13 +86,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     import dask
     from distributed import Client, LocalCluster
 
-    config = {"distributed.worker.multiprocessing-method": "spawn",
-              # measured on the placement evaluation (one 300-placement chunk, thread CPU time): dask's default
-              # MALLOC_TRIM_THRESHOLD_=65536 for its workers makes numpy's temporaries go back to the system and
-              # costs about 40 %, its 10 ms statistical profiler about 10 % more; both off: as fast as a plain process
-              "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
-              "distributed.worker.profile.enabled": False}
-    with quiet_dask_logs(), dask.config.set(config):
+    with quiet_dask_logs(), dask.config.set(LOCAL_CONFIG):
         if scheduler:
             try:
                 client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)

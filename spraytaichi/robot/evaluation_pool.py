@@ -4,12 +4,15 @@ With one worker and no scheduler the evaluations run in this process. Otherwise 
 `dask.distributed` cluster (`compute.cluster.open_client`): a new LocalCluster of spawned worker
 processes, or an existing cluster given by its scheduler address. The problem is sent to every worker
 once (scattered with broadcast); each worker builds its `PlacementWorker` (robot, pybullet world,
-Taichi runtime) from it on its first task and keeps it for the evaluator's lifetime. The evaluation of
-one placement is `placement_evaluation.PlacementWorker`.
+Taichi runtime) from it on its first task and keeps it for the evaluator's lifetime. Several evaluators
+in a row (a placement task's gun roll angles) can share one cluster (`EvaluationCluster`), so that it
+starts once. The evaluation of one placement is `placement_evaluation.PlacementWorker`.
 """
 
 from __future__ import annotations
 
+import contextlib
+import math
 import threading
 import uuid
 
@@ -18,7 +21,12 @@ import numpy as np
 from ..compute.cluster import TaskProgress, cluster_line, default_workers, describe_client, gather_in_order, open_client
 from .placement_evaluation import Evaluation, PlacementProblem, PlacementWorker
 
-CHUNKS_PER_WORKER = 4  # a batch is cut into this many chunks per worker, handed out as workers become free
+# a batch is cut into chunks of at most CHUNK_PLACEMENTS placements, and into at least CHUNKS_PER_WORKER chunks per
+# worker (fewer only when the batch has fewer placements), each one cluster task, handed out as workers become
+# free: small chunks leave a worker less time idle at the end of a batch while another finishes its last one
+# (a chunk of 128 costs per placement what one of 512 does, and a task adds a few ms)
+CHUNKS_PER_WORKER = 4
+CHUNK_PLACEMENTS = 128
 
 # in a worker process: token of an evaluator -> its PlacementWorker (built on the first task)
 _worker_state: dict[str, PlacementWorker] = {}
@@ -50,6 +58,56 @@ def built_workers() -> int:
     return len(_worker_state)
 
 
+def chunk_count(n_placements: int, n_workers: int) -> int:
+    """How many cluster tasks a batch of n_placements is cut into on n_workers workers."""
+    return max(min(n_placements, CHUNKS_PER_WORKER * n_workers), math.ceil(n_placements / CHUNK_PLACEMENTS))
+
+
+class EvaluationCluster:
+    """A Dask client for placement evaluations that several `PlacementEvaluator`s can share, one after
+    another: connected to the scheduler at `scheduler`, else a new LocalCluster of `workers` (default
+    one per core) worker processes, started once and shut down by `close`. progress(text) hears the
+    cluster's description and dashboard address once.
+
+        with EvaluationCluster(workers=2, progress=print) as cluster:
+            for problem in problems:
+                with PlacementEvaluator(problem, cluster=cluster) as evaluator:
+                    ...
+    """
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None, progress=None):
+        self.scheduler = scheduler
+        self._context = open_client(scheduler, workers)
+        self.client = self._context.__enter__()
+        try:
+            self.facts = describe_client(self.client)
+        except BaseException:
+            self.close()
+            raise
+        if progress is not None:
+            progress(cluster_line(self.facts))
+
+    def __enter__(self) -> EvaluationCluster:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Shut a local cluster down (an existing one stays up)."""
+        if self._context is not None:
+            context, self._context, self.client = self._context, None, None
+            context.__exit__(None, None, None)
+
+
+def evaluation_cluster(workers: int | None = None, scheduler: str | None = None, progress=None):
+    """A context giving the `EvaluationCluster` that PlacementEvaluators with these `workers` and `scheduler`
+    would each start, or None where they evaluate in this process (one worker, no scheduler)."""
+    if scheduler or max(1, workers if workers is not None else default_workers()) > 1:
+        return EvaluationCluster(scheduler, workers, progress)
+    return contextlib.nullcontext(None)
+
+
 class PlacementEvaluator:
     """Evaluates batches of placements, in parallel on a Dask cluster (one worker, no scheduler: in this
     process).
@@ -60,14 +118,16 @@ class PlacementEvaluator:
 
     workers: size of the local cluster (default one per core); scheduler: address of an existing Dask
     scheduler to use instead (its workers should run one thread each, with SPRAYTAICHI_ARCH=cpu and
-    SPRAYTAICHI_CPU_THREADS=1). progress(text) gets the cluster's description and dashboard address
-    once and 'done/total' task lines every 30 s. Counts every evaluation in `n_evaluations`; a batch
-    is cut into 4 chunks per worker. A failure inside a worker is raised as one RuntimeError naming it,
-    and the evaluator keeps working.
+    SPRAYTAICHI_CPU_THREADS=1); cluster: an `EvaluationCluster` to use instead of starting one (it stays
+    up when this evaluator closes; workers and scheduler are then ignored). progress(text) gets the
+    cluster's description and dashboard address once (from the cluster this evaluator starts) and
+    'done/total' task lines every 30 s. Counts every evaluation in `n_evaluations`; a batch is cut into
+    `chunk_count` tasks. A failure inside a worker is raised as one RuntimeError naming it, and the
+    evaluator keeps working.
     """
 
     def __init__(self, problem: PlacementProblem, workers: int | None = None, robot=None,
-                 scheduler: str | None = None, progress=None):
+                 scheduler: str | None = None, progress=None, cluster: EvaluationCluster | None = None):
         self.problem = problem
         self.workers = max(1, workers if workers is not None else default_workers())
         self.scheduler = scheduler
@@ -76,23 +136,23 @@ class PlacementEvaluator:
         self._robot = robot
         self._local: PlacementWorker | None = None
         self._client = None
-        self._client_context = None
+        self._own_cluster: EvaluationCluster | None = None
         self._problem_future = None
         self._token = uuid.uuid4().hex
         self._progress = TaskProgress(progress, label="placement evaluations on dask")
-        if scheduler or self.workers > 1:
+        if cluster is not None or scheduler or self.workers > 1:
             try:
-                self._start_cluster(progress)
+                self._start_cluster(cluster, progress)
             except BaseException:
                 self.close()
                 raise
 
-    def _start_cluster(self, progress) -> None:
-        self._client_context = open_client(self.scheduler, self.workers)
-        self._client = self._client_context.__enter__()
-        self.cluster = describe_client(self._client)
-        if progress is not None:
-            progress(cluster_line(self.cluster))
+    def _start_cluster(self, cluster: EvaluationCluster | None, progress) -> None:
+        if cluster is None:
+            cluster = self._own_cluster = EvaluationCluster(self.scheduler, self.workers, progress)
+        self.scheduler = cluster.scheduler
+        self._client = cluster.client
+        self.cluster = dict(cluster.facts)
         self._problem_future = self._client.scatter(self.problem, broadcast=True, hash=False)
 
     def __enter__(self) -> PlacementEvaluator:
@@ -102,15 +162,19 @@ class PlacementEvaluator:
         self.close()
 
     def close(self) -> None:
-        """Release the workers' state and shut a local cluster down; close this process's worker."""
+        """Release the workers' state and the shared problem, shut the cluster down if this evaluator started
+        it; close this process's worker."""
         if self._client is not None:
             try:
                 self._client.run(release_worker, self._token)
+                if self._problem_future is not None:
+                    self._problem_future.release()
             except Exception:  # noqa: BLE001 - a cluster that is already gone has nothing to release
                 pass
-        if self._client_context is not None:
-            context, self._client_context, self._client = self._client_context, None, None
-            context.__exit__(None, None, None)
+            self._client = self._problem_future = None
+        if self._own_cluster is not None:
+            cluster, self._own_cluster = self._own_cluster, None
+            cluster.close()
         if self._local is not None:
             self._local.close()
 
@@ -126,7 +190,7 @@ class PlacementEvaluator:
         if self._client is None or len(X) == 1:
             return self.local_worker().evaluate(X)
         n_workers = max(1, self.cluster["workers"])
-        chunks = np.array_split(X, min(len(X), CHUNKS_PER_WORKER * n_workers))
+        chunks = np.array_split(X, chunk_count(len(X), n_workers))
         futures = [self._client.submit(evaluate_chunk, self._token, self._problem_future, chunk, pure=False)
                    for chunk in chunks]
         try:

@@ -77,7 +77,7 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
     """Run a placement task on the scene's workpiece; a relative tool file is looked up beside the scene."""
     from ..robot import irb4600, rapid_module_text
     from ..robot.designs import healpix_directions
-    from ..robot.evaluation_pool import PlacementEvaluator
+    from ..robot.evaluation_pool import PlacementEvaluator, evaluation_cluster
     from ..robot.objectives import ObjectiveWeights
     from ..robot.placement_chart import workpiece_pose
     from ..robot.placement_evaluation import PlacementProblem
@@ -121,26 +121,28 @@ def run(spec: PlacementTask, context: TaskContext) -> TaskResult:
     searches = []  # one placement search per gun roll angle (Sec. 5.3.4: free for a symmetric cone)
     workers = context.workers if context.workers is not None else spec.workers  # --workers before the scene's key
     timings["methods"] = timings["confirmation"] = 0.0
-    for roll in spec.tool_path.roll_deg:
-        if len(spec.tool_path.roll_deg) > 1:
-            say(f"  gun roll {roll:g} deg about the spray axis")
-        poses = roll_about_spray_axis(tp.poses, math.radians(roll))
-        problem = PlacementProblem(poses, tp.times, context.surface, tool=robot.tool, weights=weights,
-                                   min_height=spec.min_height_mm * 1e-3, max_tilt=math.radians(spec.max_tilt_deg),
-                                   collisions=spec.collisions, clearance_margin=spec.clearance_margin_mm * 1e-3)
-        with PlacementEvaluator(problem, workers=workers, robot=robot, scheduler=context.scheduler,
-                                progress=say) as evaluator:
-            start = time.perf_counter()
-            results = run_methods(spec, evaluator, reduction, directions, context.seed, say)
-            timings["methods"] += time.perf_counter() - start
-            start = time.perf_counter()
-            with timer.stage("placement confirmation", "pybullet collisions at every tool pose"):
-                best, best_key, tries = confirm_best(evaluator, results)
-            timings["confirmation"] += time.perf_counter() - start
-            closest = closest_infeasible(results, evaluator) if best is None else None
-            evaluation = evaluator.describe()
-        searches.append({"roll_deg": roll, "poses": poses, "results": results, "best": best, "key": best_key,
-                         "tries": tries, "closest": closest})
+    # one cluster for every roll angle's search (started once), or None: in this process
+    with evaluation_cluster(workers, context.scheduler, progress=say) as cluster:
+        for roll in spec.tool_path.roll_deg:
+            if len(spec.tool_path.roll_deg) > 1:
+                say(f"  gun roll {roll:g} deg about the spray axis")
+            poses = roll_about_spray_axis(tp.poses, math.radians(roll))
+            problem = PlacementProblem(poses, tp.times, context.surface, tool=robot.tool, weights=weights,
+                                       min_height=spec.min_height_mm * 1e-3, max_tilt=math.radians(spec.max_tilt_deg),
+                                       collisions=spec.collisions, clearance_margin=spec.clearance_margin_mm * 1e-3)
+            with PlacementEvaluator(problem, workers=workers, robot=robot, scheduler=context.scheduler,
+                                    progress=say, cluster=cluster) as evaluator:
+                start = time.perf_counter()
+                results = run_methods(spec, evaluator, reduction, directions, context.seed, say)
+                timings["methods"] += time.perf_counter() - start
+                start = time.perf_counter()
+                with timer.stage("placement confirmation", "pybullet collisions at every tool pose"):
+                    best, best_key, tries = confirm_best(evaluator, results)
+                timings["confirmation"] += time.perf_counter() - start
+                closest = closest_infeasible(results, evaluator) if best is None else None
+                evaluation = evaluator.describe()
+            searches.append({"roll_deg": roll, "poses": poses, "results": results, "best": best, "key": best_key,
+                             "tries": tries, "closest": closest})
     found = [search for search in searches if search["best"] is not None]
     chosen = min(found, key=lambda search: search["best"].fitness) if found else searches[0]
     results, best, best_key, tries, closest = (chosen[k] for k in ("results", "best", "key", "tries", "closest"))
