@@ -271,6 +271,7 @@ def test_dask_workers_evaluate_exactly_as_this_process(hood_problem):
         again = evaluator.evaluate(X[:3])
         facts = evaluator.describe()
         built = evaluator.workers_built()
+        copies = evaluator.problem_copies()
     assert 5 < sum(e.feasible for e in expected) < 20  # both outcomes are exercised
     assert [(e.feasible, e.fitness, e.reason) for e in got] == [(e.feasible, e.fitness, e.reason) for e in expected]
     assert [e.fitness for e in again] == [e.fitness for e in expected[:3]]
@@ -278,6 +279,8 @@ def test_dask_workers_evaluate_exactly_as_this_process(hood_problem):
     # 24 placements in 8 chunks, 3 in 3; the failing batch's chunks are not counted as done
     assert facts["backend"] == "dask" and facts["workers"] == 2 and facts["local_cluster"] and facts["tasks"] == 8 + 3
     assert sorted(built.values()) == [1, 1]  # one PlacementWorker per worker process
+    # the broadcast problem stays on both workers (dask's active memory manager would drop one copy within 2 s)
+    assert copies == 2
     assert lines[0].startswith("dask: a local cluster at tcp://") and "dashboard http://" in lines[0]
 
 
@@ -311,6 +314,49 @@ def test_an_existing_scheduler_evaluates_exactly_as_this_process_and_stays_up(ho
     monkeypatch.setattr(cluster_module, "CONNECT_TIMEOUT_S", 1)
     with pytest.raises(DeviceError, match="cannot connect to the Dask scheduler at 'tcp://127.0.0.1:9'"):
         PlacementEvaluator(problem, scheduler="tcp://127.0.0.1:9")
+
+
+def test_a_batch_is_cut_into_chunks_of_at_most_128_placements_and_4_per_worker():
+    from spraytaichi.robot.evaluation_pool import chunk_count
+
+    assert [chunk_count(n, 2) for n in (1, 3, 8, 24, 1024, 1025, 2504, 4096)] == [1, 3, 8, 8, 8, 9, 20, 32]
+    assert chunk_count(4096, 16) == 64 and chunk_count(6, 1) == 4
+    for workers in (1, 2, 3, 16):
+        for n in range(1, 9000, 97):
+            k = chunk_count(n, workers)
+            assert 1 <= k <= n and -(-n // k) <= max(128, -(-n // (4 * workers)))
+            assert k >= min(n, 4 * workers)
+
+
+def test_evaluators_share_one_cluster_one_after_another(hood_problem):
+    """Two evaluators on one EvaluationCluster (an existing in-process cluster here): both evaluate as this
+    process does, the cluster is described once, each evaluator releases its worker state when it closes,
+    and the cluster stays up for the next one (and after the EvaluationCluster closes)."""
+    from distributed import Client, LocalCluster
+
+    from spraytaichi.robot import evaluation_pool
+    from spraytaichi.robot.evaluation_pool import EvaluationCluster, PlacementEvaluator, evaluation_cluster
+
+    problem, _ = hood_problem
+    rng = np.random.default_rng(7)
+    X = np.array([-1.3, 0.0, -0.6, 0.0, 0.0]) + rng.normal(0.0, [0.2, 0.2, 0.2, 0.15, 0.15], (5, 5))
+    with PlacementEvaluator(problem, workers=1) as local:
+        expected = [(e.feasible, e.fitness, e.reason) for e in local.evaluate(X)]
+    with evaluation_cluster(workers=1) as none:
+        assert none is None  # one worker, no scheduler: in this process
+    lines = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as existing:
+        with EvaluationCluster(scheduler=existing.scheduler_address, progress=lines.append) as cluster:
+            for _ in range(2):
+                with PlacementEvaluator(problem, cluster=cluster, progress=lines.append) as evaluator:
+                    got = [(e.feasible, e.fitness, e.reason) for e in evaluator.evaluate(X)]
+                    assert evaluation_pool.built_workers() == 1 and evaluator.describe()["tasks"] == 4
+                assert got == expected
+                assert evaluation_pool.built_workers() == 0
+        with Client(existing.scheduler_address) as client:  # still up
+            assert len(client.scheduler_info()["workers"]) == 1
+        address = existing.scheduler_address
+    assert len(lines) == 1 and lines[0].startswith(f"dask: the cluster at {address} with 1 worker(s)")
 
 
 def test_projection_is_applied_before_evaluation(hood_problem):

@@ -225,6 +225,12 @@ class PlacementEvaluator:
         """Worker address -> how many PlacementWorkers it holds (empty in this process)."""
         return {} if self._client is None else self._client.run(built_workers)
 
+    def problem_copies(self) -> int:
+        """How many workers hold the scattered problem (0 in this process)."""
+        if self._client is None:
+            return 0
+        return len(self._client.who_has(self._problem_future).get(self._problem_future.key, ()))
+
     def describe(self) -> dict:
         """For the report: where the evaluations ran and how many cluster tasks they took."""
         if self.cluster is None:
