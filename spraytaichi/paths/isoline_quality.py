@@ -75,32 +75,60 @@ def polyline_curvatures(points, normals, closed: bool, *, segment_normals=None,
     is not inside an edge); without them the segments are projected onto the tangent plane of the point.
     """
     points = np.asarray(points, dtype=np.float64)
-    normals = _unit(np.asarray(normals, dtype=np.float64))
     k = len(points)
-    geodesic, normal = np.zeros(k), np.zeros(k)
-    if k < 3:
-        return PolylineCurvature(geodesic, normal)
-    following = np.roll(points, -1, axis=0) - points  # segment j -> j + 1 (the last one closes the loop)
+    if segment_normals is not None and edge_directions is not None:
+        segment_normals = np.asarray(segment_normals, dtype=np.float64)
+        if len(segment_normals) == k - 1:
+            segment_normals = np.vstack([segment_normals, segment_normals[-1:]])
+    geodesic, normal, _ = line_curvatures(points, normals, np.array([k]), np.array([bool(closed)]),
+                                          segment_normals=segment_normals, edge_directions=edge_directions)
+    return PolylineCurvature(geodesic, normal)
+
+
+def line_curvatures(points, normals, counts, closed, *, segment_normals=None, edge_directions=None):
+    """The curvatures of polyline_curvatures for many polylines at once, stored one after another.
+
+    points (N, 3) mm and normals (N, 3): line after line, counts (L,) points per line, closed (L,) bool;
+    optional segment_normals (N, 3) (row j: the face of the segment j -> j + 1; any row at an open line's
+    last point) and edge_directions (N, 3) as in polyline_curvatures. Returns geodesic (N,), normal (N,)
+    and inner (N,) bool: the points that turn (all points of a closed line, all but the two ends of an
+    open one; none of a line of fewer than 3 points).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    normals = _unit(np.asarray(normals, dtype=np.float64))
+    counts = np.asarray(counts, dtype=np.int64)
+    closed = np.asarray(closed, dtype=bool)
+    n = len(points)
+    geodesic, normal = np.zeros(n), np.zeros(n)
+    first = np.cumsum(counts) - counts                   # (L,) row of each line's first point
+    line = np.repeat(np.arange(len(counts)), counts)     # (N,) line of each point
+    position = np.arange(n) - first[line]                # (N,) index within its line
+    length_of = counts[line]
+    # the following and preceding point in the line (a line's last point is followed by its first)
+    following_row = np.where(position == length_of - 1, first[line], np.arange(n) + 1)
+    preceding_row = np.where(position == 0, first[line] + length_of - 1, np.arange(n) - 1)
+    inner_mask = (length_of >= 3) & (closed[line] | ((position >= 1) & (position <= length_of - 2)))
+    if n == 0 or not inner_mask.any():
+        return geodesic, normal, inner_mask
+    following = points[following_row] - points  # segment j -> j + 1 (the last one closes the loop)
     lengths = np.linalg.norm(following, axis=1)
     direction = _unit(following)
     # normal turn of each segment, in the plane spanned by its direction and the mean of its end normals
-    n_next = np.roll(normals, -1, axis=0)
+    n_next = normals[following_row]
     mean = _unit(normals + n_next)
     side = _unit(np.cross(mean, direction))
     turn = _signed_angle(normals, n_next, side)  # positive when the normal tilts forwards (convex side)
-    inner = np.arange(k) if closed else np.arange(1, k - 1)
-    before = (inner - 1) % k
+    inner = np.flatnonzero(inner_mask)
+    before = preceding_row[inner]
     incoming, outgoing = direction[before], direction[inner]
     valid = (lengths[before] > 0.0) & (lengths[inner] > 0.0)
     # projection onto the tangent plane at the point
-    n = normals[inner]
-    a = _unit(incoming - np.einsum("ij,ij->i", incoming, n)[:, None] * n)
-    b = _unit(outgoing - np.einsum("ij,ij->i", outgoing, n)[:, None] * n)
-    kappa_g = _signed_angle(a, b, n)
+    normal_at = normals[inner]
+    a = _unit(incoming - np.einsum("ij,ij->i", incoming, normal_at)[:, None] * normal_at)
+    b = _unit(outgoing - np.einsum("ij,ij->i", outgoing, normal_at)[:, None] * normal_at)
+    kappa_g = _signed_angle(a, b, normal_at)
     if segment_normals is not None and edge_directions is not None:
         seg_n = _unit(np.asarray(segment_normals, dtype=np.float64))
-        if len(seg_n) == k - 1:
-            seg_n = np.vstack([seg_n, seg_n[-1:]])
         edge = _unit(np.asarray(edge_directions, dtype=np.float64))[inner]
         on_edge = np.linalg.norm(edge, axis=1) > 0.5
         # the angle of each segment to the edge, measured in its own face; unfolding keeps both
@@ -109,7 +137,7 @@ def polyline_curvatures(points, normals, closed: bool, *, segment_normals=None,
         kappa_g = np.where(on_edge, unfolded, kappa_g)
     geodesic[inner] = np.where(valid, kappa_g, 0.0)
     normal[inner] = 0.5 * (turn[before] + turn[inner])
-    return PolylineCurvature(geodesic, normal)
+    return geodesic, normal, inner_mask
 
 
 def isoline_curvatures(isoline, vertices: np.ndarray, faces: np.ndarray,
@@ -118,22 +146,35 @@ def isoline_curvatures(isoline, vertices: np.ndarray, faces: np.ndarray,
 
     vertices (n, 3), faces (m, 3): the mesh the isoline was extracted on; face_normals (m, 3) optional.
     """
+    geodesic, normal, _ = isolines_curvatures([isoline], vertices, faces, face_normals)
+    return PolylineCurvature(geodesic, normal)
+
+
+def isolines_curvatures(lines, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray | None = None):
+    """isoline_curvatures of a list of Isolines at once: geodesic (N,), normal (N,) and inner (N,) bool
+    (line_curvatures) for their points one line after another (N points in all)."""
     faces = np.asarray(faces, dtype=np.int64)
     if face_normals is None:
         face_normals = operators.face_normals(vertices, faces)
-    corners = faces[isoline.face]  # (k, 3)
+    if not lines:
+        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
+    face = np.concatenate([line.face for line in lines]).astype(np.int64)
+    bary = np.concatenate([line.bary for line in lines])
+    corners = faces[face]  # (N, 3)
     # a point inside an edge has exactly one barycentric coordinate 0: the edge joins the other two corners
-    zero = isoline.bary < 1e-9
+    zero = bary < 1e-9
     inside_edge = zero.sum(axis=1) == 1
     opposite = np.argmax(zero, axis=1)
     rows = np.arange(len(corners))
     start = corners[rows, (opposite + 1) % 3]
     end = corners[rows, (opposite + 2) % 3]
     edge = np.where(inside_edge[:, None], vertices[end] - vertices[start], 0.0)
-    # segment j -> j + 1 lies in the face of point j (level_sets: the face of the piece that leaves it)
-    seg_faces = isoline.face if isoline.closed else isoline.face[:-1]
-    return polyline_curvatures(isoline.points, isoline.normals, isoline.closed,
-                               segment_normals=face_normals[seg_faces], edge_directions=edge)
+    # segment j -> j + 1 lies in the face of point j (level_sets: the face of the piece that leaves it; an
+    # open line's last row is never used)
+    return line_curvatures(np.concatenate([line.points for line in lines]),
+                           np.concatenate([line.normals for line in lines]),
+                           np.array([len(line.points) for line in lines]), np.array([line.closed for line in lines]),
+                           segment_normals=face_normals[face], edge_directions=edge)
 
 
 def grouped_absolute_sum(values: np.ndarray, group: int, closed: bool) -> float:
@@ -141,19 +182,34 @@ def grouped_absolute_sum(values: np.ndarray, group: int, closed: bool) -> float:
 
     values (k,): curvatures along one line (an open line's two end values are left out); group >= 1.
     """
-    if group < 1:
-        raise GeodesicError(f"the curvature group size must be >= 1, got {group}")
     values = np.asarray(values, dtype=np.float64)
     if not closed:
         values = values[1:-1]
-    if len(values) == 0:
-        return 0.0
-    pad = (-len(values)) % group
-    if closed and pad:
-        values = np.concatenate([values, values[:pad]])  # a loop's last group wraps round
-    elif pad:
-        values = np.concatenate([values, np.zeros(pad)])
-    return float(np.abs(values.reshape(-1, group).sum(axis=1)).sum())
+    return float(grouped_absolute_sums(values, np.array([len(values)]), np.array([bool(closed)]), group)[0])
+
+
+def grouped_absolute_sums(values: np.ndarray, counts: np.ndarray, closed: np.ndarray, group: int) -> np.ndarray:
+    """grouped_absolute_sum of many lines at once -> (L,): values (V,) the turning values of the lines one
+    after another (counts (L,) each, an open line's ends already left out), closed (L,) bool. A closed
+    line's last group wraps round to its first values, an open line's is filled up with zeros."""
+    if group < 1:
+        raise GeodesicError(f"the curvature group size must be >= 1, got {group}")
+    values = np.asarray(values, dtype=np.float64)
+    counts = np.asarray(counts, dtype=np.int64)
+    closed = np.asarray(closed, dtype=bool)
+    pad = (-counts) % group
+    size = counts + pad                                      # values per line after padding
+    line = np.repeat(np.arange(len(counts)), size)
+    slot = np.arange(int(size.sum())) - np.repeat(np.cumsum(size) - size, size)  # 0..size - 1 within a line
+    first = np.cumsum(counts) - counts
+    m = counts[line]
+    wrapped = first[line] + slot % np.maximum(m, 1)
+    padded = np.concatenate([values, [0.0]])                 # the last entry: the zero of an open line's fill
+    source = np.where((slot < m) | closed[line], wrapped, len(values))
+    groups = np.abs(padded[source].reshape(-1, group).sum(axis=1))
+    totals = np.zeros(len(counts))
+    np.add.at(totals, line[::group], groups)
+    return totals
 
 
 @dataclass
@@ -174,11 +230,16 @@ def direction_objectives(lines, vertices: np.ndarray, faces: np.ndarray, *, grou
     """f_#, f_kn, f_kg of a set of isolines (a list of Isoline) on the mesh (vertices (n, 3), faces (m, 3))."""
     if face_normals is None:
         face_normals = operators.face_normals(vertices, faces)
-    normal = geodesic = 0.0
-    for line in lines:
-        curvature = isoline_curvatures(line, vertices, faces, face_normals)
-        normal += grouped_absolute_sum(curvature.normal, group, line.closed)
-        geodesic += grouped_absolute_sum(curvature.geodesic, group, line.closed)
+    if not lines:
+        return DirectionObjectives(count=0, normal=0.0, geodesic=0.0)
+    kappa_g, kappa_n, inner = isolines_curvatures(lines, vertices, faces, face_normals)
+    closed = np.array([line.closed for line in lines])
+    # the values that enter the groups, line by line: every point of a closed line, all but the two ends of
+    # an open one (a line of fewer than 3 points turns nowhere and adds nothing)
+    line = np.repeat(np.arange(len(lines)), [len(line.points) for line in lines])
+    kept = np.bincount(line[inner], minlength=len(lines))
+    normal = float(grouped_absolute_sums(kappa_n[inner], kept, closed, group).sum())
+    geodesic = float(grouped_absolute_sums(kappa_g[inner], kept, closed, group).sum())
     return DirectionObjectives(count=len(lines), normal=normal, geodesic=geodesic)
 
 
