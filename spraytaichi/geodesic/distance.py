@@ -43,7 +43,7 @@ import numpy as np
 from ..errors import GeodesicError, MeshError
 from ..surface.mesh import mesh_arrays
 from . import metric as metric_module
-from .sources import SeedMesh, seeds
+from .sources import SeedMesh, face_segment_seeds, seeds
 
 
 def corner_angles(len_next: np.ndarray) -> np.ndarray:
@@ -190,6 +190,23 @@ class GeodesicSolver:
         if math.isnan(limit):
             raise GeodesicError("max_distance must be a number, got nan")
         vertex_seeds, window_seeds, on_source = seeds(self._seed_mesh, sources, weights, surface_tolerance_mm)
+        dist, sid = self._mesh.solve(vertex_seeds, window_seeds, max_distance=limit, on_source=on_source)
+        dist = dist[: self.n_vertices].copy()
+        sid = sid[: self.n_vertices].astype(np.int64)
+        dist[dist > limit] = np.inf
+        sid[~np.isfinite(dist)] = -1
+        return dist, sid
+
+    def solve_face_segments(self, faces, start, end, *, max_distance: float | None = None
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (n,) float64 and source ids (n,) int64 (0, or -1 where not reached) from one source made
+        of segments start -> end (k, 3) mm, each lying in the input face faces (k,): the polyline source
+        form for polylines whose faces are known (the pieces of an isoline), without locating its points
+        (spraytaichi.geodesic.sources.face_segment_seeds). max_distance: as in solve."""
+        limit = math.inf if max_distance is None else float(max_distance)
+        if math.isnan(limit):
+            raise GeodesicError("max_distance must be a number, got nan")
+        vertex_seeds, window_seeds, on_source = face_segment_seeds(self._seed_mesh, faces, start, end)
         dist, sid = self._mesh.solve(vertex_seeds, window_seeds, max_distance=limit, on_source=on_source)
         dist = dist[: self.n_vertices].copy()
         sid = sid[: self.n_vertices].astype(np.int64)

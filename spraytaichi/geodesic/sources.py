@@ -362,3 +362,48 @@ def resample_polylines(polylines, spacing: float) -> tuple[np.ndarray, np.ndarra
     t = (offset + 1)[:, None] / parts[piece_of][:, None]
     samples[np.repeat(start[piece + 1], parts) + offset] = p[piece_of] + t * d[piece_of]
     return samples, np.repeat(line, rows)
+
+
+def face_segment_seeds(mesh: SeedMesh, faces, start, end):
+    """Seeds (as `seeds` returns them: vertex seeds, window seeds, on_source) of one source made of segments
+    start -> end (k, 3) mm that each lie in a known input face faces (k,), as the pieces of an isoline do
+    (the piece from point j to j + 1 lies in the face of point j): the polyline form without locating
+    its points. Each segment is laid into the working faces of its input face and clipped to them.
+    GeodesicError for a face outside the mesh or mismatched shapes."""
+    faces = np.atleast_1d(np.asarray(faces))
+    start = np.asarray(start, dtype=np.float64)
+    end = np.asarray(end, dtype=np.float64)
+    if faces.ndim != 1 or not np.issubdtype(faces.dtype, np.integer) or len(faces) == 0:
+        raise GeodesicError(f"segment faces must be a non-empty 1-D integer array, got shape {faces.shape} "
+                            f"dtype {faces.dtype}")
+    if start.shape != (len(faces), 3) or end.shape != (len(faces), 3):
+        raise GeodesicError(f"segment ends must have shape ({len(faces)}, 3), got {start.shape} and {end.shape}")
+    if not (np.isfinite(start).all() and np.isfinite(end).all()):
+        raise GeodesicError("a segment end is not finite")
+    bad = (faces < 0) | (faces >= mesh.n_faces)
+    if bad.any():
+        raise GeodesicError(f"segment face {int(faces[bad][0])} is outside 0..{mesh.n_faces - 1}")
+    # as a polyline source: every segment cut into parts no longer than POLYLINE_SPACING mean edges
+    direction = end - start
+    parts = np.maximum(1, np.ceil(np.linalg.norm(direction, axis=1) / (POLYLINE_SPACING * mesh.mean_edge_3d)))
+    parts = parts.astype(np.int64)
+    segment = np.repeat(np.arange(len(faces)), parts)
+    offset = np.arange(len(segment)) - np.repeat(np.cumsum(parts) - parts, parts)
+    t0 = (offset / parts[segment])[:, None]
+    t1 = ((offset + 1) / parts[segment])[:, None]
+    part_start = start[segment] + t0 * direction[segment]
+    part_end = start[segment] + t1 * direction[segment]
+    # each part in the working faces of its input face and the faces across their edges (a part ending on
+    # an edge seeds the face beyond it too, as a located polyline does)
+    order, first = mesh.children
+    counts = first[faces[segment] + 1] - first[faces[segment]]
+    piece = np.repeat(np.arange(len(segment)), counts)
+    inner = np.arange(len(piece)) - np.repeat(np.cumsum(counts) - counts, counts)
+    own = order[np.repeat(first[faces[segment]], counts) + inner]
+    near, candidate = _faces_near_pieces(mesh, own, own)
+    piece = piece[near]
+    zero = np.zeros(len(piece))
+    vertex_seeds, window_seeds = _segment_seeds(mesh, candidate, part_start[piece], part_end[piece], zero,
+                                                np.zeros(len(piece), dtype=np.int64))
+    on_source = vertex_seeds[0][vertex_seeds[1] <= 1e-9 * mesh.mean_edge_3d]
+    return vertex_seeds, window_seeds, on_source

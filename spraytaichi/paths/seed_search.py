@@ -20,7 +20,9 @@ is normal to the surface), counter-clockwise seen from the normal side.
 from __future__ import annotations
 
 import math
+import threading
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -113,27 +115,50 @@ def bisector(surface, d_p: np.ndarray, d_q: np.ndarray, *, edges: tuple | None =
     d_p, d_q (n,) distances from the two points; edges: edge_table(surface.faces) to reuse. PathError when
     the two fields do not cross.
     """
+    return [seed_polyline(line) for line in bisector_isolines(surface, d_p, d_q, edges=edges)]
+
+
+def bisector_isolines(surface, d_p: np.ndarray, d_q: np.ndarray, *, edges: tuple | None = None) -> list[Isoline]:
+    """The pieces of bisector() as Isolines (points located by face and barycentric coordinates); pieces of
+    fewer than two points (counting a closed piece's repeated first point) are left out. PathError as bisector."""
     difference = d_p - d_q
     if not (difference.min() < 0.0 < difference.max()):
         raise PathError("the two points have no bisector: their distance fields do not cross (the same point?)")
-    pieces = []
-    for line in isolines(surface.vertices, surface.faces, difference, 0.0, vertex_normals=surface.vertex_normals,
-                         edges=edges):
-        points = np.vstack([line.points, line.points[:1]]) if line.closed else line.points
-        if len(points) >= 2:
-            pieces.append(points)
+    pieces = [line for line in isolines(surface.vertices, surface.faces, difference, 0.0,
+                                        vertex_normals=surface.vertex_normals, edges=edges)
+              if len(seed_polyline(line)) >= 2]
     if not pieces:
         raise PathError("the bisector of the two points is empty")
     return pieces
 
 
+def seed_polyline(line: Isoline) -> np.ndarray:
+    """The points (k, 3) of an isoline as a polyline (a closed line repeats its first point)."""
+    return np.vstack([line.points, line.points[:1]]) if line.closed else line.points
+
+
+def seed_segments(lines: list[Isoline]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The segments of isolines with their faces: face (s,), start (s, 3), end (s, 3) mm. The segment from
+    point j to j + 1 lies in the face of point j (spraytaichi.geodesic.level_sets), so a distance solve
+    from them needs no point location (GeodesicSolver.solve_face_segments)."""
+    face = np.concatenate([line.face if line.closed else line.face[:-1] for line in lines])
+    start = np.concatenate([line.points if line.closed else line.points[:-1] for line in lines])
+    end = np.concatenate([np.roll(line.points, -1, axis=0) if line.closed else line.points[1:] for line in lines])
+    return face, start, end
+
+
 def evaluate_seed(surface, seed: list[np.ndarray], spacing_mm: float, *, group: int = 3,
-                  edges: tuple | None = None) -> SeedEvaluation:
+                  edges: tuple | None = None, seed_lines: list[Isoline] | None = None) -> SeedEvaluation:
     """Distance from the seed polylines [(k_i, 3)], its isolines at i * spacing (i >= 1), their objectives.
 
-    group: curvature values summed before the absolute value; edges: edge_table(surface.faces) to reuse.
+    group: curvature values summed before the absolute value; edges: edge_table(surface.faces) to reuse;
+    seed_lines: the seed as the isolines it was taken from (bisector_isolines): then the distance is solved
+    from their segments in their known faces (solve_face_segments), without locating the polyline points.
     """
-    distance, _ = surface.geodesic_solver.solve(seed)
+    if seed_lines is not None:
+        distance, _ = surface.geodesic_solver.solve_face_segments(*seed_segments(seed_lines))
+    else:
+        distance, _ = surface.geodesic_solver.solve(seed)
     if not np.isfinite(distance).all():
         raise PathError(f"{int((~np.isfinite(distance)).sum())} vertices are not reachable from the seed "
                         "(a mesh with several components?)")
@@ -144,6 +169,14 @@ def evaluate_seed(surface, seed: list[np.ndarray], spacing_mm: float, *, group: 
     objectives = direction_objectives(lines, surface.vertices, surface.faces, group=group,
                                       face_normals=surface.face_normals)
     return SeedEvaluation(objectives.as_array(), seed, lines, distance)
+
+
+def bisector_evaluation(surface, d_p: np.ndarray, d_q: np.ndarray, spacing_mm: float, *, group: int = 3,
+                        edges: tuple | None = None) -> SeedEvaluation:
+    """evaluate_seed of the bisector of two points (distances d_p, d_q (n,)), solved from its segments."""
+    lines = bisector_isolines(surface, d_p, d_q, edges=edges)
+    return evaluate_seed(surface, [seed_polyline(line) for line in lines], spacing_mm, group=group, edges=edges,
+                         seed_lines=lines)
 
 
 def tangent_reference(surface, face: int) -> np.ndarray:
@@ -200,48 +233,52 @@ def _scaled(objectives: np.ndarray) -> np.ndarray:
     return (objectives - low) / np.where(high > low, high - low, 1.0)
 
 
-def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions: int = 20, n_refine: int = 20,
-                radius_mm: float | None = None, group: int = 3, weights=None, seed: int = 0,
-                progress: Callable[[str], None] | None = None) -> SeedSearchResult:
-    """The grid search of Sec. 4.5.3 on a Surface (see the module docstring).
+@dataclass
+class GridSettings:
+    """What the evaluations of one sample point need: the isoline spacing (mm), the semicircle radius (mm),
+    the curvature group, the coarse directions on [0, pi) and the refinement directions per point."""
 
-    spacing_mm: isoline spacing Delta d; n_points sample points (Turk re-sampling, random start `seed`);
-    n_directions coarse directions on [0, pi) and n_refine refinement directions per sample point;
-    radius_mm: the semicircle radius (default half the sample spacing sqrt(area / n_points));
-    group: curvature values summed before the absolute value; weights (3,) [c_#, c_kn, c_kg] of Eq. 4.10
-    choose the solution (None: the balanced Pareto member, see balanced_choice); progress(line) gets a
-    line after every sample point.
+    spacing_mm: float
+    radius_mm: float
+    group: int
+    n_directions: int
+    n_refine: int
+
+
+@dataclass
+class PointOutcome:
+    """The evaluations of one sample point p: records [(p index, angle, q point (3,), objectives (3,),
+    refined, q face, q bary (3,))] in evaluation order, the distance solves made and the seconds in the
+    d_q solves and in the rest of the pair evaluations (keys of SeedSearchResult.timings_s)."""
+
+    records: list
+    solves: int
+    timings_s: dict
+
+
+def search_point(surface, face: int, bary: np.ndarray, p_index: int, settings: GridSettings, *,
+                 neighbours: np.ndarray, edges: tuple) -> PointOutcome:
+    """Steps 2-4 of the grid search for the sample point p = (face, bary (3,)): d_p, the coarse directions,
+    then the refinement directions around its Pareto-optimal ones (refinement_angles).
+
+    neighbours: face_neighbours(surface.faces); edges: edge_table(surface.faces).
     """
-    if n_points < 1 or n_directions < 1 or n_refine < 0:
-        raise PathError(f"the grid search needs n_points >= 1, n_directions >= 1 and n_refine >= 0, got "
-                        f"{n_points}, {n_directions}, {n_refine}")
-    if not (np.isfinite(spacing_mm) and spacing_mm > 0):
-        raise PathError(f"the isoline spacing must be a positive number of mm, got {spacing_mm}")
-    start = time.perf_counter()
-    sample_spacing = math.sqrt(surface.area / n_points)
-    radius = 0.5 * sample_spacing if radius_mm is None else float(radius_mm)
-    if not (np.isfinite(radius) and radius > 0):
-        raise PathError(f"the semicircle radius must be a positive number of mm, got {radius_mm}")
-    samples = resample_uniform(surface.vertices, surface.faces, surface.vertex_normals, sample_spacing, seed=seed)
-    neighbours = face_neighbours(surface.faces)
-    edges = edge_table(surface.faces)
     solver = surface.geodesic_solver
-    step = math.pi / n_directions
-    records: list[tuple] = []  # (p index, angle, q point, objectives, refined, q face, q bary)
-    solves = 0
+    records: list[tuple] = []
     timings = {"point_distances_s": 0.0, "seed_evaluations_s": 0.0}
+    d_p, _ = solver.solve((np.array([face]), np.asarray(bary)[None]))
+    solves = 1
 
-    def evaluate(p_index: int, d_p: np.ndarray, angle: float, refined: bool) -> None:
+    def evaluate(angle: float, refined: bool) -> None:
         nonlocal solves
-        face, bary = int(samples.face_index[p_index]), samples.barycentric[p_index]
-        q_face, q_bary, q_point, used = semicircle_point(surface, face, bary, angle, radius, neighbours)
+        q_face, q_bary, q_point, used = semicircle_point(surface, face, bary, angle, settings.radius_mm, neighbours)
         t0 = time.perf_counter()
         d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
         t1 = time.perf_counter()
         solves += 2
         try:
-            evaluation = evaluate_seed(surface, bisector(surface, d_p, d_q, edges=edges), spacing_mm, group=group,
-                                       edges=edges)
+            evaluation = bisector_evaluation(surface, d_p, d_q, settings.spacing_mm, group=settings.group,
+                                             edges=edges)
             values = evaluation.objectives
         except PathError:
             values = np.full(3, np.inf)  # q fell onto p (a walk stopped at once by the boundary)
@@ -250,21 +287,122 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
         timings["seed_evaluations_s"] += t2 - t1
         records.append((p_index, used, q_point, values, refined, q_face, q_bary))
 
-    coarse = np.arange(n_directions) * step
-    for p_index in range(len(samples.points)):
-        d_p, _ = solver.solve((samples.face_index[p_index:p_index + 1], samples.barycentric[p_index:p_index + 1]))
-        solves += 1
-        first = len(records)
-        for angle in coarse:
-            evaluate(p_index, d_p, float(angle), False)
-        mine = np.array([r[3] for r in records[first:]])
-        finite = np.isfinite(mine).all(axis=1)
-        for angle in refinement_angles(coarse[finite], mine[finite], n_refine, step):
-            evaluate(p_index, d_p, float(angle), True)
-        if progress is not None:
-            progress(f"seed search: sample point {p_index + 1}/{len(samples.points)}, {len(records)} evaluations, "
-                     f"{time.perf_counter() - start:.1f} s")
+    step = math.pi / settings.n_directions
+    coarse = np.arange(settings.n_directions) * step
+    for angle in coarse:
+        evaluate(float(angle), False)
+    mine = np.array([r[3] for r in records])
+    finite = np.isfinite(mine).all(axis=1)
+    for angle in refinement_angles(coarse[finite], mine[finite], settings.n_refine, step):
+        evaluate(float(angle), True)
+    return PointOutcome(records, solves, timings)
 
+
+@dataclass
+class PointProblem:
+    """What a worker process needs to evaluate sample points: the mesh (vertices (n, 3), faces (m, 3),
+    given normals or None, name), the sample points' faces (P,) and barycentric coordinates (P, 3), and
+    the settings."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    given_normals: np.ndarray | None
+    name: str
+    sample_face: np.ndarray
+    sample_bary: np.ndarray
+    settings: GridSettings
+
+
+# in a worker process: token of a search -> (surface, face neighbours, edge table), built on its first task
+_worker_state: dict[str, tuple] = {}
+_worker_lock = threading.Lock()
+
+
+def search_point_task(token: str, problem: PointProblem, p_index: int) -> PointOutcome:
+    """A cluster task: search_point for sample point p_index on this worker's copy of the surface (built
+    from the scattered problem on first use; it keeps its geodesic solver for the following points)."""
+    from ..surface.mesh import Surface
+
+    with _worker_lock:
+        state = _worker_state.get(token)
+        if state is None:
+            surface = Surface(problem.vertices, problem.faces, given_normals=problem.given_normals, name=problem.name)
+            state = _worker_state[token] = (surface, face_neighbours(surface.faces), edge_table(surface.faces))
+        surface, neighbours, edges = state
+        return search_point(surface, int(problem.sample_face[p_index]), problem.sample_bary[p_index], p_index,
+                            problem.settings, neighbours=neighbours, edges=edges)
+
+
+def release_search(token: str) -> bool:
+    """Run on every worker when a search ends: drop its surface copy, if built."""
+    with _worker_lock:
+        return _worker_state.pop(token, None) is not None
+
+
+def search_points_on_cluster(surface, samples, settings: GridSettings, workers: int | None, scheduler: str | None,
+                             progress: Callable[[str], None] | None) -> list[PointOutcome]:
+    """search_point for every sample point, one cluster task each (spraytaichi.compute.cluster: a new local
+    cluster of `workers` processes, or the scheduler at `scheduler`); the outcomes in sample order."""
+    from ..compute.cluster import TaskProgress, cluster_line, describe_client, gather_in_order, open_client
+
+    problem = PointProblem(surface.vertices, surface.faces, surface.given_normals, surface.name,
+                           np.asarray(samples.face_index), np.asarray(samples.barycentric), settings)
+    token = uuid.uuid4().hex
+    with open_client(scheduler, workers) as client:
+        if progress is not None:
+            progress(cluster_line(describe_client(client)))
+        shared = client.scatter(problem, broadcast=True, hash=False)
+        futures = [client.submit(search_point_task, token, shared, k, pure=False) for k in range(len(samples.points))]
+        try:
+            return gather_in_order(futures, TaskProgress(progress, label="seed search", every_s=10.0))
+        finally:
+            client.run(release_search, token)
+
+
+def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions: int = 20, n_refine: int = 20,
+                radius_mm: float | None = None, group: int = 3, weights=None, seed: int = 0, workers: int = 1,
+                scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> SeedSearchResult:
+    """The grid search of Sec. 4.5.3 on a Surface (see the module docstring).
+
+    spacing_mm: isoline spacing Delta d; n_points sample points (Turk re-sampling, random start `seed`);
+    n_directions coarse directions on [0, pi) and n_refine refinement directions per sample point;
+    radius_mm: the semicircle radius (default half the sample spacing sqrt(area / n_points));
+    group: curvature values summed before the absolute value; weights (3,) [c_#, c_kn, c_kg] of Eq. 4.10
+    choose the solution (None: the balanced Pareto member, see balanced_choice); progress(line) gets a
+    line after every sample point (on a cluster: every 10 s). workers: 1 evaluates in this process;
+    more (or a Dask `scheduler` address) evaluates the sample points in parallel, one cluster task each
+    (search_points_on_cluster); the evaluations and the choice are the same either way.
+    """
+    if n_points < 1 or n_directions < 1 or n_refine < 0:
+        raise PathError(f"the grid search needs n_points >= 1, n_directions >= 1 and n_refine >= 0, got "
+                        f"{n_points}, {n_directions}, {n_refine}")
+    if not (np.isfinite(spacing_mm) and spacing_mm > 0):
+        raise PathError(f"the isoline spacing must be a positive number of mm, got {spacing_mm}")
+    if workers < 1:
+        raise PathError(f"the seed search needs workers >= 1, got {workers}")
+    start = time.perf_counter()
+    sample_spacing = math.sqrt(surface.area / n_points)
+    radius = 0.5 * sample_spacing if radius_mm is None else float(radius_mm)
+    if not (np.isfinite(radius) and radius > 0):
+        raise PathError(f"the semicircle radius must be a positive number of mm, got {radius_mm}")
+    samples = resample_uniform(surface.vertices, surface.faces, surface.vertex_normals, sample_spacing, seed=seed)
+    settings = GridSettings(float(spacing_mm), radius, group, n_directions, n_refine)
+    neighbours = face_neighbours(surface.faces)
+    edges = edge_table(surface.faces)
+    solver = surface.geodesic_solver
+    if workers > 1 or scheduler:
+        outcomes = search_points_on_cluster(surface, samples, settings, workers, scheduler, progress)
+    else:
+        outcomes = []
+        for p_index in range(len(samples.points)):
+            outcomes.append(search_point(surface, int(samples.face_index[p_index]), samples.barycentric[p_index],
+                                         p_index, settings, neighbours=neighbours, edges=edges))
+            if progress is not None:
+                progress(f"seed search: sample point {p_index + 1}/{len(samples.points)}, "
+                         f"{sum(len(o.records) for o in outcomes)} evaluations, {time.perf_counter() - start:.1f} s")
+    records = [record for outcome in outcomes for record in outcome.records]
+    solves = sum(outcome.solves for outcome in outcomes)
+    timings = {key: sum(outcome.timings_s[key] for outcome in outcomes) for key in outcomes[0].timings_s}
     objectives = np.array([r[3] for r in records])
     valid = np.isfinite(objectives).all(axis=1)
     if not valid.any():
@@ -279,7 +417,7 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
     p_index, q_face, q_bary = records[chosen][0], records[chosen][5], records[chosen][6]
     d_p, _ = solver.solve((samples.face_index[p_index:p_index + 1], samples.barycentric[p_index:p_index + 1]))
     d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
-    best = evaluate_seed(surface, bisector(surface, d_p, d_q, edges=edges), spacing_mm, group=group, edges=edges)
+    best = bisector_evaluation(surface, d_p, d_q, spacing_mm, group=group, edges=edges)
     solves += 3
     return SeedSearchResult(
         sample_points=samples.points, sample_face=samples.face_index, sample_bary=samples.barycentric,
@@ -298,7 +436,7 @@ def evaluate_pair(surface, result: SeedSearchResult, index: int) -> SeedEvaluati
     k = int(result.pair_point[index])
     d_p, _ = surface.geodesic_solver.solve((result.sample_face[k:k + 1], result.sample_bary[k:k + 1]))
     d_q, _ = surface.geodesic_solver.solve((result.q_face[index:index + 1], result.q_bary[index:index + 1]))
-    return evaluate_seed(surface, bisector(surface, d_p, d_q), result.spacing_mm, group=result.group)
+    return bisector_evaluation(surface, d_p, d_q, result.spacing_mm, group=result.group)
 
 
 def extremal_members(result: SeedSearchResult) -> dict[str, int]:
