@@ -60,7 +60,8 @@ def run(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResult:
             result = seed_search.search_seed(
                 surface, spacing_mm=spec.spacing_mm, n_points=spec.sample_points, n_directions=spec.directions,
                 n_refine=spec.refinement_directions, radius_mm=spec.radius_mm, group=spec.curvature_group,
-                weights=weights, seed=context.seed, progress=context.say)
+                weights=weights, seed=context.seed, workers=search_workers(context), scheduler=context.scheduler,
+                progress=context.say)
         with timer.stage("default seed", "the lower boundary"):
             default = seed_search.evaluate_seed(surface, seed_search.lower_boundary_seed(surface), spec.spacing_mm,
                                                 group=spec.curvature_group)
@@ -88,6 +89,11 @@ def run(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResult:
     outputs = task_outputs(context, prefix, result, default, weights, extremal)
     return TaskResult({"kind": KIND, "search": facts, "metrics": metrics}, handed_on=handed_on, outputs=outputs)
 
+
+def search_workers(context: TaskContext) -> int:
+    """Worker processes of the grid search: the CLI's --workers (1: in this process), else 1 (a local cluster
+    costs its start-up, see docs/isoline_optimisation.md)."""
+    return 1 if context.workers is None else int(context.workers)
 
 def objective_dict(values: np.ndarray) -> dict:
     return {"f_count": int(values[0]), "f_kn_rad": float(values[1]), "f_kg_rad": float(values[2])}
