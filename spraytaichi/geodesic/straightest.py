@@ -161,3 +161,126 @@ def _barycentric(corners: np.ndarray, point: np.ndarray) -> np.ndarray:
     u, v = np.linalg.solve(gram, np.array([r @ e1, r @ e2]))
     bary = np.clip(np.array([1.0 - u - v, u, v]), 0.0, None)
     return bary / bary.sum()
+
+
+@dataclass
+class WalkEnds:
+    """The ends of k straightest-geodesic walks: points (k, 3) mm, face (k,) and bary (k, 3) locating them,
+    length (k,) mm walked and reached_boundary (k,) bool (as GeodesicWalk, without the paths)."""
+
+    points: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
+    length: np.ndarray
+    reached_boundary: np.ndarray
+
+
+def straightest_geodesics(surface, face, bary, directions, length: float, *,
+                          neighbours: np.ndarray | None = None) -> WalkEnds:
+    """straightest_geodesic for k walks at once, all of the same length: from the points (face (k,),
+    bary (k, 3)) in the tangent directions (k, 3), stepping every walk one face at a time together (the
+    same rules, so the same ends up to round-off). Raises GeodesicError as straightest_geodesic."""
+    vertices, faces, normals = surface.vertices, surface.faces, surface.face_normals
+    face = np.atleast_1d(np.asarray(face, dtype=np.int64)).copy()
+    bary = np.atleast_2d(np.asarray(bary, dtype=np.float64))
+    d = np.atleast_2d(np.asarray(directions, dtype=np.float64)).copy()
+    k = len(face)
+    if bary.shape != (k, 3) or d.shape != (k, 3):
+        raise GeodesicError(f"the walks need bary (k, 3) and directions (k, 3) for k = {k} faces, got "
+                            f"{bary.shape} and {d.shape}")
+    if ((face < 0) | (face >= len(faces))).any():
+        raise GeodesicError(f"a start face does not exist (the mesh has {len(faces)} faces)")
+    if (bary < -1e-9).any() or (np.abs(bary.sum(axis=1) - 1.0) > 1e-6).any():
+        raise GeodesicError("barycentric coordinates must be 3 numbers >= 0 summing to 1")
+    if not np.isfinite(length) or length < 0:
+        raise GeodesicError(f"the walk length must be a number >= 0, got {length}")
+    if neighbours is None:
+        neighbours = face_neighbours(faces)
+    max_steps = 100 + 20 * int(np.ceil(length / max(surface.mean_edge_length, 1e-12)))
+    d -= np.einsum("ij,ij->i", d, normals[face])[:, None] * normals[face]
+    size = np.linalg.norm(d, axis=1)
+    if not np.isfinite(d).all() or (size < 1e-12).any():
+        raise GeodesicError("the walk direction must have a non-zero component in the face's plane")
+    d /= size[:, None]
+    point = np.einsum("ki,kij->kj", bary, vertices[faces[face]])
+    left = np.full(k, float(length))
+    came_from = np.full(k, -1)
+    out = WalkEnds(np.zeros((k, 3)), face.copy(), np.zeros((k, 3)), np.zeros(k), np.zeros(k, dtype=bool))
+    walking = np.arange(k)
+    for _ in range(max_steps):
+        if len(walking) == 0:
+            return out
+        f = face[walking]
+        corners = vertices[faces[f]]                                        # (a, 3, 3)
+        hit_t, hit_edge = _exit_edges(corners, point[walking], d[walking], came_from[walking])
+        ends = ~np.isfinite(hit_t) | (hit_t >= left[walking])
+        done = walking[ends]                                                # the walk ends inside this face
+        point[done] += left[done, None] * d[done]
+        _finish(out, done, point, face, _barycentrics(corners[ends], point[done]), float(length), False)
+        walking, f, corners, hit_t, hit_edge = (walking[~ends], f[~ends], corners[~ends], hit_t[~ends],
+                                                hit_edge[~ends])
+        point[walking] += hit_t[:, None] * d[walking]
+        left[walking] -= hit_t
+        nxt = neighbours[f, hit_edge]
+        rim = nxt < 0                                                       # the walk leaves the mesh here
+        _finish(out, walking[rim], point, face, _barycentrics(corners[rim], point[walking[rim]]),
+                float(length) - left[walking[rim]], True)
+        walking, f, corners, hit_edge, nxt = walking[~rim], f[~rim], corners[~rim], hit_edge[~rim], nxt[~rim]
+        # rotate the direction about the shared edge so that the old face normal becomes the new one
+        rows = np.arange(len(walking))
+        a, b = corners[rows, hit_edge], corners[rows, (hit_edge + 1) % 3]
+        axis = (b - a) / np.linalg.norm(b - a, axis=1)[:, None]
+        n0, n1 = normals[f], normals[nxt]
+        cos_a = np.clip(np.einsum("ij,ij->i", n0, n1), -1.0, 1.0)[:, None]
+        sin_a = np.einsum("ij,ij->i", np.cross(n0, n1), axis)[:, None]
+        v = d[walking]
+        v = v * cos_a + np.cross(axis, v) * sin_a + axis * np.einsum("ij,ij->i", axis, v)[:, None] * (1.0 - cos_a)
+        v -= np.einsum("ij,ij->i", v, n1)[:, None] * n1
+        d[walking] = v / np.linalg.norm(v, axis=1)[:, None]
+        # the shared edge runs b -> a in the next face
+        old, new = faces[f], faces[nxt]
+        start, end = old[rows, (hit_edge + 1) % 3], old[rows, hit_edge]
+        came_from[walking] = np.argmax((new == start[:, None]) & (np.roll(new, -1, axis=1) == end[:, None]), axis=1)
+        face[walking] = nxt
+    raise GeodesicError(f"a straightest geodesic did not end within {max_steps} faces")
+
+
+def _finish(out: WalkEnds, rows: np.ndarray, point: np.ndarray, face: np.ndarray, bary: np.ndarray,
+            length, boundary: bool) -> None:
+    out.points[rows] = point[rows]
+    out.face[rows] = face[rows]
+    out.bary[rows] = bary
+    out.length[rows] = length
+    out.reached_boundary[rows] = boundary
+
+
+def _exit_edges(corners: np.ndarray, point: np.ndarray, d: np.ndarray, came_from: np.ndarray):
+    """_exit_edge for a walks at once: distances (a,) (inf where a ray leaves nowhere) and edges (a,)."""
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    best_t = np.full(len(point), np.inf)
+    best_edge = np.full(len(point), -1)
+    for k in range(3):
+        a, b = corners[:, k], corners[:, (k + 1) % 3]
+        inward = np.cross(normal, b - a)  # points into the face (counter-clockwise corners)
+        speed = np.einsum("ij,ij->i", d, inward)
+        leaving = (speed < 0.0) & (came_from != k)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.maximum(np.einsum("ij,ij->i", a - point, inward) / speed, 0.0)
+        better = leaving & (t < best_t)  # the first edge wins a tie, as in _exit_edge
+        best_t = np.where(better, t, best_t)
+        best_edge = np.where(better, k, best_edge)
+    return best_t, best_edge
+
+
+def _barycentrics(corners: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """_barycentric for a points (a, 3) in the planes of faces corners (a, 3, 3)."""
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    r = point - corners[:, 0]
+    g11, g12, g22 = (np.einsum("ij,ij->i", x, y) for x, y in ((e1, e1), (e1, e2), (e2, e2)))
+    r1, r2 = np.einsum("ij,ij->i", r, e1), np.einsum("ij,ij->i", r, e2)
+    det = g11 * g22 - g12 * g12
+    u = (g22 * r1 - g12 * r2) / det
+    v = (g11 * r2 - g12 * r1) / det
+    bary = np.clip(np.column_stack([1.0 - u - v, u, v]), 0.0, None)
+    return bary / bary.sum(axis=1, keepdims=True)

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import PathError
 from ..geodesic.level_sets import Isoline, edge_table, isolines
-from ..geodesic.straightest import face_neighbours, straightest_geodesic
+from ..geodesic.straightest import face_neighbours, straightest_geodesics
 from ..surface.resample import resample_uniform
 from .isoline_quality import direction_objectives, weighted_sum
 
@@ -195,18 +195,33 @@ def semicircle_point(surface, face: int, bary: np.ndarray, angle: float, radius_
     at angle. A walk that the boundary stops before half the radius (p on or near the rim, pointing out)
     is replaced by the walk at angle + pi when that one gets further: its bisector has the same direction.
     """
+    q_face, q_bary, q_point, used = semicircle_points(surface, face, bary, np.array([angle]), radius_mm, neighbours)
+    return int(q_face[0]), q_bary[0], q_point[0], float(used[0])
+
+
+def semicircle_points(surface, face: int, bary: np.ndarray, angles: np.ndarray, radius_mm: float,
+                      neighbours: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """semicircle_point for angles (k,) at once (the walks stepped together, straightest_geodesics):
+    face (k,), bary (k, 3), point (k, 3), angle (k,)."""
+    angles = np.asarray(angles, dtype=np.float64)
     reference = tangent_reference(surface, face)
     side = np.cross(surface.face_normals[face], reference)
-    best = None
-    for turn in (0.0, math.pi):
-        direction = math.cos(angle + turn) * reference + math.sin(angle + turn) * side
-        walk = straightest_geodesic(surface, face, bary, direction, radius_mm, neighbours=neighbours)
-        if best is None or walk.length > best[1].length:
-            best = (angle + turn, walk)
-        if walk.length >= 0.5 * radius_mm:
-            break
-    used, walk = best
-    return walk.face, walk.bary, walk.points[-1], used
+
+    def walk(turned: np.ndarray):
+        directions = np.cos(turned)[:, None] * reference + np.sin(turned)[:, None] * side
+        return straightest_geodesics(surface, np.full(len(turned), face), np.repeat(np.asarray(bary)[None], len(turned),
+                                     axis=0), directions, radius_mm, neighbours=neighbours)
+
+    ends = walk(angles)
+    used = angles.copy()
+    short = np.flatnonzero(ends.length < 0.5 * radius_mm)
+    if len(short):
+        back = walk(angles[short] + math.pi)
+        better = back.length > ends.length[short]
+        rows = short[better]
+        ends.face[rows], ends.bary[rows], ends.points[rows] = back.face[better], back.bary[better], back.points[better]
+        used[rows] = angles[rows] + math.pi
+    return ends.face, ends.bary, ends.points, used
 
 
 def refinement_angles(angles: np.ndarray, objectives: np.ndarray, n_refine: int, step: float) -> np.ndarray:
@@ -269,9 +284,8 @@ def search_point(surface, face: int, bary: np.ndarray, p_index: int, settings: G
     d_p, _ = solver.solve((np.array([face]), np.asarray(bary)[None]))
     solves = 1
 
-    def evaluate(angle: float, refined: bool) -> None:
+    def evaluate(q_face: int, q_bary: np.ndarray, q_point: np.ndarray, used: float, refined: bool) -> None:
         nonlocal solves
-        q_face, q_bary, q_point, used = semicircle_point(surface, face, bary, angle, settings.radius_mm, neighbours)
         t0 = time.perf_counter()
         d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
         t1 = time.perf_counter()
@@ -289,12 +303,16 @@ def search_point(surface, face: int, bary: np.ndarray, p_index: int, settings: G
 
     step = math.pi / settings.n_directions
     coarse = np.arange(settings.n_directions) * step
-    for angle in coarse:
-        evaluate(float(angle), False)
-    mine = np.array([r[3] for r in records])
-    finite = np.isfinite(mine).all(axis=1)
-    for angle in refinement_angles(coarse[finite], mine[finite], settings.n_refine, step):
-        evaluate(float(angle), True)
+    for stage, refined in ((coarse, False), (None, True)):
+        if refined:  # the refinement directions depend on the coarse objectives
+            mine = np.array([r[3] for r in records])
+            finite = np.isfinite(mine).all(axis=1)
+            stage = refinement_angles(coarse[finite], mine[finite], settings.n_refine, step)
+            if len(stage) == 0:
+                break
+        q_face, q_bary, q_point, used = semicircle_points(surface, face, bary, stage, settings.radius_mm, neighbours)
+        for j in range(len(stage)):
+            evaluate(int(q_face[j]), q_bary[j], q_point[j], float(used[j]), refined)
     return PointOutcome(records, solves, timings)
 
 
