@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from spraytaichi.errors import PathError
+from spraytaichi.errors import GeodesicError, PathError
 from spraytaichi.paths import seed_search as ss
 from spraytaichi.surface.mesh import Surface
 from spraytaichi.surface.shapes import make_shape
@@ -95,3 +95,19 @@ def test_grid_search_on_a_plate_finds_the_seed_along_the_long_side(plate):
     assert result.objectives[extremal["f_count"], 0] == result.objectives[:, 0].min()
     # the lower boundary needs 7 (levels 10..70 on one side)
     assert ss.evaluate_seed(plate, ss.lower_boundary_seed(plate), 10.0).objectives[0] == 7
+
+
+def test_the_bisector_distance_from_its_segments_in_their_faces_is_the_polyline_distance(plate):
+    d_p, d_q = point_distance(plate, [-33.0, 5.0, 0.0]), point_distance(plate, [-13.0, 5.0, 0.0])
+    lines = ss.bisector_isolines(plate, d_p, d_q)
+    from_segments, sid = plate.geodesic_solver.solve_face_segments(*ss.seed_segments(lines))
+    from_polyline, _ = plate.geodesic_solver.solve([ss.seed_polyline(line) for line in lines])
+    # a plane: both are the exact distance from the same polyline (which runs within 0.1 mm of x = -23)
+    assert np.abs(from_segments - from_polyline).max() < 1e-6
+    assert np.abs(from_segments - np.abs(plate.vertices[:, 0] + 23.0)).max() < 0.1
+    assert (sid == 0).all()
+    # as test_a_straight_seed_gives_straight_isolines_on_both_sides: levels 10..100 and 10..50
+    evaluation = ss.bisector_evaluation(plate, d_p, d_q, 10.0)
+    assert evaluation.objectives[0] == 10 + 5 and evaluation.objectives[1] < 1e-9
+    with pytest.raises(GeodesicError, match="outside"):
+        plate.geodesic_solver.solve_face_segments([plate.n_faces], np.zeros((1, 3)), np.ones((1, 3)))

@@ -62,3 +62,18 @@ def test_wavy_panel_seed_search(taichi_cpu):
     surface = Surface(vertices, faces, name="wavy_panel")
     result = ss.search_seed(surface, spacing_mm=10.0, n_points=4, n_directions=5, n_refine=3, weights=WEIGHTS, seed=1)
     check_search(surface, result)
+
+
+def test_the_search_on_two_worker_processes_gives_the_same_evaluations(taichi_cpu):
+    shape = make_shape("plane", edge_mm=2.5, size_mm=(160.0, 80.0), jitter=0.2, seed=4)
+    plate = Surface(shape.vertices, shape.faces, given_normals=shape.normals, name="plane")
+    settings = dict(spacing_mm=10.0, n_points=4, n_directions=4, n_refine=2, weights=WEIGHTS)
+    here = ss.search_seed(plate, **settings)
+    lines = []
+    there = ss.search_seed(plate, workers=2, progress=lines.append, **settings)
+    assert there.evaluations == here.evaluations == 4 * (4 + 2) and there.solves == here.solves
+    np.testing.assert_array_equal(there.pair_point, here.pair_point)
+    np.testing.assert_allclose(there.q_points, here.q_points, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(there.objectives, here.objectives, rtol=1e-12)
+    assert there.chosen == here.chosen and np.array_equal(there.pareto, here.pareto)
+    assert any("local cluster" in line and "2 worker" in line for line in lines)

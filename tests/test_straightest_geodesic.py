@@ -97,3 +97,33 @@ def test_bad_walks_are_refused():
         straightest_geodesic(s, 0, [0.5, 0.6, 0.0], [1, 0, 0], 1.0)
     with pytest.raises(GeodesicError, match="plane"):
         straightest_geodesic(s, 0, [1 / 3, 1 / 3, 1 / 3], [0, 0, 1], 1.0)
+
+
+def test_walks_stepped_together_match_single_walks_and_the_closed_forms():
+    from spraytaichi.geodesic.straightest import straightest_geodesics
+
+    radius = 100.0
+    s = shape_surface("cylinder", edge_mm=3.0, radius_mm=radius, size_mm=(200.0, 200.0), jitter=0.2)
+    face, bary = start_at(s, [0.0, 0.0, 0.0])
+    psis = np.linspace(0.0, 2.0 * math.pi, 13)[:-1]
+    directions = np.column_stack([np.cos(psis), np.sin(psis), np.zeros_like(psis)])
+    ends = straightest_geodesics(s, np.full(len(psis), face), np.repeat(bary[None], len(psis), 0), directions, 80.0)
+    for k, psi in enumerate(psis):
+        single = straightest_geodesic(s, face, bary, directions[k], 80.0)
+        assert ends.face[k] == single.face and ends.length[k] == pytest.approx(single.length, abs=1e-9)
+        assert np.abs(ends.points[k] - single.points[-1]).max() < 1e-9
+        assert np.abs(ends.bary[k] - single.bary).max() < 1e-9
+        arc, along = 80.0 * math.cos(psi), 80.0 * math.sin(psi)
+        expected = np.array([radius * math.sin(arc / radius), along, radius * (math.cos(arc / radius) - 1.0)])
+        assert np.linalg.norm(ends.points[k] - expected) < 0.3  # as test_walks_on_a_cylinder_are_helices
+    # on a plate: the walks that meet the rim stop there, the others go the whole length
+    vertices, faces = grid_plane(size_mm=100.0, edge_mm=2.0, jitter=0.2, seed=2)
+    plate = Surface(vertices, faces)
+    face, bary = start_at(plate, [30.0, 0.0, 0.0])
+    directions = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    ends = straightest_geodesics(plate, np.full(3, face), np.repeat(bary[None], 3, 0), directions, 60.0)
+    assert ends.reached_boundary.tolist() == [True, False, True]
+    assert ends.length == pytest.approx([20.0, 60.0, 50.0], abs=1e-9)
+    assert ends.points[:, :2] == pytest.approx(np.array([[50.0, 0.0], [-30.0, 0.0], [30.0, 50.0]]), abs=1e-9)
+    with pytest.raises(GeodesicError, match="plane"):
+        straightest_geodesics(plate, [0], [[1 / 3, 1 / 3, 1 / 3]], [[0.0, 0.0, 1.0]], 1.0)
