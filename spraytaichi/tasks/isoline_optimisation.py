@@ -84,7 +84,8 @@ def run(spec: IsolineOptimisationTask, context: TaskContext) -> TaskResult:
              "sample_points": len(result.sample_points), "chosen_index": result.chosen,
              "chosen_angle_deg": float(np.degrees(result.angle[result.chosen])),
              "chosen_p_mm": result.sample_points[result.pair_point[result.chosen]].tolist(),
-             "chosen_q_mm": result.q_points[result.chosen].tolist(), "seed_pieces": len(result.chosen_seed)}
+             "chosen_q_mm": result.q_points[result.chosen].tolist(), "seed_pieces": len(result.chosen_seed),
+             "workers": search_workers(context), "scheduler": context.scheduler}
     handed_on = OptimisedSeed(result.chosen_seed, chosen)
     outputs = task_outputs(context, prefix, result, default, weights, extremal)
     return TaskResult({"kind": KIND, "search": facts, "metrics": metrics}, handed_on=handed_on, outputs=outputs)
