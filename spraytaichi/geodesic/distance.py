@@ -192,16 +192,7 @@ class GeodesicSolver:
         sources, weights: see the module docstring. max_distance: stop propagating beyond this
         (weighted) distance; vertices beyond it get inf and source id -1.
         """
-        limit = math.inf if max_distance is None else float(max_distance)
-        if math.isnan(limit):
-            raise GeodesicError("max_distance must be a number, got nan")
-        vertex_seeds, window_seeds, on_source = seeds(self._seed_mesh, sources, weights, surface_tolerance_mm)
-        dist, sid = self._mesh.solve(vertex_seeds, window_seeds, max_distance=limit, on_source=on_source)
-        dist = dist[: self.n_vertices].copy()
-        sid = sid[: self.n_vertices].astype(np.int64)
-        dist[dist > limit] = np.inf
-        sid[~np.isfinite(dist)] = -1
-        return dist, sid
+        return self._solve_seeds(seeds(self._seed_mesh, sources, weights, surface_tolerance_mm), max_distance)
 
     def solve_face_segments(self, faces, start, end, *, max_distance: float | None = None
                             ) -> tuple[np.ndarray, np.ndarray]:
@@ -209,10 +200,16 @@ class GeodesicSolver:
         of segments start -> end (k, 3) mm, each lying in the input face faces (k,): the polyline source
         form for polylines whose faces are known (the pieces of an isoline), without locating its points
         (spraytaichi.geodesic.sources.face_segment_seeds). max_distance: as in solve."""
+        return self._solve_seeds(face_segment_seeds(self._seed_mesh, faces, start, end), max_distance)
+
+    def _solve_seeds(self, seeded, max_distance: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """One window solve from seeded = (vertex seeds, window seeds, on_source) as the seeding functions
+        return them: distances (n,) and source ids (n,) for the input vertices, inf and -1 beyond
+        max_distance."""
         limit = math.inf if max_distance is None else float(max_distance)
         if math.isnan(limit):
             raise GeodesicError("max_distance must be a number, got nan")
-        vertex_seeds, window_seeds, on_source = face_segment_seeds(self._seed_mesh, faces, start, end)
+        vertex_seeds, window_seeds, on_source = seeded
         dist, sid = self._mesh.solve(vertex_seeds, window_seeds, max_distance=limit, on_source=on_source)
         dist = dist[: self.n_vertices].copy()
         sid = sid[: self.n_vertices].astype(np.int64)
