@@ -126,15 +126,9 @@ def test_relaxation_scene_task_coating_lowers_the_coating_error(tmp_path):
     reparametrisation; the metrics coating_before / coating_after, and the rmse falls."""
     import json
 
-    from scene_helpers import base_scene, run_cli, write_scene
+    from scene_helpers import run_cli, write_scene
 
-    scene = base_scene(workpiece={"shape": "plane", "size_mm": [600, 400], "edge_mm": 25},
-                       target={"kind": "constant", "thickness_mm": 0.015}, tasks=[{"relaxation": {
-                           "mode": "coating", "workpiece_pose": {"xyz_m": [1.3, 0.0, 0.3], "rpy_deg": [0, 0, 90]},
-                           "tool_path": {"n_poses": 400, "standoff_mm": 200, "pitch_mm": 50, "speed_mm_s": 500},
-                           "control_points": 40, "quadrature_points": 200, "collision_points": 100,
-                           "wrist_grid": [3, 3, 3], "max_evaluations": 80, "coating_max_evaluations": 100,
-                           "coating_variables": "rate", "images": False, "plots": False}}])
+    scene = coating_plate_scene(coating_variables="rate")
     out = tmp_path / "out"
     assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
     task = json.loads((out / "report.json").read_text())["tasks"][0]
@@ -157,16 +151,9 @@ def test_relaxation_scene_task_coating_path_and_rate_beats_the_rate_alone(tmp_pa
     pairs) must be better than the rate alone's, and the path handed on is the new one."""
     import json
 
-    from scene_helpers import base_scene, run_cli, write_scene
+    from scene_helpers import run_cli, write_scene
 
-    scene = base_scene(workpiece={"shape": "plane", "size_mm": [600, 400], "edge_mm": 25},
-                       target={"kind": "constant", "thickness_mm": 0.015}, tasks=[{"relaxation": {
-                           "mode": "coating", "workpiece_pose": {"xyz_m": [1.3, 0.0, 0.3], "rpy_deg": [0, 0, 90]},
-                           "tool_path": {"n_poses": 400, "standoff_mm": 200, "pitch_mm": 50, "speed_mm_s": 500},
-                           "control_points": 40, "quadrature_points": 200, "collision_points": 100,
-                           "wrist_grid": [3, 3, 3], "max_evaluations": 80, "coating_max_evaluations": 100,
-                           "coating_path_evaluations": 90, "coating_pose": pose_free,
-                           "images": False, "plots": False}}])
+    scene = coating_plate_scene(coating_path_evaluations=90, coating_pose=pose_free)
     out = tmp_path / "out"
     assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
     task = json.loads((out / "report.json").read_text())["tasks"][0]
@@ -179,3 +166,17 @@ def test_relaxation_scene_task_coating_path_and_rate_beats_the_rate_alone(tmp_pa
     assert after["rmse_percent"] < rate_only["rmse_percent"] < coating["before"]["rmse_percent"]
     assert task["source"].startswith("coating relaxation")
     assert task["metrics"]["within_limits"]
+
+
+def coating_plate_scene(**relaxation_keys) -> dict:
+    """The 600 x 400 mm plate of the coating-mode tests at an explicit pose, with a small relaxation budget
+    and relaxation_keys added to the task."""
+    from scene_helpers import base_scene
+
+    task = {"mode": "coating", "workpiece_pose": {"xyz_m": [1.3, 0.0, 0.3], "rpy_deg": [0, 0, 90]},
+            "tool_path": {"n_poses": 400, "standoff_mm": 200, "pitch_mm": 50, "speed_mm_s": 500},
+            "control_points": 40, "quadrature_points": 200, "collision_points": 100, "wrist_grid": [3, 3, 3],
+            "max_evaluations": 80, "coating_max_evaluations": 100, "images": False, "plots": False,
+            **relaxation_keys}
+    return base_scene(workpiece={"shape": "plane", "size_mm": [600, 400], "edge_mm": 25},
+                      target={"kind": "constant", "thickness_mm": 0.015}, tasks=[{"relaxation": task}])
