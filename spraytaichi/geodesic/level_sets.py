@@ -63,16 +63,31 @@ class Isoline:
         return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
-def edge_table(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def edge_table(faces: np.ndarray, *, across: bool = False) -> tuple:
     """Undirected edges and each face's edges.
 
     faces (m, 3) -> edges (e, 2) int64 with edges[:, 0] < edges[:, 1], face_edges (m, 3) int64 where
-    face_edges[f, k] is the edge from corner k to corner (k + 1) % 3 of face f.
+    face_edges[f, k] is the edge from corner k to corner (k + 1) % 3 of face f; with across=True also
+    face_across(face_edges, e) (m, 3), which `isolines` uses to link its pieces (compute it once per mesh).
     """
     half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     edges, inverse = operators.unique_index_pairs(np.sort(half, axis=1), return_inverse=True)
-    face_edges = inverse.ravel().reshape(3, len(faces)).T
-    return edges.astype(np.int64), face_edges.astype(np.int64)
+    face_edges = np.ascontiguousarray(inverse.ravel().reshape(3, len(faces)).T, dtype=np.int64)
+    if across:
+        return edges.astype(np.int64), face_edges, face_across(face_edges, len(edges))
+    return edges.astype(np.int64), face_edges
+
+
+def face_across(face_edges: np.ndarray, n_edges: int) -> np.ndarray:
+    """(m, 3) int64: the face beyond edge face_edges[f, k] of each face f, -1 where that edge has no other
+    face (the boundary), -2 where it has three or more (a non-manifold edge)."""
+    flat = np.asarray(face_edges, dtype=np.int64).ravel()
+    owner = np.repeat(np.arange(len(face_edges), dtype=np.int64), 3)
+    count = np.bincount(flat, minlength=n_edges)[flat]
+    # the two faces of an edge sum to `total`: the other one is total minus this one (float sums of integers
+    # below 2^53 are exact)
+    total = np.bincount(flat, weights=owner, minlength=n_edges)[flat].astype(np.int64)
+    return np.where(count == 2, total - owner, np.where(count == 1, -1, -2)).reshape(-1, 3)
 
 
 def isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_values, *,
@@ -81,8 +96,9 @@ def isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_va
 
     vertices (n, 3) mm; faces (m, 3) counter-clockwise seen from the side the normals point to;
     values (n,) finite; iso_values: a number or a sequence of numbers, each inside the range of values;
-    vertex_normals (n, 3) (default: angle-weighted normals of the mesh); edges: edge_table(faces), to reuse
-    it over many calls on one mesh (default: computed).
+    vertex_normals (n, 3) (default: angle-weighted normals of the mesh); edges: edge_table(faces) or
+    edge_table(faces, across=True), to reuse it over many calls on one mesh (default: computed; the
+    second form also saves computing face_across on every call).
     Returns a flat list of Isoline (several per iso-value where the level set has several pieces).
     Raises GeodesicError for non-finite values or an iso-value outside [min(values), max(values)].
     """
@@ -102,148 +118,241 @@ def isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_va
         raise GeodesicError(f"iso-value {outside[0]:.6g} is outside the function's range [{low:.6g}, {high:.6g}]")
     if vertex_normals is None:
         vertex_normals = operators.vertex_normals(vertices, faces)
-    edges, face_edges = edge_table(faces) if edges is None else edges
-    return _all_levels_isolines(vertices, faces, values, levels, edges, face_edges, vertex_normals)
+    vertex_normals = np.asarray(vertex_normals, dtype=np.float64)
+    if edges is None:
+        edges = edge_table(faces, across=True)
+    edge_list, face_edges = edges[0], edges[1]
+    across = edges[2] if len(edges) > 2 else face_across(face_edges, len(edge_list))
+    return _all_levels_isolines(vertices, faces, values, levels, edge_list, face_edges, across, vertex_normals)
 
 
-def _all_levels_isolines(vertices, faces, values, levels, edges, face_edges, vertex_normals) -> list[Isoline]:
+def _all_levels_isolines(vertices, faces, values, levels, edges, face_edges, across, vertex_normals) -> list[Isoline]:
     """The isolines of every level in one vectorised pass; the lines of level i come before those of i + 1.
 
-    A crossing is a pair (level, edge); each crossed (level, face) pair is a piece from its entry crossing to
-    its exit crossing. On a manifold mesh every crossing is entered and left by at most one piece, so the
-    pieces form disjoint chains and loops, ranked here by pointer jumping instead of walked one by one.
-    A level where some crossing is entered or left twice (a non-manifold edge) is walked by
-    `walked_level_isolines` instead, which is what the vectorised pass reproduces exactly.
+    Each crossed (level, face) pair is a piece from its entry edge to its exit edge; the piece after it is
+    the one of the same level in the face beyond its exit edge (`face_across`), found by index arithmetic.
+    On a manifold mesh the pieces form disjoint chains and loops, ranked here by pointer jumping instead of
+    walked one by one. A level where some crossing is entered or left twice (a non-manifold edge, or two
+    faces whose orientations disagree) is walked by `walked_level_isolines` instead, which is what the
+    vectorised pass reproduces exactly.
     """
-    pieces = _level_pieces(values, faces, levels, face_edges)  # (level, face, entry edge, exit edge)
+    pieces = _level_pieces(values, faces, levels, face_edges)
+    successor, bad = _link_pieces(pieces, face_edges, across)
     by_level = [[] for _ in levels]
-    bad_levels = _non_manifold_levels(pieces, len(edges))
+    bad_levels = np.unique(pieces.level[bad])
     for level_index in bad_levels:
         by_level[level_index] = walked_level_isolines(vertices, faces, values, float(levels[level_index]), edges,
                                                 face_edges, vertex_normals)
     if len(bad_levels):
-        pieces = pieces[:, ~np.isin(pieces[0], bad_levels)]
-    if pieces.shape[1]:
-        for level_index, line in _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces):
+        good = ~np.isin(pieces.level, bad_levels)
+        renumber = np.cumsum(good) - 1
+        successor = np.where(successor >= 0, renumber[np.maximum(successor, 0)], -1)[good]
+        pieces = pieces.subset(good)
+    if len(successor):
+        for level_index, line in _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces,
+                                                   successor):
             by_level[level_index].append(line)
     return [line for lines in by_level for line in lines]
 
 
-def _level_pieces(values, faces, levels, face_edges) -> np.ndarray:
-    """(4, c) int64 rows level index, face, entry edge, exit edge of every crossed (level, face) pair.
+@dataclass
+class _Pieces:
+    """The crossed (level, face) pairs, in the order of their face, then of their level's rank among the sorted
+    levels: level index (c,), rank (c,), face (c,), entry and exit edges (c,) and half-edges 3 face + corner
+    (c,); per face (m,) the first piece (start) and the rank of its lowest level (first)."""
+
+    level: np.ndarray
+    rank: np.ndarray
+    face: np.ndarray
+    entry: np.ndarray
+    exit: np.ndarray
+    entry_half: np.ndarray
+    exit_half: np.ndarray
+    start: np.ndarray | None = None
+    first: np.ndarray | None = None
+
+    def subset(self, keep: np.ndarray) -> _Pieces:
+        """The pieces where keep (c,) is True (without the per-face lookup, which no longer applies)."""
+        return _Pieces(*(getattr(self, name)[keep] for name in
+                         ("level", "rank", "face", "entry", "exit", "entry_half", "exit_half")))
+
+
+def _level_pieces(values, faces, levels, face_edges) -> _Pieces:
+    """Every crossed (level, face) pair as a piece, its entry and exit edges chosen so that the function grows
+    to the left, as in `walked_level_isolines`.
 
     A face is crossed at level t when min <= t < max over its corners (corners equal to t count as below).
-    Entry and exit are chosen so that the function grows to the left, as in `walked_level_isolines`.
+    Both tests are made on ranks: with the levels sorted, a value v is above the level of rank s exactly when
+    more than s levels lie below v, and a face's lowest and highest corner have the lowest and highest rank.
     """
     order = np.argsort(levels, kind="stable")
-    sorted_levels = levels[order]
-    corner_values = values[faces]  # (m, 3)
-    # column-wise minimum and maximum: much faster than a reduction along an axis of length 3
-    lowest = np.minimum(np.minimum(corner_values[:, 0], corner_values[:, 1]), corner_values[:, 2])
-    highest = np.maximum(np.maximum(corner_values[:, 0], corner_values[:, 1]), corner_values[:, 2])
-    first = np.searchsorted(sorted_levels, lowest, side="left")
-    stop = np.searchsorted(sorted_levels, highest, side="left")
-    count = np.maximum(stop - first, 0)
+    rank_of_vertex = np.searchsorted(levels[order], values, side="left")  # (n,) levels below each value
+    corner_rank = rank_of_vertex[faces]  # (m, 3)
+    first = np.minimum(np.minimum(corner_rank[:, 0], corner_rank[:, 1]), corner_rank[:, 2])
+    stop = np.maximum(np.maximum(corner_rank[:, 0], corner_rank[:, 1]), corner_rank[:, 2])
+    count = stop - first
+    start = np.cumsum(count) - count
     face = np.repeat(np.arange(len(faces), dtype=np.int64), count)
-    offset = np.arange(len(face)) - np.repeat(np.cumsum(count) - count, count)
-    level_index = order[np.repeat(first, count) + offset].astype(np.int64)
-    flags = corner_values[face] > levels[level_index][:, None]  # (c, 3)
-    entry, exit_ = piece_edges(flags, face, face_edges)
-    return np.stack([level_index, face, entry, exit_])
+    rank = np.arange(len(face)) - np.repeat(start - first, count)
+    flags = corner_rank[face] > rank[:, None]  # (c, 3) corners above the level
+    lone = _lone_corner(flags)
+    lone_above = flags[np.arange(len(face)), lone]
+    # around a lone corner above, the piece runs from the corner's outgoing edge to its incoming edge
+    before = (lone + 2) % 3
+    entry_half = 3 * face + np.where(lone_above, lone, before)
+    exit_half = 3 * face + np.where(lone_above, before, lone)
+    flat = face_edges.ravel()
+    return _Pieces(order[rank].astype(np.int64), rank, face, flat[entry_half], flat[exit_half], entry_half,
+                   exit_half, start, first)
 
 
-def _non_manifold_levels(pieces, n_edges) -> np.ndarray:
-    """Sorted level indices where a crossing is entered or left by two pieces, or a piece enters and leaves
-    through one edge (a degenerate face)."""
-    level_index, _, entry, exit_ = pieces
-    bad = level_index[entry == exit_]
-    for edge in (entry, exit_):
-        key = level_index * n_edges + edge
-        unique, counts = np.unique(key, return_counts=True)
-        bad = np.concatenate([bad, unique[counts > 1] // n_edges])
-    return np.unique(bad).astype(np.int64)
+def _link_pieces(pieces: _Pieces, face_edges, across) -> tuple[np.ndarray, np.ndarray]:
+    """successor (c,): the piece entered through each piece's exit edge (-1 at the boundary), and bad (c,) bool:
+    pieces whose level cannot be linked this way (they enter and leave through one edge, touch an edge of
+    three or more faces, or share an edge with a piece that enters, or leaves, through it too)."""
+    beyond = across.ravel()
+    beyond_exit, beyond_entry = beyond[pieces.exit_half], beyond[pieces.entry_half]
+    bad = (pieces.entry == pieces.exit) | (beyond_exit == -2) | (beyond_entry == -2)
+    successor = np.full(len(pieces.face), -1, dtype=np.int64)
+    # the piece of the same level in face g: pieces of g are stored by rank from rank first[g] on
+    out = np.flatnonzero(beyond_exit >= 0)
+    g = beyond_exit[out]
+    following = pieces.start[g] + pieces.rank[out] - pieces.first[g]
+    successor[out] = following
+    bad[out] |= pieces.entry[following] != pieces.exit[out]
+    into = np.flatnonzero(beyond_entry >= 0)
+    g = beyond_entry[into]
+    preceding = pieces.start[g] + pieces.rank[into] - pieces.first[g]
+    bad[into] |= pieces.exit[preceding] != pieces.entry[into]
+    return successor, bad
 
 
-def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces):
-    """Yield (level index, Isoline) for manifold pieces (4, c), ordered like `walked_level_isolines`: per
-    level the open lines by the face of their first piece, then the loops by the lowest face on them, each
-    loop starting at the entry of that face."""
-    level_index, piece_face, entry, exit_ = pieces
-    n_edges = len(edges)
-    # Nodes are the crossings (level, edge), numbered in the order of their keys.
-    keys, inverse = np.unique(np.concatenate([level_index * n_edges + entry, level_index * n_edges + exit_]),
-                              return_inverse=True)
-    inverse = inverse.ravel()
-    n_nodes = len(keys)
-    entry_node, exit_node = inverse[:len(entry)], inverse[len(entry):]
-    node_level = keys // n_edges
-    node_edge = keys % n_edges
-    successor = np.full(n_nodes, -1, dtype=np.int64)
-    successor[entry_node] = exit_node
-    leaving_face = np.full(n_nodes, -1, dtype=np.int64)
-    leaving_face[entry_node] = piece_face
-    entering_face = np.full(n_nodes, -1, dtype=np.int64)
-    entering_face[exit_node] = piece_face
-    # The face of each point: of the piece that leaves it, or for the end of an open line the one entering.
-    point_face = np.where(leaving_face >= 0, leaving_face, entering_face)
-
-    # Nodes on loops never reach a node without successor. The lowest leaving face over the next 2^k
-    # nodes doubles its reach each round, so after the rounds it is the lowest face on the loop.
-    steps = max(1, int(np.ceil(np.log2(n_nodes + 1))))
-    jump = np.where(successor >= 0, successor, np.arange(n_nodes))
-    lowest = np.where(leaving_face >= 0, leaving_face, np.iinfo(np.int64).max)
-    for _ in range(steps):
-        lowest = np.minimum(lowest, lowest[jump])
-        jump = jump[jump]
-    on_loop = successor[jump] >= 0
-    # Cut each loop just before its start (the entry of its lowest face), which leaves only open chains.
-    loop_start = on_loop & (leaving_face == lowest)
-    cut = successor.copy()
-    cut[on_loop & loop_start[np.maximum(successor, 0)]] = -1
-
-    # Distance of every node to the end of its chain, and that end, by pointer jumping.
-    distance = (cut >= 0).astype(np.int64)
-    end = np.where(cut >= 0, cut, np.arange(n_nodes))
-    for _ in range(steps):
+def _distance_to_end(successor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pointer jumping on successor (k,) (-1: none): steps to the end of each node's chain (k,) and that end
+    (k,). It stops once a round brings no further node to its end; for nodes on loops both are meaningless
+    (their `end` is a node that has a successor)."""
+    has_next = successor >= 0
+    end = np.where(has_next, successor, np.arange(len(successor)))
+    distance = has_next.astype(np.int64)
+    is_end = ~has_next
+    finished = np.count_nonzero(is_end[end])
+    while True:
         distance = distance + distance[end]
         end = end[end]
-    has_predecessor = np.zeros(n_nodes, dtype=bool)
-    has_predecessor[cut[cut >= 0]] = True
-    heads = np.flatnonzero(~has_predecessor)
-    chain_key = np.empty(n_nodes, dtype=np.int64)
-    chain_key[end[heads]] = leaving_face[heads]
-    order = np.lexsort((-distance, chain_key[end], on_loop, node_level))
+        now = np.count_nonzero(is_end[end])
+        if now == finished:
+            return distance, end
+        finished = now
 
-    node_level, node_edge, point_face = node_level[order], node_edge[order], point_face[order]
-    closed_node, end = on_loop[order], end[order]
+
+def _chain_order(successor: np.ndarray, pieces: _Pieces):
+    """The chains of pieces: heads (h,) (the first piece of each chain: a loop starts at its lowest face),
+    closed (h,) bool, and for every piece its steps to the end of its chain (c,) and that end piece (c,)."""
+    distance, end = _distance_to_end(successor)
+    on_loop = successor[end] >= 0
+    has_predecessor = np.zeros(len(successor), dtype=bool)
+    has_predecessor[successor[successor >= 0]] = True
+    heads = np.flatnonzero(~has_predecessor)
+    loop = np.flatnonzero(on_loop)
+    if len(loop):
+        local = np.full(len(successor), -1, dtype=np.int64)
+        local[loop] = np.arange(len(loop))
+        next_local = local[successor[loop]]
+        # pieces of one level are in the order of their faces: the lowest piece on a loop has its lowest face.
+        # The lowest piece over the next 2^k doubles its reach each round; once a round changes nothing it
+        # holds for every reach, so it is the loop's lowest.
+        lowest, jump = loop, next_local
+        while True:
+            lower = np.minimum(lowest, lowest[jump])
+            jump = jump[jump]
+            if np.array_equal(lower, lowest):
+                break
+            lowest = lower
+        starts = lowest == loop
+        # cut each loop just before its start: open chains only
+        cut = np.where(starts[next_local], -1, next_local)
+        loop_distance, loop_end = _distance_to_end(cut)
+        distance[loop] = loop_distance
+        end[loop] = loop[loop_end]
+        heads = np.concatenate([heads, loop[starts]])
+    return heads, on_loop[heads], distance, end
+
+
+def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces: _Pieces, successor):
+    """Yield (level index, Isoline) for manifold pieces linked by successor (c,), ordered like
+    `walked_level_isolines`: per level the open lines by the face of their first piece, then the loops by the
+    lowest face on them, each loop starting at the entry of that face."""
+    heads, closed, distance, end = _chain_order(successor, pieces)
+    level = pieces.level[heads]
+    chain_sort = np.lexsort((pieces.face[heads], closed, level))
+    heads, closed, level = heads[chain_sort], closed[chain_sort], level[chain_sort]
+    n_pieces = distance[heads] + 1
+    sizes = n_pieces + ~closed  # an open line also has the exit point of its last piece
+    offset = np.cumsum(sizes) - sizes
+    chain_of_end = np.empty(len(successor), dtype=np.int64)
+    chain_of_end[end[heads]] = np.arange(len(heads))
+    chain = chain_of_end[end]  # (c,) chain of every piece
+    # each piece gives the point of its entry edge, in the face of the piece; an open line's last point is the
+    # exit edge of its last piece, in that piece's face
+    row = offset[chain] + n_pieces[chain] - 1 - distance
+    n_rows = int(sizes.sum())
+    node_edge = np.empty(n_rows, dtype=np.int64)
+    point_face = np.empty(n_rows, dtype=np.int64)
+    node_edge[row] = pieces.entry
+    point_face[row] = pieces.face
+    open_end = end[heads[~closed]]
+    last_row = (offset + n_pieces)[~closed]
+    node_edge[last_row] = pieces.exit[open_end]
+    point_face[last_row] = pieces.face[open_end]
+    node_level = np.repeat(level, sizes)
+
     a, b = edges[node_edge, 0], edges[node_edge, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = (levels[node_level] - values[a]) / (values[b] - values[a])
     t = np.clip(lam, 0.0, 1.0)
-    points = vertices[a] * (1.0 - t[:, None]) + vertices[b] * t[:, None]
-    normals = vertex_normals[a] * (1.0 - t[:, None]) + vertex_normals[b] * t[:, None]
+    s = 1.0 - t
+    points = _blend(vertices, a, b, s, t)
+    normals = _blend(vertex_normals, a, b, s, t)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     corners = faces[point_face]  # (k, 3)
-    bary = (corners == a[:, None]) * (1.0 - t[:, None]) + (corners == b[:, None]) * t[:, None]
+    bary = (corners == a[:, None]) * s[:, None] + (corners == b[:, None]) * t[:, None]
 
-    starts = np.flatnonzero(np.concatenate([[True], end[1:] != end[:-1]]))
-    stops = np.append(starts[1:], len(order))
+    starts = offset
     # A level through a vertex cuts several edges at that vertex: merge the repeated points.
     size = np.abs(points)
     size = np.maximum(np.maximum(size[:, 0], size[:, 1]), size[:, 2])
     scale = np.maximum(1.0, np.maximum.reduceat(size, starts))
     step = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    keep = np.ones(len(order), dtype=bool)
-    keep[1:] = step > 1e-12 * np.repeat(scale, stops - starts)[1:]
+    keep = np.ones(n_rows, dtype=bool)
+    keep[1:] = step > 1e-12 * np.repeat(scale, sizes)[1:]
     keep[starts] = True
-    for start, stop, line_scale in zip(starts.tolist(), stops.tolist(), scale.tolist()):
-        kept = start + np.flatnonzero(keep[start:stop])
-        closed = bool(closed_node[start])
-        if closed and len(kept) > 1 and np.linalg.norm(points[kept[-1]] - points[start]) <= 1e-12 * line_scale:
-            kept = kept[:-1]
-        yield int(node_level[start]), Isoline(value=float(levels[node_level[start]]), points=points[kept],
-                                              face=point_face[kept], bary=bary[kept], normals=normals[kept],
-                                              closed=closed)
+    kept_rows = np.flatnonzero(keep)
+    kept_count = np.add.reduceat(keep.astype(np.int64), starts)
+    kept_stop = np.cumsum(kept_count)
+    # a loop whose last kept point is its first one again drops it
+    for j in np.flatnonzero(closed & (kept_count > 1)).tolist():
+        last = kept_rows[kept_stop[j] - 1]
+        if np.linalg.norm(points[last] - points[starts[j]]) <= 1e-12 * float(scale[j]):
+            keep[last] = False
+            kept_count[j] -= 1
+    if not keep.all():
+        kept_rows = np.flatnonzero(keep)
+        points, point_face, bary, normals = points[kept_rows], point_face[kept_rows], bary[kept_rows], normals[kept_rows]
+    kept_stop = np.cumsum(kept_count)
+    kept_start = kept_stop - kept_count
+    for j, (lo, hi) in enumerate(zip(kept_start.tolist(), kept_stop.tolist())):
+        yield int(level[j]), Isoline(value=float(levels[level[j]]), points=points[lo:hi], face=point_face[lo:hi],
+                                     bary=bary[lo:hi], normals=normals[lo:hi], closed=bool(closed[j]))
+
+
+def _blend(table: np.ndarray, a: np.ndarray, b: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """table[a] * s + table[b] * t (k, 3) for rows a, b (k,) and weights s, t (k,), with fewer temporaries."""
+    out = table[a]
+    out *= s[:, None]
+    other = table[b]
+    other *= t[:, None]
+    out += other
+    return out
 
 
 def walked_level_isolines(vertices, faces, values, level, edges, face_edges, vertex_normals) -> list[Isoline]:

@@ -81,6 +81,32 @@ class SeedMesh:
         start = np.concatenate([[0], np.cumsum(np.bincount(corners, minlength=len(self.vertices)))])
         return order // 3, start
 
+    @cached_property
+    def face_rings(self) -> tuple[np.ndarray, np.ndarray]:
+        """(face (r,), start (M + 1,)): the working faces that share a vertex with face f (f among them), in
+        increasing order, are face[start[f]:start[f + 1]] (what `_faces_near_pieces` finds for a piece in f)."""
+        owner, face = _faces_around(self, self.faces)
+        start = np.searchsorted(owner, np.arange(len(self.faces) + 1))
+        return face, start
+
+    @cached_property
+    def face_frames(self) -> np.ndarray:
+        """(M, 13) per working face: corner v0 (3), e1 = v1 - v0 (3), e2 = v2 - v0 (3) and the Gram matrix entries
+        e1.e1, e1.e2, e2.e2 and its determinant (what `_barycentric_pair` works out for every row)."""
+        triangles = self.vertices[self.faces]
+        e1 = triangles[:, 1] - triangles[:, 0]
+        e2 = triangles[:, 2] - triangles[:, 0]
+        g11, g12, g22 = _dot3(e1, e1), _dot3(e1, e2), _dot3(e2, e2)
+        det = g11 * g22 - g12 * g12
+        return np.column_stack([triangles[:, 0], e1, e2, g11, g12, g22, det])
+
+    @cached_property
+    def layout_edges(self) -> np.ndarray:
+        """(M, 9) per working face: the layout's edge vectors p_(i+1) - p_i (3 x 2) and their lengths (3), for
+        clipping (`_clip_to_layout`)."""
+        edge = np.roll(self.layout, -1, axis=1) - self.layout  # (M, 3, 2)
+        return np.column_stack([edge.reshape(-1, 6), _length2d(edge.reshape(-1, 2)).reshape(-1, 3)])
+
 
 def seeds(mesh: SeedMesh, sources, weights, surface_tolerance_mm: float | None):
     """Vertex seeds (vertex (a,), value (a,), id (a,)), window seeds (half-edge (b,), window (b, 7),
@@ -240,13 +266,21 @@ def _polyline_seeds(mesh: SeedMesh, polylines, w, surface_tolerance_mm):
 def _faces_near_pieces(mesh: SeedMesh, start_face, end_face):
     """(piece (r,), face (r,)): each piece with every face that shares a vertex with its start or end
     face, without repeats."""
+    if start_face is end_face:  # pieces in one face each: the faces round its 3 vertices, looked up
+        ring, start = mesh.face_rings
+        counts = start[start_face + 1] - start[start_face]
+        piece = np.repeat(np.arange(len(start_face)), counts)
+        offset = np.arange(len(piece)) - np.repeat(np.cumsum(counts) - counts, counts)
+        return piece, ring[np.repeat(start[start_face], counts) + offset]
+    return _faces_around(mesh, np.concatenate([mesh.faces[start_face], mesh.faces[end_face]], axis=1))
+
+
+def _faces_around(mesh: SeedMesh, corners):
+    """(row (r,), face (r,)): for each row of vertices corners (P, k), every face round them, without repeats,
+    in increasing order of row, then face."""
     face_of_corner, start = mesh.vertex_faces
-    if start_face is end_face:  # pieces in one face each: its 3 vertices (the same faces, fewer repeats)
-        corners = mesh.faces[start_face]  # (P, 3) vertices
-    else:
-        corners = np.concatenate([mesh.faces[start_face], mesh.faces[end_face]], axis=1)  # (P, 6) vertices
     counts = start[corners + 1] - start[corners]
-    piece = np.repeat(np.repeat(np.arange(len(start_face)), corners.shape[1]), counts.ravel())
+    piece = np.repeat(np.repeat(np.arange(len(corners)), corners.shape[1]), counts.ravel())
     first = np.repeat(start[corners].ravel(), counts.ravel())
     offset = np.arange(len(first)) - np.repeat(np.cumsum(counts.ravel()) - counts.ravel(), counts.ravel())
     face = face_of_corner[first + offset]
@@ -259,12 +293,11 @@ def _segment_seeds(mesh: SeedMesh, faces, start, end, w, ids):
     (the part outside a face's plane is not on the surface there): the in-face distance of the faces'
     vertices to the clipped part, and a segment window of it on each edge of the faces, seen from
     beyond."""
-    tri = mesh.vertices[mesh.faces[faces]]
     layout = mesh.layout[faces]
-    bary_start, bary_end = _barycentric_pair(start, end, tri)
+    bary_start, bary_end = _barycentric_pair(start, end, mesh.face_frames[faces])
     a = np.einsum("ki,kij->kj", bary_start, layout)  # (k, 2) segment ends in the layout
     b = np.einsum("ki,kij->kj", bary_end, layout)
-    lo, hi = _clip_to_layout(a, b - a, layout)
+    lo, hi = _clip_to_layout(a, b - a, layout, mesh.layout_edges[faces])
     # only the faces the segment runs through seed anything: the rest is worked out for those rows alone
     # (every step below is row by row, so the seeds are the same as computed for all rows and then kept)
     inside = np.flatnonzero(hi >= lo)
@@ -285,18 +318,20 @@ def _segment_seeds(mesh: SeedMesh, faces, start, end, w, ids):
     return vertex_seeds, (twin[keep], window, np.repeat(ids, 3)[keep])
 
 
-def _clip_to_layout(start: np.ndarray, direction: np.ndarray, layout: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _clip_to_layout(start: np.ndarray, direction: np.ndarray, layout: np.ndarray,
+                    layout_edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Parameters [lo, hi] (k,) of the part of segments start + t direction, t in [0, 1], inside the
-    triangles layout (k, 3, 2) (counter-clockwise); lo > hi where a segment misses its triangle."""
+    triangles layout (k, 3, 2) (counter-clockwise), whose edges and their lengths are layout_edges (k, 9)
+    (SeedMesh.layout_edges); lo > hi where a segment misses its triangle."""
     lo = np.zeros(len(start))
     hi = np.ones(len(start))
     reach = _length2d(direction)
     for i in range(3):
-        p, q = layout[:, i], layout[:, (i + 1) % 3]
-        edge = q - p
+        p = layout[:, i]
+        edge = layout_edges[:, 2 * i:2 * i + 2]
         # inside: cross(edge, x - p) >= -slack, linear in t: c0 + t c1 (slack: round-off of a segment
         # lying on the edge itself, as a piece of a boundary polyline does)
-        size = _length2d(edge)
+        size = layout_edges[:, 6 + i]
         slack = 1e-9 * size * (size + reach)
         c0 = edge[:, 0] * (start[:, 1] - p[:, 1]) - edge[:, 1] * (start[:, 0] - p[:, 0]) + slack
         c1 = edge[:, 0] * direction[:, 1] - edge[:, 1] * direction[:, 0]
@@ -334,16 +369,14 @@ def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
-def _barycentric_pair(first: np.ndarray, second: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """_barycentric of two point sets (k, 3) in the same triangles (k, 3, 3), sharing the triangles' Gram
-    matrix: the same values as two _barycentric calls."""
-    e1 = triangles[:, 1] - triangles[:, 0]
-    e2 = triangles[:, 2] - triangles[:, 0]
-    g11, g12, g22 = _dot3(e1, e1), _dot3(e1, e2), _dot3(e2, e2)
-    det = g11 * g22 - g12 * g12
+def _barycentric_pair(first: np.ndarray, second: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """_barycentric of two point sets (k, 3) in the same triangles, given by their frames (k, 13)
+    (SeedMesh.face_frames): the same values as two _barycentric calls."""
+    origin, e1, e2 = frames[:, 0:3], frames[:, 3:6], frames[:, 6:9]
+    g11, g12, g22, det = frames[:, 9], frames[:, 10], frames[:, 11], frames[:, 12]
     out = []
     for points in (first, second):
-        q = points - triangles[:, 0]
+        q = points - origin
         r1, r2 = _dot3(q, e1), _dot3(q, e2)
         l1 = (g22 * r1 - g12 * r2) / det
         l2 = (g11 * r2 - g12 * r1) / det

@@ -347,7 +347,7 @@ def search_point_task(token: str, problem: PointProblem, p_index: int) -> PointO
         if state is None:
             surface = Surface(problem.vertices, problem.faces, given_normals=problem.given_normals, name=problem.name,
                               exact_geodesics=problem.exact_geodesics)
-            state = _worker_state[token] = (surface, face_neighbours(surface.faces), edge_table(surface.faces))
+            state = _worker_state[token] = (surface, face_neighbours(surface.faces), edge_table(surface.faces, across=True))
         surface, neighbours, edges = state
         return search_point(surface, int(problem.sample_face[p_index]), problem.sample_bary[p_index], p_index,
                             problem.settings, neighbours=neighbours, edges=edges)
@@ -408,7 +408,7 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
     samples = resample_uniform(surface.vertices, surface.faces, surface.vertex_normals, sample_spacing, seed=seed)
     settings = GridSettings(float(spacing_mm), radius, group, n_directions, n_refine)
     neighbours = face_neighbours(surface.faces)
-    edges = edge_table(surface.faces)
+    edges = edge_table(surface.faces, across=True)
     solver = surface.geodesic_solver
     if workers > 1 or scheduler:
         outcomes = search_points_on_cluster(surface, samples, settings, workers, scheduler, progress)
