@@ -194,9 +194,9 @@ def _level_pieces(values, faces, levels, face_edges) -> _Pieces:
     start = np.cumsum(count) - count
     face = np.repeat(np.arange(len(faces), dtype=np.int64), count)
     rank = np.arange(len(face)) - np.repeat(start - first, count)
-    flags = corner_rank[face] > rank[:, None]  # (c, 3) corners above the level
+    flags = np.take(corner_rank, face, axis=0) > rank[:, None]  # (c, 3) corners above the level
     lone = _lone_corner(flags)
-    lone_above = flags[np.arange(len(face)), lone]
+    lone_above = flags.ravel()[3 * np.arange(len(face)) + lone]
     # around a lone corner above, the piece runs from the corner's outgoing edge to its incoming edge
     before = (lone + 2) % 3
     entry_half = 3 * face + np.where(lone_above, lone, before)
@@ -306,15 +306,16 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
     point_face[last_row] = pieces.face[open_end]
     node_level = np.repeat(level, sizes)
 
-    a, b = edges[node_edge, 0], edges[node_edge, 1]
+    ends = np.take(edges, node_edge, axis=0)
+    a, b = ends[:, 0], ends[:, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = (levels[node_level] - values[a]) / (values[b] - values[a])
     t = np.clip(lam, 0.0, 1.0)
     s = 1.0 - t
     points = _blend(vertices, a, b, s, t)
     normals = _blend(vertex_normals, a, b, s, t)
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    corners = faces[point_face]  # (k, 3)
+    normals /= _row_norms(normals)[:, None]
+    corners = np.take(faces, point_face, axis=0)  # (k, 3)
     bary = (corners == a[:, None]) * s[:, None] + (corners == b[:, None]) * t[:, None]
 
     starts = offset
@@ -322,7 +323,7 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
     size = np.abs(points)
     size = np.maximum(np.maximum(size[:, 0], size[:, 1]), size[:, 2])
     scale = np.maximum(1.0, np.maximum.reduceat(size, starts))
-    step = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    step = _row_norms(np.diff(points, axis=0))
     keep = np.ones(n_rows, dtype=bool)
     keep[1:] = step > 1e-12 * np.repeat(scale, sizes)[1:]
     keep[starts] = True
@@ -337,7 +338,8 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
             kept_count[j] -= 1
     if not keep.all():
         kept_rows = np.flatnonzero(keep)
-        points, point_face, bary, normals = points[kept_rows], point_face[kept_rows], bary[kept_rows], normals[kept_rows]
+        points, bary, normals = (np.take(x, kept_rows, axis=0) for x in (points, bary, normals))
+        point_face = point_face[kept_rows]
     kept_stop = np.cumsum(kept_count)
     kept_start = kept_stop - kept_count
     for j, (lo, hi) in enumerate(zip(kept_start.tolist(), kept_stop.tolist())):
@@ -347,12 +349,18 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
 
 def _blend(table: np.ndarray, a: np.ndarray, b: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
     """table[a] * s + table[b] * t (k, 3) for rows a, b (k,) and weights s, t (k,), with fewer temporaries."""
-    out = table[a]
+    out = np.take(table, a, axis=0)
     out *= s[:, None]
-    other = table[b]
+    other = np.take(table, b, axis=0)
     other *= t[:, None]
     out += other
     return out
+
+
+def _row_norms(vectors: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(vectors, axis=1) of rows (k, 3), summed in the same order, without its overhead."""
+    x, y, z = vectors[:, 0], vectors[:, 1], vectors[:, 2]
+    return np.sqrt(x * x + y * y + z * z)
 
 
 def walked_level_isolines(vertices, faces, values, level, edges, face_edges, vertex_normals) -> list[Isoline]:

@@ -293,15 +293,15 @@ def _segment_seeds(mesh: SeedMesh, faces, start, end, w, ids):
     (the part outside a face's plane is not on the surface there): the in-face distance of the faces'
     vertices to the clipped part, and a segment window of it on each edge of the faces, seen from
     beyond."""
-    layout = mesh.layout[faces]
-    bary_start, bary_end = _barycentric_pair(start, end, mesh.face_frames[faces])
+    layout = np.take(mesh.layout, faces, axis=0)
+    bary_start, bary_end = _barycentric_pair(start, end, np.take(mesh.face_frames, faces, axis=0))
     a = np.einsum("ki,kij->kj", bary_start, layout)  # (k, 2) segment ends in the layout
     b = np.einsum("ki,kij->kj", bary_end, layout)
-    lo, hi = _clip_to_layout(a, b - a, layout, mesh.layout_edges[faces])
+    lo, hi = _clip_to_layout(a, b - a, layout, np.take(mesh.layout_edges, faces, axis=0))
     # only the faces the segment runs through seed anything: the rest is worked out for those rows alone
     # (every step below is row by row, so the seeds are the same as computed for all rows and then kept)
     inside = np.flatnonzero(hi >= lo)
-    faces, layout, a, b, lo, hi, w, ids = (x[inside] for x in (faces, layout, a, b, lo, hi, w, ids))
+    faces, layout, a, b, lo, hi, w, ids = (np.take(x, inside, axis=0) for x in (faces, layout, a, b, lo, hi, w, ids))
     a_in = a + lo[:, None] * (b - a)
     b_in = a + hi[:, None] * (b - a)
     seg = b_in - a_in
@@ -309,12 +309,13 @@ def _segment_seeds(mesh: SeedMesh, faces, start, end, w, ids):
     t = np.clip(np.einsum("kij,kj->ki", layout - a_in[:, None, :], seg) / length2[:, None], 0.0, 1.0)
     foot = a_in[:, None, :] + t[..., None] * seg[:, None, :]
     rho = np.linalg.norm(foot - layout, axis=2)
-    vertex_seeds = (mesh.faces[faces].ravel(), (rho - w[:, None]).ravel(), np.repeat(ids, 3))
+    vertex_seeds = (np.take(mesh.faces, faces, axis=0).ravel(), (rho - w[:, None]).ravel(), np.repeat(ids, 3))
     half_edge = (3 * faces[:, None] + np.arange(3)[None, :]).ravel()
     twin = mesh.twin[half_edge]
     keep = twin >= 0
-    window = _edge_windows(np.repeat(a_in, 3, axis=0)[keep], np.repeat(b_in, 3, axis=0)[keep],
-                           np.repeat(-w, 3)[keep], mesh.unfold[half_edge[keep]], mesh.len_next.ravel()[twin[keep]])
+    window = _edge_windows(np.compress(keep, np.repeat(a_in, 3, axis=0), axis=0),
+                           np.compress(keep, np.repeat(b_in, 3, axis=0), axis=0), np.repeat(-w, 3)[keep],
+                           np.take(mesh.unfold, half_edge[keep], axis=0), mesh.len_next.ravel()[twin[keep]])
     return vertex_seeds, (twin[keep], window, np.repeat(ids, 3)[keep])
 
 
@@ -459,8 +460,9 @@ def face_segment_seeds(mesh: SeedMesh, faces, start, end):
     offset = np.arange(len(segment)) - np.repeat(np.cumsum(parts) - parts, parts)
     t0 = (offset / parts[segment])[:, None]
     t1 = ((offset + 1) / parts[segment])[:, None]
-    part_start = start[segment] + t0 * direction[segment]
-    part_end = start[segment] + t1 * direction[segment]
+    start_of, direction_of = np.take(start, segment, axis=0), np.take(direction, segment, axis=0)
+    part_start = start_of + t0 * direction_of
+    part_end = start_of + t1 * direction_of
     # each part in the working faces of its input face and the faces across their edges (a part ending on
     # an edge seeds the face beyond it too, as a located polyline does)
     order, first = mesh.children
@@ -471,7 +473,8 @@ def face_segment_seeds(mesh: SeedMesh, faces, start, end):
     near, candidate = _faces_near_pieces(mesh, own, own)
     piece = piece[near]
     zero = np.zeros(len(piece))
-    vertex_seeds, window_seeds = _segment_seeds(mesh, candidate, part_start[piece], part_end[piece], zero,
+    vertex_seeds, window_seeds = _segment_seeds(mesh, candidate, np.take(part_start, piece, axis=0),
+                                                np.take(part_end, piece, axis=0), zero,
                                                 np.zeros(len(piece), dtype=np.int64))
     on_source = vertex_seeds[0][vertex_seeds[1] <= 1e-9 * mesh.mean_edge_3d]
     return vertex_seeds, window_seeds, on_source

@@ -111,6 +111,20 @@ def line_curvatures(points, normals, counts, closed, *, segment_normals=None, ed
     and inner (N,) bool: the points that turn (all points of a closed line, all but the two ends of an
     open one; none of a line of fewer than 3 points).
     """
+    edges = None
+    if segment_normals is not None and edge_directions is not None:
+        edge_directions = np.asarray(edge_directions, dtype=np.float64)
+        rows = np.flatnonzero((edge_directions != 0.0).any(axis=1))  # a zero row is no edge
+        edges = (np.asarray(segment_normals, dtype=np.float64), rows, np.take(edge_directions, rows, axis=0))
+    return _curvatures(points, normals, counts, closed, edges)
+
+
+def _curvatures(points, normals, counts, closed, edges):
+    """line_curvatures with the unfolding data given as edges = (segment_normals (N, 3), edge_rows (r,) the
+    increasing rows of the points inside a mesh edge, edge_vectors (r, 3) those edges' directions), or None.
+
+    Every step is row by row, so working out a quantity for some rows only gives the same values there.
+    """
     points = np.asarray(points, dtype=np.float64)
     normals = _unit(np.asarray(normals, dtype=np.float64))
     counts = np.asarray(counts, dtype=np.int64)
@@ -118,43 +132,52 @@ def line_curvatures(points, normals, counts, closed, *, segment_normals=None, ed
     n = len(points)
     geodesic, normal = np.zeros(n), np.zeros(n)
     first = np.cumsum(counts) - counts                   # (L,) row of each line's first point
-    line = np.repeat(np.arange(len(counts)), counts)     # (N,) line of each point
-    position = np.arange(n) - first[line]                # (N,) index within its line
-    length_of = counts[line]
+    last = first + counts - 1
+    some = counts > 0
     # the following and preceding point in the line (a line's last point is followed by its first)
-    following_row = np.where(position == length_of - 1, first[line], np.arange(n) + 1)
-    preceding_row = np.where(position == 0, first[line] + length_of - 1, np.arange(n) - 1)
-    inner_mask = (length_of >= 3) & (closed[line] | ((position >= 1) & (position <= length_of - 2)))
+    following_row = np.arange(1, n + 1)
+    following_row[last[some]] = first[some]
+    preceding_row = np.arange(-1, n - 1)
+    preceding_row[first[some]] = last[some]
+    inner_mask = np.repeat(counts >= 3, counts)
+    ends = (counts >= 3) & ~closed
+    inner_mask[first[ends]] = False
+    inner_mask[last[ends]] = False
     if n == 0 or not inner_mask.any():
         return geodesic, normal, inner_mask
-    following = points[following_row] - points  # segment j -> j + 1 (the last one closes the loop)
+    following = np.take(points, following_row, axis=0)
+    following -= points  # segment j -> j + 1 (the last one closes the loop)
     lengths = _norm3(following)
     direction = following / np.where(lengths > 0.0, lengths, 1.0)[:, None]  # _unit(following)
     # normal turn of each segment, in the plane spanned by its direction and the mean of its end normals
-    n_next = normals[following_row]
+    n_next = np.take(normals, following_row, axis=0)
     mean = _unit(normals + n_next)
     side = _unit(_cross(mean, direction))
     turn = _signed_angle(normals, n_next, side)  # positive when the normal tilts forwards (convex side)
     inner = np.flatnonzero(inner_mask)
     before = preceding_row[inner]
-    incoming, outgoing = direction[before], direction[inner]
     valid = (lengths[before] > 0.0) & (lengths[inner] > 0.0)
     kappa_g = np.empty(len(inner))
     projected = np.ones(len(inner), dtype=bool)  # the points whose turn is measured in the tangent plane
-    if segment_normals is not None and edge_directions is not None:
-        edge = _unit(np.asarray(edge_directions, dtype=np.float64)[inner])
-        on_edge = np.flatnonzero(_norm3(edge) > 0.5)
-        seg_n = np.asarray(segment_normals, dtype=np.float64)
+    if edges is not None:
+        segment_normals, edge_rows, edge_vectors = edges
+        edge = _unit(edge_vectors)
+        usable = _norm3(edge) > 0.5
+        usable &= inner_mask[edge_rows]
+        # the positions in `inner` of the points inside an edge
+        on_edge = (np.cumsum(inner_mask) - 1)[edge_rows[usable]]
+        edge = np.compress(usable, edge, axis=0)
+        at, behind = inner[on_edge], before[on_edge]
+        face_normal = _unit(segment_normals)
         # the angle of each segment to the edge, measured in its own face; unfolding keeps both
-        edge = edge[on_edge]
-        unfolded = (_signed_angle(edge, outgoing[on_edge], _unit(seg_n[inner[on_edge]]))
-                    - _signed_angle(edge, incoming[on_edge], _unit(seg_n[before[on_edge]])))
+        unfolded = (_signed_angle(edge, np.take(direction, at, axis=0), np.take(face_normal, at, axis=0))
+                    - _signed_angle(edge, np.take(direction, behind, axis=0), np.take(face_normal, behind, axis=0)))
         kappa_g[on_edge] = (unfolded + np.pi) % (2.0 * np.pi) - np.pi
         projected[on_edge] = False
     # the others: projection onto the tangent plane at the point
     rows = np.flatnonzero(projected)
-    normal_at = normals[inner[rows]]
-    incoming, outgoing = incoming[rows], outgoing[rows]
+    normal_at = np.take(normals, inner[rows], axis=0)
+    incoming, outgoing = np.take(direction, before[rows], axis=0), np.take(direction, inner[rows], axis=0)
     a = _unit(incoming - np.einsum("ij,ij->i", incoming, normal_at)[:, None] * normal_at)
     b = _unit(outgoing - np.einsum("ij,ij->i", outgoing, normal_at)[:, None] * normal_at)
     kappa_g[rows] = _signed_angle(a, b, normal_at)
@@ -183,21 +206,24 @@ def isolines_curvatures(lines, vertices: np.ndarray, faces: np.ndarray, face_nor
         return np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
     face = np.concatenate([line.face for line in lines]).astype(np.int64)
     bary = np.concatenate([line.bary for line in lines])
-    corners = faces[face]  # (N, 3)
     # a point inside an edge has exactly one barycentric coordinate 0: the edge joins the other two corners
     zero = bary < 1e-9
-    inside_edge = zero.sum(axis=1) == 1
-    opposite = np.argmax(zero, axis=1)
-    rows = np.arange(len(corners))
-    start = corners[rows, (opposite + 1) % 3]
-    end = corners[rows, (opposite + 2) % 3]
-    edge = np.where(inside_edge[:, None], vertices[end] - vertices[start], 0.0)
+    z0, z1, z2 = zero[:, 0], zero[:, 1], zero[:, 2]
+    rows = np.flatnonzero((z0 ^ z1 ^ z2) & ~(z0 & z1 & z2))
+    opposite = np.where(z0[rows], 0, np.where(z1[rows], 1, 2))
+    corners = np.take(faces, face[rows], axis=0).ravel()
+    first = 3 * np.arange(len(rows))
+    start = corners[first + (opposite + 1) % 3]
+    end = corners[first + (opposite + 2) % 3]
+    vertices = np.asarray(vertices, dtype=np.float64)
+    edge = np.take(vertices, end, axis=0)
+    edge -= np.take(vertices, start, axis=0)
     # segment j -> j + 1 lies in the face of point j (level_sets: the face of the piece that leaves it; an
     # open line's last row is never used)
-    return line_curvatures(np.concatenate([line.points for line in lines]),
-                           np.concatenate([line.normals for line in lines]),
-                           np.array([len(line.points) for line in lines]), np.array([line.closed for line in lines]),
-                           segment_normals=face_normals[face], edge_directions=edge)
+    return _curvatures(np.concatenate([line.points for line in lines]),
+                       np.concatenate([line.normals for line in lines]),
+                       np.array([len(line.points) for line in lines]), np.array([line.closed for line in lines]),
+                       (np.take(face_normals, face, axis=0), rows, edge))
 
 
 def grouped_absolute_sum(values: np.ndarray, group: int, closed: bool) -> float:
