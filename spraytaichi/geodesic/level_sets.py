@@ -187,13 +187,23 @@ def _level_pieces(values, faces, levels, face_edges) -> _Pieces:
     """
     order = np.argsort(levels, kind="stable")
     rank_of_vertex = np.searchsorted(levels[order], values, side="left")  # (n,) levels below each value
-    corner_rank = rank_of_vertex[faces]  # (m, 3)
-    first = np.minimum(np.minimum(corner_rank[:, 0], corner_rank[:, 1]), corner_rank[:, 2])
-    stop = np.maximum(np.maximum(corner_rank[:, 0], corner_rank[:, 1]), corner_rank[:, 2])
+    # small ranks in a small integer type: the gathers and comparisons over all faces move less memory
+    rank_of_vertex = rank_of_vertex.astype(np.int8 if len(levels) < 127 else np.int64)
+    corner_rank = np.take(rank_of_vertex, faces)  # (m, 3)
+    by_corner = corner_rank.T.copy()  # (3, m): contiguous columns compare several times faster
+    first = np.minimum(np.minimum(by_corner[0], by_corner[1]), by_corner[2])
+    stop = np.maximum(np.maximum(by_corner[0], by_corner[1]), by_corner[2])
     count = stop - first
-    start = np.cumsum(count) - count
-    face = np.repeat(np.arange(len(faces), dtype=np.int64), count)
-    rank = np.arange(len(face)) - np.repeat(start - first, count)
+    if count.max(initial=0) <= 1:  # at most one level per face (levels further apart than faces are wide)
+        face = np.flatnonzero(count.astype(bool))
+        start = np.zeros(len(faces), dtype=np.int64)
+        start[face] = np.arange(len(face))
+        rank = first[face].astype(np.int64)
+    else:
+        count = count.astype(np.int64)
+        start = np.cumsum(count) - count
+        face = np.repeat(np.arange(len(faces), dtype=np.int64), count)
+        rank = np.arange(len(face)) - np.repeat(start - first, count)
     flags = np.take(corner_rank, face, axis=0) > rank[:, None]  # (c, 3) corners above the level
     lone = _lone_corner(flags)
     lone_above = flags.ravel()[3 * np.arange(len(face)) + lone]

@@ -244,8 +244,14 @@ def grouped_absolute_sums(values: np.ndarray, counts: np.ndarray, closed: np.nda
     if group < 1:
         raise GeodesicError(f"the curvature group size must be >= 1, got {group}")
     values = np.asarray(values, dtype=np.float64)
-    counts = np.asarray(counts, dtype=np.int64)
-    closed = np.asarray(closed, dtype=bool)
+    source, group_line = _group_layout(np.asarray(counts, dtype=np.int64), np.asarray(closed, dtype=bool), group,
+                                       len(values))
+    return _group_totals(values, source, group_line, group, len(counts))
+
+
+def _group_layout(counts: np.ndarray, closed: np.ndarray, group: int, n_values: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where the groups of grouped_absolute_sums take their values: source (G * group,) rows of the values
+    (n_values, one past the last row, for the zeros that fill up an open line) and the line of each group (G,)."""
     pad = (-counts) % group
     size = counts + pad                                      # values per line after padding
     line = np.repeat(np.arange(len(counts)), size)
@@ -253,12 +259,17 @@ def grouped_absolute_sums(values: np.ndarray, counts: np.ndarray, closed: np.nda
     first = np.cumsum(counts) - counts
     m = counts[line]
     wrapped = first[line] + slot % np.maximum(m, 1)
+    source = np.where((slot < m) | closed[line], wrapped, n_values)
+    return source, line[::group]
+
+
+def _group_totals(values: np.ndarray, source: np.ndarray, group_line: np.ndarray, group: int,
+                  n_lines: int) -> np.ndarray:
+    """(L,) the sums of |group sums| per line for values (V,) laid out by _group_layout."""
     padded = np.concatenate([values, [0.0]])                 # the last entry: the zero of an open line's fill
-    source = np.where((slot < m) | closed[line], wrapped, len(values))
     groups = np.abs(padded[source].reshape(-1, group).sum(axis=1))
-    totals = np.zeros(len(counts))
-    np.add.at(totals, line[::group], groups)
-    return totals
+    # bincount adds each line's groups in order from 0, as np.add.at does
+    return np.bincount(group_line, weights=groups, minlength=n_lines)
 
 
 @dataclass
@@ -282,13 +293,16 @@ def direction_objectives(lines, vertices: np.ndarray, faces: np.ndarray, *, grou
     if not lines:
         return DirectionObjectives(count=0, normal=0.0, geodesic=0.0)
     kappa_g, kappa_n, inner = isolines_curvatures(lines, vertices, faces, face_normals)
+    if group < 1:
+        raise GeodesicError(f"the curvature group size must be >= 1, got {group}")
     closed = np.array([line.closed for line in lines])
+    counts = np.array([len(line.points) for line in lines])
     # the values that enter the groups, line by line: every point of a closed line, all but the two ends of
     # an open one (a line of fewer than 3 points turns nowhere and adds nothing)
-    line = np.repeat(np.arange(len(lines)), [len(line.points) for line in lines])
-    kept = np.bincount(line[inner], minlength=len(lines))
-    normal = float(grouped_absolute_sums(kappa_n[inner], kept, closed, group).sum())
-    geodesic = float(grouped_absolute_sums(kappa_g[inner], kept, closed, group).sum())
+    kept = np.where(counts >= 3, np.where(closed, counts, counts - 2), 0)
+    source, group_line = _group_layout(kept, closed, group, int(kept.sum()))
+    normal = float(_group_totals(kappa_n[inner], source, group_line, group, len(lines)).sum())
+    geodesic = float(_group_totals(kappa_g[inner], source, group_line, group, len(lines)).sum())
     return DirectionObjectives(count=len(lines), normal=normal, geodesic=geodesic)
 
 
