@@ -289,7 +289,7 @@ def _chain_order(successor: np.ndarray, pieces: _Pieces):
 
 
 def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces: _Pieces, successor):
-    """Yield (level index, Isoline) for manifold pieces linked by successor (c,), ordered like
+    """[(level index, Isoline)] for manifold pieces linked by successor (c,), ordered like
     `walked_level_isolines`: per level the open lines by the face of their first piece, then the loops by the
     lowest face on them, each loop starting at the entry of that face."""
     heads, closed, distance, end = _chain_order(successor, pieces)
@@ -350,11 +350,15 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
         kept_rows = np.flatnonzero(keep)
         points, bary, normals = (np.take(x, kept_rows, axis=0) for x in (points, bary, normals))
         point_face = point_face[kept_rows]
-    kept_stop = np.cumsum(kept_count)
-    kept_start = kept_stop - kept_count
-    for j, (lo, hi) in enumerate(zip(kept_start.tolist(), kept_stop.tolist())):
-        yield int(level[j]), Isoline(value=float(levels[level[j]]), points=points[lo:hi], face=point_face[lo:hi],
-                                     bary=bary[lo:hi], normals=normals[lo:hi], closed=bool(closed[j]))
+    kept_stop = np.cumsum(kept_count).tolist()
+    on_surface = np.ones(len(points), dtype=bool)
+    lines, lo = [], 0
+    # every line a slice of the same arrays (each its own rows)
+    for index, value, is_closed, hi in zip(level.tolist(), levels[level].tolist(), closed.tolist(), kept_stop):
+        lines.append((index, Isoline(value=value, points=points[lo:hi], face=point_face[lo:hi], bary=bary[lo:hi],
+                                     normals=normals[lo:hi], closed=is_closed, on_surface=on_surface[lo:hi])))
+        lo = hi
+    return lines
 
 
 def _blend(table: np.ndarray, a: np.ndarray, b: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -214,18 +214,20 @@ def straightest_geodesics(surface, face, bary, directions, length: float, *,
         corners = vertices[faces[f]]                                        # (a, 3, 3)
         hit_t, hit_edge = _exit_edges(corners, point[walking], d[walking], came_from[walking])
         ends = ~np.isfinite(hit_t) | (hit_t >= left[walking])
-        done = walking[ends]                                                # the walk ends inside this face
-        point[done] += left[done, None] * d[done]
-        _finish(out, done, point, face, _barycentrics(corners[ends], point[done]), float(length), False)
-        walking, f, corners, hit_t, hit_edge = (walking[~ends], f[~ends], corners[~ends], hit_t[~ends],
-                                                hit_edge[~ends])
+        if ends.any():  # (most steps end no walk: their bookkeeping is skipped)
+            done = walking[ends]                                            # the walk ends inside this face
+            point[done] += left[done, None] * d[done]
+            _finish(out, done, point, face, _barycentrics(corners[ends], point[done]), float(length), False)
+            walking, f, corners, hit_t, hit_edge = (walking[~ends], f[~ends], corners[~ends], hit_t[~ends],
+                                                    hit_edge[~ends])
         point[walking] += hit_t[:, None] * d[walking]
         left[walking] -= hit_t
         nxt = neighbours[f, hit_edge]
         rim = nxt < 0                                                       # the walk leaves the mesh here
-        _finish(out, walking[rim], point, face, _barycentrics(corners[rim], point[walking[rim]]),
-                float(length) - left[walking[rim]], True)
-        walking, f, corners, hit_edge, nxt = walking[~rim], f[~rim], corners[~rim], hit_edge[~rim], nxt[~rim]
+        if rim.any():
+            _finish(out, walking[rim], point, face, _barycentrics(corners[rim], point[walking[rim]]),
+                    float(length) - left[walking[rim]], True)
+            walking, f, corners, hit_edge, nxt = walking[~rim], f[~rim], corners[~rim], hit_edge[~rim], nxt[~rim]
         # rotate the direction about the shared edge so that the old face normal becomes the new one
         rows = np.arange(len(walking))
         a, b = corners[rows, hit_edge], corners[rows, (hit_edge + 1) % 3]
