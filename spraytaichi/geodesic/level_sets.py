@@ -102,6 +102,26 @@ def isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_va
     Returns a flat list of Isoline (several per iso-value where the level set has several pieces).
     Raises GeodesicError for non-finite values or an iso-value outside [min(values), max(values)].
     """
+    return _all_levels_isolines(*_checked_input(vertices, faces, values, iso_values, vertex_normals, edges))
+
+
+def packed_isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_values, *,
+                    vertex_normals: np.ndarray | None = None, edges: tuple | None = None) -> PackedIsolines | None:
+    """isolines(...) as one PackedIsolines (the same lines, points and values, without an Isoline object per
+    line), or None where some level crosses a non-manifold edge (then use `isolines`). Arguments and errors as
+    in `isolines`."""
+    vertices, faces, values, levels, edges, face_edges, across, vertex_normals = _checked_input(
+        vertices, faces, values, iso_values, vertex_normals, edges)
+    pieces = _level_pieces(values, faces, levels, face_edges)
+    successor, bad = _link_pieces(pieces, face_edges, across)
+    if bad.any():
+        return None
+    return _packed_chains(vertices, faces, values, levels, edges, vertex_normals, pieces, successor)
+
+
+def _checked_input(vertices, faces, values, iso_values, vertex_normals, edges):
+    """The arguments of `isolines` as arrays, checked: vertices, faces, values, levels, edges, face_edges,
+    across, vertex_normals."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     values = np.asarray(values, dtype=np.float64)
@@ -123,7 +143,36 @@ def isolines(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray, iso_va
         edges = edge_table(faces, across=True)
     edge_list, face_edges = edges[0], edges[1]
     across = edges[2] if len(edges) > 2 else face_across(face_edges, len(edge_list))
-    return _all_levels_isolines(vertices, faces, values, levels, edge_list, face_edges, across, vertex_normals)
+    return vertices, faces, values, levels, edge_list, face_edges, across, vertex_normals
+
+
+@dataclass
+class PackedIsolines:
+    """The isolines of one `isolines` call (in the same order) as one block of points: points (P, 3), face (P,),
+    bary (P, 3) and normals (P, 3) as in Isoline, line after line; half_edge (P,) the half-edge 3 f + k the
+    point lies on (the edge from corner k to k + 1 of its face f); start (L + 1,): line i is rows
+    start[i]:start[i + 1]; level (L,) the index of its iso-value, value (L,) the iso-value, closed (L,) bool."""
+
+    points: np.ndarray
+    face: np.ndarray
+    bary: np.ndarray
+    normals: np.ndarray
+    half_edge: np.ndarray
+    start: np.ndarray
+    level: np.ndarray
+    value: np.ndarray
+    closed: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.level)
+
+    def lines(self) -> list[Isoline]:
+        """The Isolines, each a slice of the block's arrays (its own rows)."""
+        on_surface = np.ones(len(self.points), dtype=bool)
+        bounds = self.start.tolist()
+        return [Isoline(value=value, points=self.points[lo:hi], face=self.face[lo:hi], bary=self.bary[lo:hi],
+                        normals=self.normals[lo:hi], closed=closed, on_surface=on_surface[lo:hi])
+                for value, closed, lo, hi in zip(self.value.tolist(), self.closed.tolist(), bounds[:-1], bounds[1:])]
 
 
 def _all_levels_isolines(vertices, faces, values, levels, edges, face_edges, across, vertex_normals) -> list[Isoline]:
@@ -149,8 +198,8 @@ def _all_levels_isolines(vertices, faces, values, levels, edges, face_edges, acr
         successor = np.where(successor >= 0, renumber[np.maximum(successor, 0)], -1)[good]
         pieces = pieces.subset(good)
     if len(successor):
-        for level_index, line in _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces,
-                                                   successor):
+        packed = _packed_chains(vertices, faces, values, levels, edges, vertex_normals, pieces, successor)
+        for level_index, line in zip(packed.level.tolist(), packed.lines()):
             by_level[level_index].append(line)
     return [line for lines in by_level for line in lines]
 
@@ -288,10 +337,11 @@ def _chain_order(successor: np.ndarray, pieces: _Pieces):
     return heads, on_loop[heads], distance, end
 
 
-def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pieces: _Pieces, successor):
-    """[(level index, Isoline)] for manifold pieces linked by successor (c,), ordered like
-    `walked_level_isolines`: per level the open lines by the face of their first piece, then the loops by the
-    lowest face on them, each loop starting at the entry of that face."""
+def _packed_chains(vertices, faces, values, levels, edges, vertex_normals, pieces: _Pieces,
+                   successor) -> PackedIsolines:
+    """The lines of manifold pieces linked by successor (c,), ordered like `walked_level_isolines`: per level
+    the open lines by the face of their first piece, then the loops by the lowest face on them, each loop
+    starting at the entry of that face."""
     heads, closed, distance, end = _chain_order(successor, pieces)
     level = pieces.level[heads]
     chain_sort = np.lexsort((pieces.face[heads], closed, level))
@@ -307,13 +357,14 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
     row = offset[chain] + n_pieces[chain] - 1 - distance
     n_rows = int(sizes.sum())
     node_edge = np.empty(n_rows, dtype=np.int64)
-    point_face = np.empty(n_rows, dtype=np.int64)
+    node_half = np.empty(n_rows, dtype=np.int64)
     node_edge[row] = pieces.entry
-    point_face[row] = pieces.face
+    node_half[row] = pieces.entry_half
     open_end = end[heads[~closed]]
     last_row = (offset + n_pieces)[~closed]
     node_edge[last_row] = pieces.exit[open_end]
-    point_face[last_row] = pieces.face[open_end]
+    node_half[last_row] = pieces.exit_half[open_end]
+    point_face = node_half // 3
     node_level = np.repeat(level, sizes)
 
     ends = np.take(edges, node_edge, axis=0)
@@ -325,8 +376,15 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
     points = _blend(vertices, a, b, s, t)
     normals = _blend(vertex_normals, a, b, s, t)
     normals /= _row_norms(normals)[:, None]
-    corners = np.take(faces, point_face, axis=0)  # (k, 3)
-    bary = (corners == a[:, None]) * s[:, None] + (corners == b[:, None]) * t[:, None]
+    # bary: s at the corner of a, t at the corner of b (the two ends of half-edge k -> k + 1), 0 at the third;
+    # the same values as (corners == a) * s + (corners == b) * t (0 + t turns a t of -0 into +0)
+    k = node_half % 3
+    k_next = np.where(k == 2, 0, k + 1)
+    a_first = faces.ravel()[node_half] == a
+    bary = np.zeros((n_rows, 3))
+    flat, base = bary.ravel(), 3 * np.arange(n_rows)
+    flat[base + np.where(a_first, k, k_next)] = s
+    flat[base + np.where(a_first, k_next, k)] = 0.0 + t
 
     starts = offset
     # A level through a vertex cuts several edges at that vertex: merge the repeated points.
@@ -349,16 +407,9 @@ def _chained_isolines(vertices, faces, values, levels, edges, vertex_normals, pi
     if not keep.all():
         kept_rows = np.flatnonzero(keep)
         points, bary, normals = (np.take(x, kept_rows, axis=0) for x in (points, bary, normals))
-        point_face = point_face[kept_rows]
-    kept_stop = np.cumsum(kept_count).tolist()
-    on_surface = np.ones(len(points), dtype=bool)
-    lines, lo = [], 0
-    # every line a slice of the same arrays (each its own rows)
-    for index, value, is_closed, hi in zip(level.tolist(), levels[level].tolist(), closed.tolist(), kept_stop):
-        lines.append((index, Isoline(value=value, points=points[lo:hi], face=point_face[lo:hi], bary=bary[lo:hi],
-                                     normals=normals[lo:hi], closed=is_closed, on_surface=on_surface[lo:hi])))
-        lo = hi
-    return lines
+        point_face, node_half = point_face[kept_rows], node_half[kept_rows]
+    return PackedIsolines(points, point_face, bary, normals, node_half, np.concatenate([[0], np.cumsum(kept_count)]),
+                          level, levels[level], closed)
 
 
 def _blend(table: np.ndarray, a: np.ndarray, b: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:

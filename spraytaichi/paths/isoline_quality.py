@@ -42,6 +42,7 @@ import numpy as np
 
 from ..errors import GeodesicError
 from ..geodesic.fields import face_gradients, vertex_gradients
+from ..geodesic.level_sets import PackedIsolines
 from ..surface import operators
 
 
@@ -115,13 +116,21 @@ def line_curvatures(points, normals, counts, closed, *, segment_normals=None, ed
     if segment_normals is not None and edge_directions is not None:
         edge_directions = np.asarray(edge_directions, dtype=np.float64)
         rows = np.flatnonzero((edge_directions != 0.0).any(axis=1))  # a zero row is no edge
-        edges = (np.asarray(segment_normals, dtype=np.float64), rows, np.take(edge_directions, rows, axis=0))
+        edges = _unfolding(np.asarray(segment_normals, dtype=np.float64), rows, np.take(edge_directions, rows, axis=0))
     return _curvatures(points, normals, counts, closed, edges)
 
 
+def _unfolding(segment_normals: np.ndarray, edge_rows: np.ndarray, edge_vectors: np.ndarray) -> tuple:
+    """The unfolding data of _curvatures from segment_normals (N, 3), the rows (r,) of the points inside an edge
+    and those edges' vectors (r, 3)."""
+    edge = _unit(edge_vectors)
+    return _unit(segment_normals), edge_rows, edge, _norm3(edge) > 0.5
+
+
 def _curvatures(points, normals, counts, closed, edges):
-    """line_curvatures with the unfolding data given as edges = (segment_normals (N, 3), edge_rows (r,) the
-    increasing rows of the points inside a mesh edge, edge_vectors (r, 3) those edges' directions), or None.
+    """line_curvatures with the unfolding data given as edges = (unit segment normals (N, 3), edge_rows (r,)
+    the increasing rows of the points inside a mesh edge, the unit directions (r, 3) of those edges and
+    usable (r,) bool: a direction of length > 0.5 (not a degenerate edge)), or None (see _unfolding).
 
     Every step is row by row, so working out a quantity for some rows only gives the same values there.
     """
@@ -160,15 +169,12 @@ def _curvatures(points, normals, counts, closed, edges):
     kappa_g = np.empty(len(inner))
     projected = np.ones(len(inner), dtype=bool)  # the points whose turn is measured in the tangent plane
     if edges is not None:
-        segment_normals, edge_rows, edge_vectors = edges
-        edge = _unit(edge_vectors)
-        usable = _norm3(edge) > 0.5
-        usable &= inner_mask[edge_rows]
+        face_normal, edge_rows, edge, usable = edges
+        usable = usable & inner_mask[edge_rows]
         # the positions in `inner` of the points inside an edge
         on_edge = (np.cumsum(inner_mask) - 1)[edge_rows[usable]]
         edge = np.compress(usable, edge, axis=0)
         at, behind = inner[on_edge], before[on_edge]
-        face_normal = _unit(segment_normals)
         # the angle of each segment to the edge, measured in its own face; unfolding keeps both
         unfolded = (_signed_angle(edge, np.take(direction, at, axis=0), np.take(face_normal, at, axis=0))
                     - _signed_angle(edge, np.take(direction, behind, axis=0), np.take(face_normal, behind, axis=0)))
@@ -196,34 +202,82 @@ def isoline_curvatures(isoline, vertices: np.ndarray, faces: np.ndarray,
     return PolylineCurvature(geodesic, normal)
 
 
-def isolines_curvatures(lines, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray | None = None):
-    """isoline_curvatures of a list of Isolines at once: geodesic (N,), normal (N,) and inner (N,) bool
-    (line_curvatures) for their points one line after another (N points in all)."""
+def isolines_curvatures(lines, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray | None = None, *,
+                        tables: CurvatureTables | None = None):
+    """isoline_curvatures of a list of Isolines (or a PackedIsolines) at once: geodesic (N,), normal (N,) and
+    inner (N,) bool (line_curvatures) for their points one line after another (N points in all). tables:
+    curvature_tables of this mesh and these face normals, to reuse over many calls (the same values, less
+    work per call)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    if face_normals is None and tables is None:
+        face_normals = operators.face_normals(vertices, faces)
+    if not len(lines):
+        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
+    if isinstance(lines, PackedIsolines):
+        face, points, normals = lines.face, lines.points, lines.normals
+        counts, closed = np.diff(lines.start), lines.closed
+        # the point lies on half-edge k -> k + 1 and its third coordinate is 0: it is inside that edge when the
+        # other two are not (the same test as below)
+        k = lines.half_edge % 3
+        flat, base = lines.bary.ravel(), 3 * np.arange(len(face))
+        rows = np.flatnonzero(~(flat[base + k] < 1e-9) & ~(flat[base + np.where(k == 2, 0, k + 1)] < 1e-9))
+        half_edge = lines.half_edge[rows]
+    else:
+        face = np.concatenate([line.face for line in lines]).astype(np.int64, copy=False)
+        points = np.concatenate([line.points for line in lines])
+        normals = np.concatenate([line.normals for line in lines])
+        counts, closed = np.array([len(line.points) for line in lines]), np.array([line.closed for line in lines])
+        bary = np.concatenate([line.bary for line in lines])
+        # a point inside an edge has exactly one barycentric coordinate 0: the edge joins the other two
+        # corners, half-edge (opposite + 1) % 3 of its face
+        zero = bary < 1e-9
+        z0, z1, z2 = zero[:, 0], zero[:, 1], zero[:, 2]
+        rows = np.flatnonzero((z0 ^ z1 ^ z2) & ~(z0 & z1 & z2))
+        opposite = np.where(z0[rows], 0, np.where(z1[rows], 1, 2))
+        half_edge = 3 * face[rows] + (opposite + 1) % 3
+    if tables is None:
+        tables = curvature_tables(vertices, faces, face_normals, half_edges=half_edge, faces_of=face)
+        edges = (tables.unit_normals, rows, tables.edge_unit, tables.edge_usable)
+    else:
+        edges = (np.take(tables.unit_normals, face, axis=0), rows, np.take(tables.edge_unit, half_edge, axis=0),
+                 tables.edge_usable[half_edge])
+    # segment j -> j + 1 lies in the face of point j (level_sets: the face of the piece that leaves it; an
+    # open line's last row is never used)
+    return _curvatures(points, normals, counts, closed, edges)
+
+
+@dataclass(eq=False)
+class CurvatureTables:
+    """What isolines_curvatures works out per mesh (curvature_tables): edge_unit (h, 3) the unit direction of
+    each half-edge (corner k -> k + 1 of face f is half-edge 3 f + k), edge_usable (h,) bool (a direction of
+    length > 0.5: not a degenerate edge), unit_normals (m, 3) the unit face normals."""
+
+    edge_unit: np.ndarray
+    edge_usable: np.ndarray
+    unit_normals: np.ndarray
+
+
+def curvature_tables(vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray | None = None, *,
+                     half_edges: np.ndarray | None = None, faces_of: np.ndarray | None = None) -> CurvatureTables:
+    """The CurvatureTables of a mesh (vertices (n, 3), faces (m, 3)) and its face normals (m, 3) (default: from
+    the winding), for every half-edge and face; or, given half_edges (r,) and faces_of (N,), the rows of those
+    half-edges and faces only (what one isolines_curvatures call needs)."""
+    vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     if face_normals is None:
         face_normals = operators.face_normals(vertices, faces)
-    if not lines:
-        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
-    face = np.concatenate([line.face for line in lines]).astype(np.int64)
-    bary = np.concatenate([line.bary for line in lines])
-    # a point inside an edge has exactly one barycentric coordinate 0: the edge joins the other two corners
-    zero = bary < 1e-9
-    z0, z1, z2 = zero[:, 0], zero[:, 1], zero[:, 2]
-    rows = np.flatnonzero((z0 ^ z1 ^ z2) & ~(z0 & z1 & z2))
-    opposite = np.where(z0[rows], 0, np.where(z1[rows], 1, 2))
-    corners = np.take(faces, face[rows], axis=0).ravel()
-    first = 3 * np.arange(len(rows))
-    start = corners[first + (opposite + 1) % 3]
-    end = corners[first + (opposite + 2) % 3]
-    vertices = np.asarray(vertices, dtype=np.float64)
+    corners = faces.ravel()
+    if half_edges is None:
+        half_edges = np.arange(len(corners))
+    face, corner = half_edges // 3, half_edges % 3
+    start = corners[half_edges]
+    end = corners[3 * face + (corner + 1) % 3]
     edge = np.take(vertices, end, axis=0)
     edge -= np.take(vertices, start, axis=0)
-    # segment j -> j + 1 lies in the face of point j (level_sets: the face of the piece that leaves it; an
-    # open line's last row is never used)
-    return _curvatures(np.concatenate([line.points for line in lines]),
-                       np.concatenate([line.normals for line in lines]),
-                       np.array([len(line.points) for line in lines]), np.array([line.closed for line in lines]),
-                       (np.take(face_normals, face, axis=0), rows, edge))
+    edge = _unit(edge)
+    normals = np.asarray(face_normals, dtype=np.float64)
+    normals = normals if faces_of is None else np.take(normals, faces_of, axis=0)
+    return CurvatureTables(edge, _norm3(edge) > 0.5, _unit(normals))
 
 
 def grouped_absolute_sum(values: np.ndarray, group: int, closed: bool) -> float:
@@ -286,17 +340,23 @@ class DirectionObjectives:
 
 
 def direction_objectives(lines, vertices: np.ndarray, faces: np.ndarray, *, group: int = 3,
-                         face_normals: np.ndarray | None = None) -> DirectionObjectives:
-    """f_#, f_kn, f_kg of a set of isolines (a list of Isoline) on the mesh (vertices (n, 3), faces (m, 3))."""
-    if face_normals is None:
-        face_normals = operators.face_normals(vertices, faces)
-    if not lines:
+                         face_normals: np.ndarray | None = None,
+                         tables: CurvatureTables | None = None) -> DirectionObjectives:
+    """f_#, f_kn, f_kg of a set of isolines (a list of Isoline, or a PackedIsolines) on the mesh (vertices (n, 3),
+    faces (m, 3));
+    tables: curvature_tables(vertices, faces, face_normals), to reuse over many calls on one mesh."""
+    if not len(lines):
         return DirectionObjectives(count=0, normal=0.0, geodesic=0.0)
-    kappa_g, kappa_n, inner = isolines_curvatures(lines, vertices, faces, face_normals)
+    if face_normals is None and tables is None:
+        face_normals = operators.face_normals(vertices, faces)
+    kappa_g, kappa_n, inner = isolines_curvatures(lines, vertices, faces, face_normals, tables=tables)
     if group < 1:
         raise GeodesicError(f"the curvature group size must be >= 1, got {group}")
-    closed = np.array([line.closed for line in lines])
-    counts = np.array([len(line.points) for line in lines])
+    if isinstance(lines, PackedIsolines):
+        closed, counts = lines.closed, np.diff(lines.start)
+    else:
+        closed = np.array([line.closed for line in lines])
+        counts = np.array([len(line.points) for line in lines])
     # the values that enter the groups, line by line: every point of a closed line, all but the two ends of
     # an open one (a line of fewer than 3 points turns nowhere and adds nothing)
     kept = np.where(counts >= 3, np.where(closed, counts, counts - 2), 0)

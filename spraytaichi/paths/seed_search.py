@@ -29,10 +29,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import PathError
-from ..geodesic.level_sets import Isoline, edge_table, isolines
+from ..geodesic.level_sets import Isoline, edge_table, isolines, packed_isolines
 from ..geodesic.straightest import face_neighbours, straightest_geodesics
 from ..surface.resample import resample_uniform
-from .isoline_quality import direction_objectives, weighted_sum
+from .isoline_quality import CurvatureTables, curvature_tables, direction_objectives, weighted_sum
 
 OBJECTIVE_NAMES = ("f_count", "f_kn", "f_kg")
 
@@ -148,13 +148,27 @@ def seed_segments(lines: list[Isoline]) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def evaluate_seed(surface, seed: list[np.ndarray], spacing_mm: float, *, group: int = 3,
-                  edges: tuple | None = None, seed_lines: list[Isoline] | None = None) -> SeedEvaluation:
+                  edges: tuple | None = None, seed_lines: list[Isoline] | None = None,
+                  tables: CurvatureTables | None = None) -> SeedEvaluation:
     """Distance from the seed polylines [(k_i, 3)], its isolines at i * spacing (i >= 1), their objectives.
 
-    group: curvature values summed before the absolute value; edges: edge_table(surface.faces) to reuse;
-    seed_lines: the seed as the isolines it was taken from (bisector_isolines): then the distance is solved
-    from their segments in their known faces (solve_face_segments), without locating the polyline points.
+    group: curvature values summed before the absolute value; edges: edge_table(surface.faces, across=True)
+    to reuse; seed_lines: the seed as the isolines it was taken from (bisector_isolines): then the distance
+    is solved from their segments in their known faces (solve_face_segments), without locating the polyline
+    points; tables: curvature_tables(surface.vertices, surface.faces, surface.face_normals) to reuse.
     """
+    distance = _seed_distance(surface, seed, seed_lines)
+    levels = _seed_levels(distance, spacing_mm)
+    lines = isolines(surface.vertices, surface.faces, distance, levels, vertex_normals=surface.vertex_normals,
+                     edges=edges) if len(levels) else []
+    objectives = direction_objectives(lines, surface.vertices, surface.faces, group=group,
+                                      face_normals=surface.face_normals, tables=tables)
+    return SeedEvaluation(objectives.as_array(), seed, lines, distance)
+
+
+def _seed_distance(surface, seed: list[np.ndarray] | None, seed_lines: list[Isoline] | None) -> np.ndarray:
+    """The distance (n,) from the seed (its isolines' segments where given), PathError where it does not reach
+    every vertex."""
     if seed_lines is not None:
         distance, _ = surface.geodesic_solver.solve_face_segments(*seed_segments(seed_lines))
     else:
@@ -162,21 +176,39 @@ def evaluate_seed(surface, seed: list[np.ndarray], spacing_mm: float, *, group: 
     if not np.isfinite(distance).all():
         raise PathError(f"{int((~np.isfinite(distance)).sum())} vertices are not reachable from the seed "
                         "(a mesh with several components?)")
-    # levels strictly inside the range: one at the far rim itself would trace round-off
-    levels = np.arange(spacing_mm, float(distance.max()) - 1e-6 * spacing_mm, spacing_mm)
-    lines = isolines(surface.vertices, surface.faces, distance, levels, vertex_normals=surface.vertex_normals,
-                     edges=edges) if len(levels) else []
-    objectives = direction_objectives(lines, surface.vertices, surface.faces, group=group,
-                                      face_normals=surface.face_normals)
-    return SeedEvaluation(objectives.as_array(), seed, lines, distance)
+    return distance
+
+
+def _seed_levels(distance: np.ndarray, spacing_mm: float) -> np.ndarray:
+    """The path levels i * spacing (i >= 1) strictly inside the distance's range: one at the far rim itself
+    would trace round-off."""
+    return np.arange(spacing_mm, float(distance.max()) - 1e-6 * spacing_mm, spacing_mm)
 
 
 def bisector_evaluation(surface, d_p: np.ndarray, d_q: np.ndarray, spacing_mm: float, *, group: int = 3,
-                        edges: tuple | None = None) -> SeedEvaluation:
+                        edges: tuple | None = None, tables: CurvatureTables | None = None) -> SeedEvaluation:
     """evaluate_seed of the bisector of two points (distances d_p, d_q (n,)), solved from its segments."""
     lines = bisector_isolines(surface, d_p, d_q, edges=edges)
     return evaluate_seed(surface, [seed_polyline(line) for line in lines], spacing_mm, group=group, edges=edges,
-                         seed_lines=lines)
+                         seed_lines=lines, tables=tables)
+
+
+def bisector_objectives(surface, d_p: np.ndarray, d_q: np.ndarray, spacing_mm: float, *, group: int = 3,
+                        edges: tuple | None = None, tables: CurvatureTables | None = None) -> np.ndarray:
+    """bisector_evaluation(...).objectives (3,) [f_#, f_kn, f_kg], the same values, without an Isoline object for
+    each isoline of the seed's distance (packed_isolines; the grid search keeps only the objectives)."""
+    lines = bisector_isolines(surface, d_p, d_q, edges=edges)
+    distance = _seed_distance(surface, None, lines)
+    levels = _seed_levels(distance, spacing_mm)
+    found = []
+    if len(levels):
+        found = packed_isolines(surface.vertices, surface.faces, distance, levels,
+                                vertex_normals=surface.vertex_normals, edges=edges)
+        if found is None:  # a level crosses a non-manifold edge: the Isoline route walks it
+            found = isolines(surface.vertices, surface.faces, distance, levels, vertex_normals=surface.vertex_normals,
+                             edges=edges)
+    return direction_objectives(found, surface.vertices, surface.faces, group=group, face_normals=surface.face_normals,
+                                tables=tables).as_array()
 
 
 def tangent_reference(surface, face: int) -> np.ndarray:
@@ -272,11 +304,12 @@ class PointOutcome:
 
 
 def search_point(surface, face: int, bary: np.ndarray, p_index: int, settings: GridSettings, *,
-                 neighbours: np.ndarray, edges: tuple) -> PointOutcome:
+                 neighbours: np.ndarray, edges: tuple, tables: CurvatureTables | None = None) -> PointOutcome:
     """Steps 2-4 of the grid search for the sample point p = (face, bary (3,)): d_p, the coarse directions,
     then the refinement directions around its Pareto-optimal ones (refinement_angles).
 
-    neighbours: face_neighbours(surface.faces); edges: edge_table(surface.faces).
+    neighbours: face_neighbours(surface.faces); edges: edge_table(surface.faces, across=True); tables:
+    curvature_tables(surface.vertices, surface.faces, surface.face_normals) (the same objectives without it).
     """
     solver = surface.geodesic_solver
     records: list[tuple] = []
@@ -291,9 +324,8 @@ def search_point(surface, face: int, bary: np.ndarray, p_index: int, settings: G
         t1 = time.perf_counter()
         solves += 2
         try:
-            evaluation = bisector_evaluation(surface, d_p, d_q, settings.spacing_mm, group=settings.group,
-                                             edges=edges)
-            values = evaluation.objectives
+            values = bisector_objectives(surface, d_p, d_q, settings.spacing_mm, group=settings.group, edges=edges,
+                                         tables=tables)
         except PathError:
             values = np.full(3, np.inf)  # q fell onto p (a walk stopped at once by the boundary)
         t2 = time.perf_counter()
@@ -332,7 +364,8 @@ class PointProblem:
     settings: GridSettings
 
 
-# in a worker process: token of a search -> (surface, face neighbours, edge table), built on its first task
+# in a worker process: token of a search -> (surface, face neighbours, edge table, curvature tables), built on
+# its first task
 _worker_state: dict[str, tuple] = {}
 _worker_lock = threading.Lock()
 
@@ -347,10 +380,16 @@ def search_point_task(token: str, problem: PointProblem, p_index: int) -> PointO
         if state is None:
             surface = Surface(problem.vertices, problem.faces, given_normals=problem.given_normals, name=problem.name,
                               exact_geodesics=problem.exact_geodesics)
-            state = _worker_state[token] = (surface, face_neighbours(surface.faces), edge_table(surface.faces, across=True))
-        surface, neighbours, edges = state
+            state = _worker_state[token] = (surface, face_neighbours(surface.faces),
+                                            edge_table(surface.faces, across=True), search_tables(surface))
+        surface, neighbours, edges, tables = state
         return search_point(surface, int(problem.sample_face[p_index]), problem.sample_bary[p_index], p_index,
-                            problem.settings, neighbours=neighbours, edges=edges)
+                            problem.settings, neighbours=neighbours, edges=edges, tables=tables)
+
+
+def search_tables(surface) -> CurvatureTables:
+    """The curvature tables of the surface's mesh and face normals, built once per search (curvature_tables)."""
+    return curvature_tables(surface.vertices, surface.faces, surface.face_normals)
 
 
 def release_search(token: str) -> bool:
@@ -409,6 +448,7 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
     settings = GridSettings(float(spacing_mm), radius, group, n_directions, n_refine)
     neighbours = face_neighbours(surface.faces)
     edges = edge_table(surface.faces, across=True)
+    tables = search_tables(surface) if workers == 1 and not scheduler else None
     solver = surface.geodesic_solver
     if workers > 1 or scheduler:
         outcomes = search_points_on_cluster(surface, samples, settings, workers, scheduler, progress)
@@ -416,7 +456,7 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
         outcomes = []
         for p_index in range(len(samples.points)):
             outcomes.append(search_point(surface, int(samples.face_index[p_index]), samples.barycentric[p_index],
-                                         p_index, settings, neighbours=neighbours, edges=edges))
+                                         p_index, settings, neighbours=neighbours, edges=edges, tables=tables))
             if progress is not None:
                 progress(f"seed search: sample point {p_index + 1}/{len(samples.points)}, "
                          f"{sum(len(o.records) for o in outcomes)} evaluations, {time.perf_counter() - start:.1f} s")
@@ -437,7 +477,7 @@ def search_seed(surface, *, spacing_mm: float, n_points: int = 33, n_directions:
     p_index, q_face, q_bary = records[chosen][0], records[chosen][5], records[chosen][6]
     d_p, _ = solver.solve((samples.face_index[p_index:p_index + 1], samples.barycentric[p_index:p_index + 1]))
     d_q, _ = solver.solve((np.array([q_face]), q_bary[None]))
-    best = bisector_evaluation(surface, d_p, d_q, spacing_mm, group=group, edges=edges)
+    best = bisector_evaluation(surface, d_p, d_q, spacing_mm, group=group, edges=edges, tables=tables)
     solves += 3
     return SeedSearchResult(
         sample_points=samples.points, sample_face=samples.face_index, sample_bary=samples.barycentric,
