@@ -235,9 +235,13 @@ def _level_pieces(values, faces, levels, face_edges) -> _Pieces:
     more than s levels lie below v, and a face's lowest and highest corner have the lowest and highest rank.
     """
     order = np.argsort(levels, kind="stable")
-    rank_of_vertex = np.searchsorted(levels[order], values, side="left")  # (n,) levels below each value
-    # small ranks in a small integer type: the gathers and comparisons over all faces move less memory
-    rank_of_vertex = rank_of_vertex.astype(np.int8 if len(levels) < 127 else np.int64)
+    # (n,) how many levels lie below each value, in a small integer type: the gathers and comparisons over
+    # all faces move less memory (for one level: 1 where the value is above it)
+    if len(levels) == 1:
+        rank_of_vertex = (values > levels[0]).astype(np.int8)
+    else:
+        rank_of_vertex = np.searchsorted(levels[order], values, side="left")
+        rank_of_vertex = rank_of_vertex.astype(np.int8 if len(levels) < 127 else np.int64)
     corner_rank = np.take(rank_of_vertex, faces)  # (m, 3)
     by_corner = corner_rank.T.copy()  # (3, m): contiguous columns compare several times faster
     first = np.minimum(np.minimum(by_corner[0], by_corner[1]), by_corner[2])

@@ -231,18 +231,18 @@ def straightest_geodesics(surface, face, bary, directions, length: float, *,
         # rotate the direction about the shared edge so that the old face normal becomes the new one
         rows = np.arange(len(walking))
         a, b = corners[rows, hit_edge], corners[rows, (hit_edge + 1) % 3]
-        axis = (b - a) / np.linalg.norm(b - a, axis=1)[:, None]
+        axis = (b - a) / _lengths(b - a)[:, None]
         n0, n1 = normals[f], normals[nxt]
         cos_a = np.clip(np.einsum("ij,ij->i", n0, n1), -1.0, 1.0)[:, None]
-        sin_a = np.einsum("ij,ij->i", np.cross(n0, n1), axis)[:, None]
+        sin_a = np.einsum("ij,ij->i", _cross_rows(n0, n1), axis)[:, None]
         v = d[walking]
-        v = v * cos_a + np.cross(axis, v) * sin_a + axis * np.einsum("ij,ij->i", axis, v)[:, None] * (1.0 - cos_a)
+        v = v * cos_a + _cross_rows(axis, v) * sin_a + axis * np.einsum("ij,ij->i", axis, v)[:, None] * (1.0 - cos_a)
         v -= np.einsum("ij,ij->i", v, n1)[:, None] * n1
-        d[walking] = v / np.linalg.norm(v, axis=1)[:, None]
+        d[walking] = v / _lengths(v)[:, None]
         # the shared edge runs b -> a in the next face
         old, new = faces[f], faces[nxt]
         start, end = old[rows, (hit_edge + 1) % 3], old[rows, hit_edge]
-        came_from[walking] = np.argmax((new == start[:, None]) & (np.roll(new, -1, axis=1) == end[:, None]), axis=1)
+        came_from[walking] = np.argmax((new == start[:, None]) & (new[:, [1, 2, 0]] == end[:, None]), axis=1)
         face[walking] = nxt
     raise GeodesicError(f"a straightest geodesic did not end within {max_steps} faces")
 
@@ -258,13 +258,13 @@ def _finish(out: WalkEnds, rows: np.ndarray, point: np.ndarray, face: np.ndarray
 
 def _exit_edges(corners: np.ndarray, point: np.ndarray, d: np.ndarray, came_from: np.ndarray):
     """_exit_edge for a walks at once: distances (a,) (inf where a ray leaves nowhere) and edges (a,)."""
-    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    normal = _cross_rows(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normal /= _lengths(normal)[:, None]
     best_t = np.full(len(point), np.inf)
     best_edge = np.full(len(point), -1)
     for k in range(3):
         a, b = corners[:, k], corners[:, (k + 1) % 3]
-        inward = np.cross(normal, b - a)  # points into the face (counter-clockwise corners)
+        inward = _cross_rows(normal, b - a)  # points into the face (counter-clockwise corners)
         speed = np.einsum("ij,ij->i", d, inward)
         leaving = (speed < 0.0) & (came_from != k)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -286,3 +286,19 @@ def _barycentrics(corners: np.ndarray, point: np.ndarray) -> np.ndarray:
     v = (g11 * r2 - g12 * r1) / det
     bary = np.clip(np.column_stack([1.0 - u - v, u, v]), 0.0, None)
     return bary / bary.sum(axis=1, keepdims=True)
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross of rows (k, 3), component by component (the same products and differences, without its
+    general-purpose overhead, which dominates for the few rows of a walk's step)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _lengths(vectors: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(vectors, axis=1) of rows (k, 3), summed in the same order."""
+    x, y, z = vectors[:, 0], vectors[:, 1], vectors[:, 2]
+    return np.sqrt(x * x + y * y + z * z)
