@@ -327,21 +327,22 @@ def _clip_to_layout(start: np.ndarray, direction: np.ndarray, layout: np.ndarray
     lo = np.zeros(len(start))
     hi = np.ones(len(start))
     reach = _length2d(direction)
-    for i in range(3):
-        p = layout[:, i]
-        edge = layout_edges[:, 2 * i:2 * i + 2]
-        # inside: cross(edge, x - p) >= -slack, linear in t: c0 + t c1 (slack: round-off of a segment
-        # lying on the edge itself, as a piece of a boundary polyline does)
-        size = layout_edges[:, 6 + i]
-        slack = 1e-9 * size * (size + reach)
-        c0 = edge[:, 0] * (start[:, 1] - p[:, 1]) - edge[:, 1] * (start[:, 0] - p[:, 0]) + slack
-        c1 = edge[:, 0] * direction[:, 1] - edge[:, 1] * direction[:, 0]
-        flat = np.abs(c1) <= slack
-        with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for i in range(3):
+            p = layout[:, i]
+            edge = layout_edges[:, 2 * i:2 * i + 2]
+            # inside: cross(edge, x - p) >= -slack, linear in t: c0 + t c1 (slack: round-off of a segment
+            # lying on the edge itself, as a piece of a boundary polyline does)
+            size = layout_edges[:, 6 + i]
+            slack = 1e-9 * size * (size + reach)
+            c0 = edge[:, 0] * (start[:, 1] - p[:, 1]) - edge[:, 1] * (start[:, 0] - p[:, 0]) + slack
+            c1 = edge[:, 0] * direction[:, 1] - edge[:, 1] * direction[:, 0]
             t = -c0 / c1
-        lo = np.where(~flat & (c1 > 0), np.maximum(lo, t), lo)
-        hi = np.where(~flat & (c1 < 0), np.minimum(hi, t), hi)
-        hi = np.where(flat & (c0 < 0), -1.0, hi)
+            # not flat (|c1| > slack >= 0) and entering (c1 > 0): the part starts at t at the earliest;
+            # not flat and leaving (c1 < 0): it ends at t at the latest; flat and outside: it misses
+            np.maximum(lo, t, out=lo, where=c1 > slack)
+            np.minimum(hi, t, out=hi, where=c1 < -slack)
+            np.copyto(hi, -1.0, where=(np.abs(c1) <= slack) & (c0 < 0))
     return lo, hi
 
 
