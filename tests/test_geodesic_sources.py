@@ -48,3 +48,19 @@ def test_off_surface_point_names_its_polyline_and_index(taichi_cpu):
     off = np.array([[-20.0, 10.0, 0.0], [0.0, 10.0, 0.0], [20.0, 10.0, 5.0], [30.0, 10.0, 7.0]])
     with pytest.raises(GeodesicError, match=r"point 2 of polyline 2 is 5 mm from the surface"):
         solver.solve([on, on[:1], off, on])
+
+
+def test_the_per_face_tables_of_segment_seeding_match_their_definitions(taichi_cpu):
+    shape = make_shape("plane", edge_mm=4.0, size_mm=(40.0, 30.0), jitter=0.2, seed=1)
+    mesh = GeodesicSolver(shape.vertices, shape.faces)._seed_mesh
+    ring, start = mesh.face_rings
+    for f in range(len(mesh.faces)):
+        around = np.flatnonzero(np.isin(mesh.faces, mesh.faces[f]).any(axis=1))  # faces sharing a vertex with f
+        assert np.array_equal(ring[start[f]:start[f + 1]], around)
+    triangles = mesh.vertices[mesh.faces]
+    e1, e2 = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    np.testing.assert_array_equal(mesh.face_frames[:, :9], np.hstack([triangles[:, 0], e1, e2]))
+    np.testing.assert_allclose(mesh.face_frames[:, 9], (e1 * e1).sum(axis=1), rtol=1e-14)
+    edges = np.roll(mesh.layout, -1, axis=1) - mesh.layout
+    np.testing.assert_array_equal(mesh.layout_edges[:, :6], edges.reshape(-1, 6))
+    np.testing.assert_allclose(mesh.layout_edges[:, 6:], np.linalg.norm(edges, axis=2), rtol=1e-15)

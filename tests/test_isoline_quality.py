@@ -166,3 +166,28 @@ def test_axis_graph_objectives_on_a_chain():
     assert iq.axis_gradient_uniformity([4.0, 1.0, 6.0], edges, lengths, contour) == pytest.approx(expected)
     with pytest.raises(GeodesicError, match="positive length"):
         iq.axis_gradient_uniformity([1.0, 2.0], np.array([[0, 1]]), np.array([0.0]), np.array([1.0, 1.0]))
+
+
+def test_packed_isolines_and_curvature_tables_give_the_same_objectives_bit_for_bit():
+    # a free-form panel nobody tuned for: the objectives from a list of Isolines, from the packed form, and with
+    # the per-mesh tables are the same numbers
+    from spraytaichi.geodesic.level_sets import edge_table, packed_isolines
+    from spraytaichi.surface.panels import wavy_panel
+
+    vertices, faces = wavy_panel(n_vertices=3000, seed=2)
+    s = Surface(vertices, faces, name="wavy_panel")
+    values = np.linalg.norm(s.vertices - s.vertices[len(s.vertices) // 3], axis=1)
+    levels = np.arange(5.0, values.max() - 1e-3, 5.0)
+    edges = edge_table(s.faces, across=True)
+    lines = isolines(s.vertices, s.faces, values, levels, vertex_normals=s.vertex_normals, edges=edges)
+    packed = packed_isolines(s.vertices, s.faces, values, levels, vertex_normals=s.vertex_normals, edges=edges)
+    tables = iq.curvature_tables(s.vertices, s.faces, s.face_normals)
+    assert sum(line.closed for line in lines) >= 3 and sum(not line.closed for line in lines) >= 3
+    reference = iq.direction_objectives(lines, s.vertices, s.faces, face_normals=s.face_normals).as_array()
+    for found, with_tables in ((packed, None), (lines, tables), (packed, tables)):
+        got = iq.direction_objectives(found, s.vertices, s.faces, face_normals=s.face_normals, tables=with_tables)
+        assert np.array_equal(got.as_array(), reference)
+    kappa = iq.isolines_curvatures(lines, s.vertices, s.faces, s.face_normals)
+    for a, b in zip(iq.isolines_curvatures(packed, s.vertices, s.faces, tables=tables), kappa):
+        assert np.array_equal(a, b)
+    assert reference[1] > 0.5 and reference[2] > 1.0  # the panel bends and the circles turn

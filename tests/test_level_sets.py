@@ -193,3 +193,72 @@ def test_a_level_on_a_non_manifold_edge_is_walked_and_keeps_its_place(monkeypatc
     assert walked == [crossing]
     assert_same_isolines(got, expected)
     assert [line.value for line in got][0] == -3.3 and got[-1].value == 4.1
+
+
+def test_levels_closer_than_a_face_is_wide_equal_the_walk_bit_for_bit():
+    # 0.4 mm apart on 3 mm faces: most crossed faces hold several levels (the general branch of the ranking)
+    vertices, faces = grid_plane(size_mm=30.0, edge_mm=3.0, jitter=0.3, seed=2)
+    values = vertices[:, 0] + 0.3 * vertices[:, 1] + 0.01 * vertices[:, 0] ** 2
+    levels = np.arange(-14.0, 14.0, 0.4)
+    corner = values[faces]
+    per_face = (levels[None, :] >= corner.min(axis=1)[:, None]) & (levels[None, :] < corner.max(axis=1)[:, None])
+    assert per_face.sum(axis=1).max() >= 3
+    assert_same_isolines(isolines(vertices, faces, values, levels), walked_reference(vertices, faces, values, levels))
+
+
+def test_a_face_wound_the_other_way_sends_the_levels_through_it_to_the_walk(monkeypatch):
+    # one interior face turned over: its edges are left twice or entered twice by the pieces of a level
+    vertices, faces = grid_plane(size_mm=20.0, edge_mm=2.0)
+    faces = faces.copy()
+    faces[70] = faces[70, [0, 2, 1]]
+    values = vertices[:, 0] + 0.1 * vertices[:, 1]
+    corner = values[faces[70]]
+    through = float(0.5 * (corner.min() + corner.max()))
+    levels = [-5.3, through, 6.1]
+    expected = walked_reference(vertices, faces, values, levels)
+    walked = []
+
+    def recording_walk(*args):
+        walked.append(args[3])
+        return walked_level_isolines(*args)
+
+    monkeypatch.setattr(level_sets, "walked_level_isolines", recording_walk)
+    got = isolines(vertices, faces, values, levels)
+    assert walked == [through]
+    assert_same_isolines(got, expected)
+    assert level_sets.packed_isolines(vertices, faces, values, levels) is None
+
+
+def test_packed_isolines_hold_the_same_lines_as_isolines():
+    vertices, faces = grid_plane(size_mm=120.0, edge_mm=3.0, jitter=0.3, seed=5)
+    values = np.sin(vertices[:, 0] / 15.0) * np.cos(vertices[:, 1] / 12.0)
+    levels = np.concatenate([np.linspace(-0.9, 0.9, 9)[::-1], [0.0, 0.0]])
+    edges = edge_table(faces, across=True)
+    packed = level_sets.packed_isolines(vertices, faces, values, levels, edges=edges)
+    lines = isolines(vertices, faces, values, levels, edges=edges)
+    assert len(packed) == len(lines) and sum(packed.closed) >= 5
+    assert_same_isolines(packed.lines(), lines)
+    assert [line.value for line in lines] == packed.value.tolist()
+    # every point lies on the half-edge it names: its two barycentric coordinates there sum to 1
+    corner = packed.half_edge % 3
+    rows = np.arange(len(corner))
+    on_edge = packed.bary[rows, corner] + packed.bary[rows, (corner + 1) % 3]
+    np.testing.assert_allclose(on_edge, 1.0, rtol=0, atol=1e-15)
+    assert np.array_equal(packed.half_edge // 3, packed.face)
+
+
+def test_face_across_names_the_other_face_of_each_edge():
+    vertices, faces = grid_plane(size_mm=10.0, edge_mm=2.0)
+    edge = faces[12, :2]
+    faces = np.vstack([faces, [edge[1], edge[0], len(vertices)]])  # a fin on an interior edge
+    edges, face_edges, across = edge_table(faces, across=True)
+    owners = {}
+    for f in range(len(faces)):
+        for k in range(3):
+            owners.setdefault(int(face_edges[f, k]), []).append(f)
+    for f in range(len(faces)):
+        for k in range(3):
+            others = [g for g in owners[int(face_edges[f, k])] if g != f]
+            expected = -1 if not others else others[0] if len(others) == 1 else -2
+            assert across[f, k] == expected
+    assert (across == -2).sum() == 3 and (across == -1).any()

@@ -111,3 +111,19 @@ def test_the_bisector_distance_from_its_segments_in_their_faces_is_the_polyline_
     assert evaluation.objectives[0] == 10 + 5 and evaluation.objectives[1] < 1e-9
     with pytest.raises(GeodesicError, match="outside"):
         plate.geodesic_solver.solve_face_segments([plate.n_faces], np.zeros((1, 3)), np.ones((1, 3)))
+
+
+def test_the_grid_search_objectives_equal_the_full_evaluation_bit_for_bit(plate):
+    # bisector_objectives (packed isolines, per-mesh tables) against bisector_evaluation (Isoline objects)
+    from spraytaichi.geodesic.level_sets import edge_table
+
+    edges = edge_table(plate.faces, across=True)
+    tables = ss.search_tables(plate)
+    d_p = point_distance(plate, [-12.0, 4.0, 0.0])
+    for q in ([9.0, -6.0, 0.0], [0.5, 25.0, 0.0], [-30.0, 30.0, 0.0]):
+        d_q = point_distance(plate, q)
+        full = ss.bisector_evaluation(plate, d_p, d_q, 10.0, group=3, edges=edges)
+        assert full.objectives[0] >= 5
+        for with_tables in (None, tables):
+            got = ss.bisector_objectives(plate, d_p, d_q, 10.0, group=3, edges=edges, tables=with_tables)
+            assert np.array_equal(got, full.objectives)
