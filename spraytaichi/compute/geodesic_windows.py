@@ -25,8 +25,9 @@ Surazhsky et al. 2005), with at most three windows kept on each half-edge:
   pointwise minimum, sampled at `SAMPLES` points of the edge, is smallest.
 - Windows and vertices are processed in the order of their smallest distance (a binary heap in one
   serial Taichi kernel; Dijkstra order keeps late corrections rare).
-- A solve empties only the window slots the solve before it filled (a list kept in the kernel), so a
-  local solve (max_distance) costs what it touches, not the 3 slots of every half-edge of the mesh.
+- A solve empties a half-edge's slots when its first window arrives (each half-edge keeps the number of the
+  solve that last emptied them), so a local solve (max_distance) costs what it touches, not the 3 slots of
+  every half-edge of the mesh.
 
 The error left (about 0.03 % mean on saddle-rich meshes, too long, never too short) comes from the
 windows a half-edge cannot keep, not from the edge length: it stays flat under refinement at SLOTS = 3
@@ -73,8 +74,9 @@ SeedPack = ti.types.argpack(n_vertex=ti.i32, vertex=I32_1D, vertex_value=F64_1D,
 # (3m, 4), corner vertices (3m,), and the corners around every vertex as CSR: vc_start (n + 1,), vc_corner (3m,)),
 MeshPack = ti.types.argpack(lay=F64_2D, elen=F64_1D, twin=I32_1D, unfold=F64_2D, corner_vertex=I32_1D,
                             vc_start=I32_1D, vc_corner=I32_1D)
-# and the solve's state: window slots, their ids, versions, edge samples (and whether computed), the slots filled since
-# they were last emptied (touched, and their number n_touched (1,)), vertex distances and ids,
+# and the solve's state: window slots, their ids, versions, edge samples (and whether computed); touched: in the default
+# mode (3m + 1,) the solve that last emptied each half-edge's slots, and in its last element the current solve's
+# number; in the exact mode the half-edges whose lists were started (n_touched (1,) of them); vertex distances and ids,
 # the pending windows of one step, the heap, the counters; in the exact mode also the window pool's links: the
 # half-edge of each pooled window (win_edge), the next window of its half-edge's list (win_next, -1 at the end) and
 # the first window of each half-edge (edge_head (3m,), -1: none); one-element placeholders in the default mode.
@@ -683,6 +685,11 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
             e0, e1 = _interval_end_values(h, win, target, lay, elen)
             key = _window_key(h, win, target, e0, e1, lay, elen)
     else:
+        current = touched[touched.shape[0] - 1]  # this solve's number
+        if done == 0 and touched[h] != current:  # h's first window in this solve: its slots are emptied now
+            touched[h] = current
+            for q in ti.static(range(SLOTS)):
+                win[base + q, 0] = INF
         for q in range(SLOTS):
             if done == 0:
                 joined, grown = _merge_into(base + q, scratch, sid, win, win_id, length, MERGE, COLLINEAR, eps)
@@ -713,8 +720,6 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
                     sampled[target] = 1
             else:
                 sampled[target] = 0
-                touched[n_touched[0]] = target  # a free slot taken: emptied again before the next solve
-                n_touched[0] = n_touched[0] + 1
             if target >= 0:
                 for k in ti.static(range(WINDOW_WIDTH)):
                     win[target, k] = win[scratch, k]
@@ -805,15 +810,16 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
     exact (compile-time): the slot-limited default, or the exact mode's pool of windows with a list per
     half-edge."""
     for _one in range(1):
-        # empty the slots the last solve filled (only sigma marks a slot as used; the other columns, the samples,
-        # ids and versions are written before they are read), every vertex and the counters; in the exact mode
-        # the lists the last solve started (the pool is refilled from its start)
-        for i in range(state.n_touched[0]):
-            if ti.static(exact):
+        # a new solve number (a half-edge's slots are emptied when its first window arrives, _offer: only sigma
+        # marks a slot as used; the other columns, the samples, ids and versions are written before they are
+        # read); in the exact mode empty the lists the last solve started (the pool is refilled from its start);
+        # every vertex and the counters
+        if ti.static(exact):
+            for i in range(state.n_touched[0]):
                 state.edge_head[state.touched[i]] = -1
-            else:
-                state.win[state.touched[i], 0] = INF
-        state.n_touched[0] = 0
+            state.n_touched[0] = 0
+        else:
+            state.touched[state.touched.shape[0] - 1] = state.touched[state.touched.shape[0] - 1] + 1
         for v in range(state.dist.shape[0]):
             state.dist[v] = INF
             state.dist_id[v] = -1
@@ -897,7 +903,10 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                             k = 3 * g + (j + q) % 3
                             value = value_c
                             if q == 0:
-                                value = _edge_value(h, state.win, s, 0.0, d0, d1, mesh.lay, mesh.elen, eps)
+                                if state.win[s, 5] == 0.0:  # the interval starts at A: d0 is its value there
+                                    value = d0  # (the same expression at the same point A: the same bits)
+                                else:
+                                    value = _edge_value(h, state.win, s, 0.0, d0, d1, mesh.lay, mesh.elen, eps)
                             elif q == 1:
                                 value = _edge_value(h, state.win, s, mesh.elen[h], d0, d1, mesh.lay, mesh.elen, eps)
                             _set_vertex(mesh.corner_vertex[k], value, sid, state.dist, state.dist_id, state.heap_key,
@@ -1016,7 +1025,7 @@ class WindowMesh:
         self.win_ver = ti.ndarray(ti.i32, shape=n_slots)
         self.samples = ti.ndarray(ti.f64, shape=(n_samples, SAMPLES))
         self.sampled = ti.ndarray(ti.i32, shape=n_samples)  # are a slot's samples computed?
-        self.touched = ti.ndarray(ti.i32, shape=n_slots)
+        self.touched = _device(np.zeros(n_slots if self.exact else 3 * self.m + 1, dtype=np.int32), ti.i32)
         self.n_touched = ti.ndarray(ti.i32, shape=1)
         self.n_touched.from_numpy(np.zeros(1, dtype=np.int32))
         n_links = n_slots if self.exact else 1
