@@ -140,10 +140,11 @@ def _inside_face(g: ti.i32, px: ti.f64, py: ti.f64, lay: A, elen: A, eps: ti.f64
 
 @ti.func
 def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, d0: ti.f64, d1: ti.f64, lay: A, elen: A,
-                     eps: ti.f64) -> ti.f64:
+                     eps: ti.f64):
     """Length of the path from window slot s on half-edge h to the point (qx, qy) of the face's layout:
     straight where the segment to the nearest source point crosses the window's interval, else bent at
-    its nearer end (d0, d1: the window's distances at its interval's ends)."""
+    its nearer end (d0, d1: the window's distances at its interval's ends). Returns (length, straight: 1 where
+    the path is straight, sigma + |N Q|)."""
     ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
     sig = win[s, 0]
     t0 = win[s, 5]
@@ -153,11 +154,13 @@ def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, d0: t
     dy = qy - ny
     den = dx * uy - dy * ux
     value = INF
+    straight = False
     if win[s, 7] != 0.0:
         # a seeded source (a polyline piece) reaching into this face: straight inside it. Only for seeds:
         # a source unfolded from far away may overlap the face in the plane without being there.
         if _inside_face(h // 3, nx, ny, lay, elen, eps):
             value = sig + ti.sqrt(dx * dx + dy * dy)
+            straight = True
     if value == INF and ti.abs(den) > 1e-300:
         bx = ax - nx
         by = ay - ny
@@ -165,13 +168,14 @@ def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, d0: t
         frac = (bx * uy - by * ux) / den
         if t >= t0 - eps * length and t <= t1 + eps * length and frac >= -eps and frac <= 1.0 + eps:
             value = sig + ti.sqrt(dx * dx + dy * dy)
+            straight = True
     if value == INF:
         for e in range(2):
             t = t0 if e == 0 else t1
             px = ax + t * ux
             py = ay + t * uy
             value = ti.min(value, (d0 if e == 0 else d1) + ti.sqrt((qx - px) ** 2 + (qy - py) ** 2))
-    return value
+    return value, ti.select(straight, 1, 0)
 
 
 @ti.func
@@ -754,25 +758,29 @@ def _dominated_by_ends(h: ti.i32, win: A, s: ti.i32, d0: ti.f64, d1: ti.f64, dis
 
 
 @ti.func
-def _cones(h: ti.i32, win: A, s: ti.i32, cx: ti.f64, cy: ti.f64, value_c: ti.f64, lay: A, elen: A, eps: ti.f64):
+def _cones(h: ti.i32, win: A, s: ti.i32, cx: ti.f64, cy: ti.f64, value_c: ti.f64, straight_c: ti.i32, lay: A, elen: A,
+           eps: ti.f64):
     """Parts [lo, hi] of the two other edges of h's face (B -> C, then C -> A, for h = A -> B) seen through
     window slot s, as a vector (lo1, hi1, lo2, hi2); lo > hi where none. value_c: the window's distance at
     the third vertex C = (cx, cy). A part's ends are the edge's ends where they are seen straight (B and A,
     shared with h, exactly when they lie in the interval; C when value_c is its straight distance), and
     where the rays from the source's nearest points to the interval's ends, continued past them, cross
-    the edge."""
+    the edge. straight_c: 1 where value_c is the straight distance (then C is seen: sigma + |N C| <= sigma + |N C|
+    (1 + 1e-12) holds in floating point too, so it is not computed again)."""
     ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
     g = h // 3
     j = h - 3 * g
-    nx, ny = _nearest_on_source(win, s, cx, cy)
-    c_seen = value_c <= win[s, 0] + ti.sqrt((cx - nx) ** 2 + (cy - ny) ** 2) * (1.0 + 1e-12)
+    c_seen = straight_c
+    if straight_c == 0:
+        nx, ny = _nearest_on_source(win, s, cx, cy)
+        c_seen = ti.select(value_c <= win[s, 0] + ti.sqrt((cx - nx) ** 2 + (cy - ny) ** 2) * (1.0 + 1e-12), 1, 0)
     out = ti.Vector([INF, -INF, INF, -INF])
     le1 = elen[3 * g + (j + 1) % 3]
     le2 = elen[3 * g + (j + 2) % 3]
     if win[s, 6] >= length * (1.0 - eps):  # B, the first end of B -> C
         out[0] = 0.0
         out[1] = 0.0
-    if c_seen:
+    if c_seen != 0:
         out[0] = ti.min(out[0], le1)
         out[1] = ti.max(out[1], le1)
         out[2] = 0.0
@@ -898,7 +906,7 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                         c = 3 * g + (j + 2) % 3  # the face's third vertex
                         cx = mesh.lay[c, 0]
                         cy = mesh.lay[c, 1]
-                        value_c = _window_distance(h, state.win, s, cx, cy, d0, d1, mesh.lay, mesh.elen, eps)
+                        value_c, straight_c = _window_distance(h, state.win, s, cx, cy, d0, d1, mesh.lay, mesh.elen, eps)
                         for q in range(3):  # the face's vertices
                             k = 3 * g + (j + q) % 3
                             value = value_c
@@ -916,7 +924,7 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                         side = ti.min(ux * (state.win[s, 2] - ay) - uy * (state.win[s, 1] - ax),
                                       ux * (state.win[s, 4] - ay) - uy * (state.win[s, 3] - ax))
                         if side <= eps * length:
-                            cones = _cones(h, state.win, s, cx, cy, value_c, mesh.lay, mesh.elen, eps)
+                            cones = _cones(h, state.win, s, cx, cy, value_c, straight_c, mesh.lay, mesh.elen, eps)
                             for q in range(1, 3):  # the cone on to the two other edges
                                 e = 3 * g + (j + q) % 3
                                 across = mesh.twin[e]
