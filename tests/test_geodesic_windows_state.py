@@ -1,7 +1,7 @@
 """The window solver's state between solves and its work counters (spraytaichi.compute.geodesic_windows).
 
-Each solve empties only the window slots the solve before it filled, so a solve must not depend on what
-was solved before on the same mesh; the counters must account for every heap entry."""
+Each solve empties a half-edge's window slots when its first window of the solve arrives, so a solve must not
+depend on what was solved before on the same mesh; the counters must account for every heap entry."""
 
 import numpy as np
 

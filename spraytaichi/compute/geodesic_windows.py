@@ -29,6 +29,13 @@ Surazhsky et al. 2005), with at most three windows kept on each half-edge:
   solve that last emptied them), so a local solve (max_distance) costs what it touches, not the 3 slots of
   every half-edge of the mesh.
 
+Cost: about 530 ns of CPU time per processed window on a quiet machine (3.5-4 windows per face on
+saddle-rich meshes), the same from 2,400 to 86,400 faces: chains of dependent arithmetic and branches, not
+memory. The heap's sift-down is about 16 % of it and the edge samples about 10 %; the rest is spread over the
+offer and the processing of a window (profile and what was tried: docs/reproductions.md, issue 10). Changes
+here must keep the arithmetic as LLVM compiles it with fast math (it reassociates sums and sinks divisions
+depending on how often a value is used), or the distances change in the last bits.
+
 The error left (about 0.03 % mean on saddle-rich meshes, too long, never too short) comes from the
 windows a half-edge cannot keep, not from the edge length: it stays flat under refinement at SLOTS = 3
 and falls about 5-fold with SLOTS = 5 and 20-fold with SLOTS = 8 (1.7x and 2.6x the windows processed);
