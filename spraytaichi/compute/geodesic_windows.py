@@ -25,8 +25,16 @@ Surazhsky et al. 2005), with at most three windows kept on each half-edge:
   pointwise minimum, sampled at `SAMPLES` points of the edge, is smallest.
 - Windows and vertices are processed in the order of their smallest distance (a binary heap in one
   serial Taichi kernel; Dijkstra order keeps late corrections rare).
-- A solve empties only the window slots the solve before it filled (a list kept in the kernel), so a
-  local solve (max_distance) costs what it touches, not the 3 slots of every half-edge of the mesh.
+- A solve empties a half-edge's slots when its first window arrives (each half-edge keeps the number of the
+  solve that last emptied them), so a local solve (max_distance) costs what it touches, not the 3 slots of
+  every half-edge of the mesh.
+
+Cost: about 530 ns of CPU time per processed window on a quiet machine (3.5-4 windows per face on
+saddle-rich meshes), the same from 2,400 to 86,400 faces: chains of dependent arithmetic and branches, not
+memory. The heap's sift-down is about 16 % of it and the edge samples about 10 %; the rest is spread over the
+offer and the processing of a window (profile and what was tried: docs/reproductions.md, issue 10). Changes
+here must keep the arithmetic as LLVM compiles it with fast math (it reassociates sums and sinks divisions
+depending on how often a value is used), or the distances change in the last bits.
 
 The error left (about 0.03 % mean on saddle-rich meshes, too long, never too short) comes from the
 windows a half-edge cannot keep, not from the edge length: it stays flat under refinement at SLOTS = 3
@@ -73,8 +81,9 @@ SeedPack = ti.types.argpack(n_vertex=ti.i32, vertex=I32_1D, vertex_value=F64_1D,
 # (3m, 4), corner vertices (3m,), and the corners around every vertex as CSR: vc_start (n + 1,), vc_corner (3m,)),
 MeshPack = ti.types.argpack(lay=F64_2D, elen=F64_1D, twin=I32_1D, unfold=F64_2D, corner_vertex=I32_1D,
                             vc_start=I32_1D, vc_corner=I32_1D)
-# and the solve's state: window slots, their ids, versions, edge samples (and whether computed), the slots filled since
-# they were last emptied (touched, and their number n_touched (1,)), vertex distances and ids,
+# and the solve's state: window slots, their ids, versions, edge samples (and whether computed); touched: in the default
+# mode (3m + 1,) the solve that last emptied each half-edge's slots, and in its last element the current solve's
+# number; in the exact mode the half-edges whose lists were started (n_touched (1,) of them); vertex distances and ids,
 # the pending windows of one step, the heap, the counters; in the exact mode also the window pool's links: the
 # half-edge of each pooled window (win_edge), the next window of its half-edge's list (win_next, -1 at the end) and
 # the first window of each half-edge (edge_head (3m,), -1: none); one-element placeholders in the default mode.
@@ -138,10 +147,11 @@ def _inside_face(g: ti.i32, px: ti.f64, py: ti.f64, lay: A, elen: A, eps: ti.f64
 
 @ti.func
 def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, d0: ti.f64, d1: ti.f64, lay: A, elen: A,
-                     eps: ti.f64) -> ti.f64:
+                     eps: ti.f64):
     """Length of the path from window slot s on half-edge h to the point (qx, qy) of the face's layout:
     straight where the segment to the nearest source point crosses the window's interval, else bent at
-    its nearer end (d0, d1: the window's distances at its interval's ends)."""
+    its nearer end (d0, d1: the window's distances at its interval's ends). Returns (length, straight: 1 where
+    the path is straight, sigma + |N Q|)."""
     ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
     sig = win[s, 0]
     t0 = win[s, 5]
@@ -151,11 +161,13 @@ def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, d0: t
     dy = qy - ny
     den = dx * uy - dy * ux
     value = INF
+    straight = False
     if win[s, 7] != 0.0:
         # a seeded source (a polyline piece) reaching into this face: straight inside it. Only for seeds:
         # a source unfolded from far away may overlap the face in the plane without being there.
         if _inside_face(h // 3, nx, ny, lay, elen, eps):
             value = sig + ti.sqrt(dx * dx + dy * dy)
+            straight = True
     if value == INF and ti.abs(den) > 1e-300:
         bx = ax - nx
         by = ay - ny
@@ -163,13 +175,14 @@ def _window_distance(h: ti.i32, win: A, s: ti.i32, qx: ti.f64, qy: ti.f64, d0: t
         frac = (bx * uy - by * ux) / den
         if t >= t0 - eps * length and t <= t1 + eps * length and frac >= -eps and frac <= 1.0 + eps:
             value = sig + ti.sqrt(dx * dx + dy * dy)
+            straight = True
     if value == INF:
         for e in range(2):
             t = t0 if e == 0 else t1
             px = ax + t * ux
             py = ay + t * uy
             value = ti.min(value, (d0 if e == 0 else d1) + ti.sqrt((qx - px) ** 2 + (qy - py) ** 2))
-    return value
+    return value, ti.select(straight, 1, 0)
 
 
 @ti.func
@@ -683,6 +696,11 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
             e0, e1 = _interval_end_values(h, win, target, lay, elen)
             key = _window_key(h, win, target, e0, e1, lay, elen)
     else:
+        current = touched[touched.shape[0] - 1]  # this solve's number
+        if done == 0 and touched[h] != current:  # h's first window in this solve: its slots are emptied now
+            touched[h] = current
+            for q in ti.static(range(SLOTS)):
+                win[base + q, 0] = INF
         for q in range(SLOTS):
             if done == 0:
                 joined, grown = _merge_into(base + q, scratch, sid, win, win_id, length, MERGE, COLLINEAR, eps)
@@ -713,8 +731,6 @@ def _offer(h: ti.i32, row: ti.i32, pending: A, sid: ti.i32, win: A, win_id: A, w
                     sampled[target] = 1
             else:
                 sampled[target] = 0
-                touched[n_touched[0]] = target  # a free slot taken: emptied again before the next solve
-                n_touched[0] = n_touched[0] + 1
             if target >= 0:
                 for k in ti.static(range(WINDOW_WIDTH)):
                     win[target, k] = win[scratch, k]
@@ -749,25 +765,29 @@ def _dominated_by_ends(h: ti.i32, win: A, s: ti.i32, d0: ti.f64, d1: ti.f64, dis
 
 
 @ti.func
-def _cones(h: ti.i32, win: A, s: ti.i32, cx: ti.f64, cy: ti.f64, value_c: ti.f64, lay: A, elen: A, eps: ti.f64):
+def _cones(h: ti.i32, win: A, s: ti.i32, cx: ti.f64, cy: ti.f64, value_c: ti.f64, straight_c: ti.i32, lay: A, elen: A,
+           eps: ti.f64):
     """Parts [lo, hi] of the two other edges of h's face (B -> C, then C -> A, for h = A -> B) seen through
     window slot s, as a vector (lo1, hi1, lo2, hi2); lo > hi where none. value_c: the window's distance at
     the third vertex C = (cx, cy). A part's ends are the edge's ends where they are seen straight (B and A,
     shared with h, exactly when they lie in the interval; C when value_c is its straight distance), and
     where the rays from the source's nearest points to the interval's ends, continued past them, cross
-    the edge."""
+    the edge. straight_c: 1 where value_c is the straight distance (then C is seen: sigma + |N C| <= sigma + |N C|
+    (1 + 1e-12) holds in floating point too, so it is not computed again)."""
     ax, ay, ux, uy, length = _edge_frame(h, lay, elen)
     g = h // 3
     j = h - 3 * g
-    nx, ny = _nearest_on_source(win, s, cx, cy)
-    c_seen = value_c <= win[s, 0] + ti.sqrt((cx - nx) ** 2 + (cy - ny) ** 2) * (1.0 + 1e-12)
+    c_seen = straight_c
+    if straight_c == 0:
+        nx, ny = _nearest_on_source(win, s, cx, cy)
+        c_seen = ti.select(value_c <= win[s, 0] + ti.sqrt((cx - nx) ** 2 + (cy - ny) ** 2) * (1.0 + 1e-12), 1, 0)
     out = ti.Vector([INF, -INF, INF, -INF])
     le1 = elen[3 * g + (j + 1) % 3]
     le2 = elen[3 * g + (j + 2) % 3]
     if win[s, 6] >= length * (1.0 - eps):  # B, the first end of B -> C
         out[0] = 0.0
         out[1] = 0.0
-    if c_seen:
+    if c_seen != 0:
         out[0] = ti.min(out[0], le1)
         out[1] = ti.max(out[1], le1)
         out[2] = 0.0
@@ -805,15 +825,16 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
     exact (compile-time): the slot-limited default, or the exact mode's pool of windows with a list per
     half-edge."""
     for _one in range(1):
-        # empty the slots the last solve filled (only sigma marks a slot as used; the other columns, the samples,
-        # ids and versions are written before they are read), every vertex and the counters; in the exact mode
-        # the lists the last solve started (the pool is refilled from its start)
-        for i in range(state.n_touched[0]):
-            if ti.static(exact):
+        # a new solve number (a half-edge's slots are emptied when its first window arrives, _offer: only sigma
+        # marks a slot as used; the other columns, the samples, ids and versions are written before they are
+        # read); in the exact mode empty the lists the last solve started (the pool is refilled from its start);
+        # every vertex and the counters
+        if ti.static(exact):
+            for i in range(state.n_touched[0]):
                 state.edge_head[state.touched[i]] = -1
-            else:
-                state.win[state.touched[i], 0] = INF
-        state.n_touched[0] = 0
+            state.n_touched[0] = 0
+        else:
+            state.touched[state.touched.shape[0] - 1] = state.touched[state.touched.shape[0] - 1] + 1
         for v in range(state.dist.shape[0]):
             state.dist[v] = INF
             state.dist_id[v] = -1
@@ -892,12 +913,15 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                         c = 3 * g + (j + 2) % 3  # the face's third vertex
                         cx = mesh.lay[c, 0]
                         cy = mesh.lay[c, 1]
-                        value_c = _window_distance(h, state.win, s, cx, cy, d0, d1, mesh.lay, mesh.elen, eps)
+                        value_c, straight_c = _window_distance(h, state.win, s, cx, cy, d0, d1, mesh.lay, mesh.elen, eps)
                         for q in range(3):  # the face's vertices
                             k = 3 * g + (j + q) % 3
                             value = value_c
                             if q == 0:
-                                value = _edge_value(h, state.win, s, 0.0, d0, d1, mesh.lay, mesh.elen, eps)
+                                if state.win[s, 5] == 0.0:  # the interval starts at A: d0 is its value there
+                                    value = d0  # (the same expression at the same point A: the same bits)
+                                else:
+                                    value = _edge_value(h, state.win, s, 0.0, d0, d1, mesh.lay, mesh.elen, eps)
                             elif q == 1:
                                 value = _edge_value(h, state.win, s, mesh.elen[h], d0, d1, mesh.lay, mesh.elen, eps)
                             _set_vertex(mesh.corner_vertex[k], value, sid, state.dist, state.dist_id, state.heap_key,
@@ -907,7 +931,7 @@ def _propagate(seeds: SeedPack, mesh: MeshPack, state: StatePack, max_distance: 
                         side = ti.min(ux * (state.win[s, 2] - ay) - uy * (state.win[s, 1] - ax),
                                       ux * (state.win[s, 4] - ay) - uy * (state.win[s, 3] - ax))
                         if side <= eps * length:
-                            cones = _cones(h, state.win, s, cx, cy, value_c, mesh.lay, mesh.elen, eps)
+                            cones = _cones(h, state.win, s, cx, cy, value_c, straight_c, mesh.lay, mesh.elen, eps)
                             for q in range(1, 3):  # the cone on to the two other edges
                                 e = 3 * g + (j + q) % 3
                                 across = mesh.twin[e]
@@ -1016,7 +1040,7 @@ class WindowMesh:
         self.win_ver = ti.ndarray(ti.i32, shape=n_slots)
         self.samples = ti.ndarray(ti.f64, shape=(n_samples, SAMPLES))
         self.sampled = ti.ndarray(ti.i32, shape=n_samples)  # are a slot's samples computed?
-        self.touched = ti.ndarray(ti.i32, shape=n_slots)
+        self.touched = _device(np.zeros(n_slots if self.exact else 3 * self.m + 1, dtype=np.int32), ti.i32)
         self.n_touched = ti.ndarray(ti.i32, shape=1)
         self.n_touched.from_numpy(np.zeros(1, dtype=np.int32))
         n_links = n_slots if self.exact else 1
