@@ -138,3 +138,64 @@ def test_a_pass_copy_on_the_rim_counts_as_beside_the_part(plate):
     np.testing.assert_allclose(distance_to_rim(plate, points[:2]), [0.0, 0.2], atol=1e-9)
     assert OFF_PART_FRACTION * 10.0 == pytest.approx(0.5)
     np.testing.assert_array_equal(off_part(plate, points, 10.0), [True, True, True, False, True, False])
+
+
+def test_speed_weight_bounds_keep_each_piece_in_the_range():
+    # piece 0 runs at 100..120 mm/s, piece 1 at 300 mm/s; range [80, 150]: piece 0 may take w in
+    # [120 / 150, 100 / 80] = [0.8, 1.25], piece 1 needs w >= 2 (300 / 150) but at most 300 / 80 = 3.75,
+    # capped by WEIGHT_MAX = 2: [2, 2]
+    piece = np.array([-1, 0, 0, 0, -1, 1, 1])
+    speed = np.array([90.0, 100.0, 120.0, 110.0, 90.0, 300.0, 300.0])
+    lower, upper = rim_blend.speed_weight_bounds(piece, speed, 80.0, 150.0)
+    np.testing.assert_allclose(lower, [0.8, 2.0])
+    np.testing.assert_allclose(upper, [1.25, rim_blend.WEIGHT_MAX])
+    with pytest.raises(rim_blend.PathError, match=r"speed range .* 0 < low <= high"):
+        rim_blend.speed_weight_bounds(piece, speed, 150.0, 80.0)
+
+
+def test_bounded_blend_keeps_the_speeds_beside_the_part_in_range_and_is_the_box_optimum(plate, plate_path):
+    # parallel isolines on a plane at one speed v, a target rising by 50 % from x = -45 to 45 mm: the
+    # overruns at the ends of the lines ask for weights from below 0.8 to above 1.25. Beside the part the
+    # gun may run at [0.8 v, 1.25 v] only, so each piece is off or has w in [0.8, 1.25]: the limits bind
+    from scipy.optimize import lsq_linear
+
+    gun, bvh = GunModel(), TriangleBVH(plate.vertices, plate.faces)
+    target = 0.02 * (1.0 + plate.vertices[:, 0] / 180.0)
+    speed = speed_for_height(gun, 0.02, 10.0)
+    low, high = 0.8 * speed, 1.25 * speed
+    path, piece = rim_blend.separate_pieces(plate_path, rim_blend.off_part_pieces(plate_path, 10.0))
+    spray = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed)
+    guns, samples, pairs, _ = simulate(plate, gun, spray, bvh)
+    gun_piece = rim_blend.gun_pieces(piece, gun_samples(spray)[0])
+    pair_piece = gun_piece[pairs.gun]
+    heights = gun.flow * pair_fluxes(gun, guns, samples, pairs) * guns.times[pairs.gun]
+    beside = pair_piece >= 0
+    fixed = np.bincount(pairs.sample[~beside], weights=heights[~beside], minlength=plate.n_vertices)
+    lower, upper = rim_blend.speed_weight_bounds(piece, spray.speed, low, high)
+    np.testing.assert_allclose(lower, 0.8)
+    np.testing.assert_allclose(upper, 1.25)
+    args = (piece, pairs.sample[beside], pair_piece[beside], heights[beside], fixed, target, plate.vertex_areas)
+    free = rim_blend.blend_weights(*args)
+    assert free.weight[free.weight > 0].min() < 0.8 and free.weight.max() > 1.25  # the limits bind
+    blend = rim_blend.blend_weights(*args, lower, upper)
+    on = blend.weight > 0
+    assert 0 < blend.n_off < blend.n_pieces
+    assert ((blend.weight[on] >= 0.8 - 1e-12) & (blend.weight[on] <= 1.25 + 1e-12)).all()
+    assert np.isclose(blend.weight[on], 0.8).any() and np.isclose(blend.weight[on], 1.25).any()
+    blended = rim_blend.apply_blend(path, blend)
+    run = constant_speed_path(blended, standoff_mm=100.0, speed_mm_s=speed)
+    sprays = np.r_[blended.impact_move, False] | np.r_[False, blended.impact_move]
+    gun_speed = run.speed[sprays & ~blended.on_surface]
+    assert gun_speed.min() >= low * (1 - 1e-12) and gun_speed.max() <= high * (1 + 1e-12)
+    np.testing.assert_allclose(run.speed[blended.on_surface], speed)  # on the part the speed is the path's own
+    # the pieces left on hold the optimum of the damped least squares within their box (scipy's lsq_linear
+    # on [sqrt(areas) A; sqrt(lambda) I] w = [sqrt(areas) (target - fixed); sqrt(lambda) 1])
+    matrix = sp.csr_matrix((heights[beside], (pairs.sample[beside], pair_piece[beside])),
+                           shape=(plate.n_vertices, blend.n_pieces)).toarray()
+    scale = np.sqrt(plate.vertex_areas)[:, None]
+    column_norm = ((scale * matrix) ** 2).sum(axis=0)
+    damping = rim_blend.REGULARISATION * column_norm[column_norm > 0].mean()
+    system = np.vstack([scale * matrix[:, on], np.sqrt(damping) * np.eye(int(on.sum()))])
+    rhs = np.r_[scale[:, 0] * (target - fixed), np.sqrt(damping) * np.ones(int(on.sum()))]
+    reference = lsq_linear(system, rhs, bounds=(lower[on], upper[on]), tol=1e-12).x
+    np.testing.assert_allclose(blend.weight[on], reference, atol=1e-5)

@@ -11,9 +11,13 @@ this band out of its evaluation and says the data there are "extrapolated from t
 piece_mm of path each and chooses one spray weight per piece, w in [0, WEIGHT_MAX], so that the coating
 of the whole path - the fixed on-surface part plus w times each piece's own coating, from one deposition
 of the path's guns - is nearest the target in the area-weighted least-squares sense (a bounded, slightly
-damped linear least-squares problem). Pieces whose weight comes out below WEIGHT_DROP are switched off (the gun is
-off there: `apply_blend` removes their points and splits the segment) and the rest are solved again.
-A weight scales the spray per unit length: the gun runs at speed / w over the piece.
+damped linear least-squares problem). A weight scales the spray per unit length: the gun runs at
+speed / w over the piece, so a speed range [low, high] the path must keep to (its speed limits, or the
+range of its own speeds on the part) bounds each piece's weight to [max(WEIGHT_DROP, v_max / high),
+min(WEIGHT_MAX, v_min / low)] over its own speeds v (`speed_weight_bounds`), or 0: switched off (the gun
+is off there: `apply_blend` removes their points and splits the segment). Pieces whose unbounded
+solution falls below their lower bound are switched off or raised to it, whichever the objective
+prefers, and the rest are solved again within their bounds (`solve_weights`).
 
 `separate_pieces` first puts a copy of a point between every two consecutive points of one segment that
 belong to different pieces (or to a piece and the part), so that every move of non-zero length lies in
@@ -100,67 +104,129 @@ def gun_pieces(piece: np.ndarray, gun_row: np.ndarray) -> np.ndarray:
     return np.where(start >= 0, start, end)
 
 
+def speed_weight_bounds(piece: np.ndarray, speed: np.ndarray, low_mm_s: float,
+                        high_mm_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per piece the weights (lower (p,), upper (p,)) that keep the gun inside [low_mm_s, high_mm_s] over it.
+
+    piece (k,): each point's piece (-1 on the part); speed (k,) mm/s: the path's own gun speed at each
+    point (at weight 1). A weight w runs the gun at speed / w, so a piece may take w in
+    [max(WEIGHT_DROP, max speed / high), min(WEIGHT_MAX, min speed / low)] over its points, or 0 (the gun
+    off). A piece whose interval is empty (lower > upper) can only be switched off.
+    """
+    if not (np.isfinite(low_mm_s) and np.isfinite(high_mm_s) and 0 < low_mm_s <= high_mm_s):
+        raise PathError(f"the blend's speed range must be [low, high] mm/s with 0 < low <= high, got "
+                        f"[{low_mm_s}, {high_mm_s}]")
+    count = int(piece.max()) + 1 if len(piece) else 0
+    rows = np.flatnonzero(piece >= 0)
+    fastest = np.zeros(count)
+    slowest = np.full(count, np.inf)
+    np.maximum.at(fastest, piece[rows], speed[rows])
+    np.minimum.at(slowest, piece[rows], speed[rows])
+    lower = np.maximum(WEIGHT_DROP, fastest / high_mm_s)
+    upper = np.minimum(WEIGHT_MAX, slowest / low_mm_s)
+    return lower, upper
+
+
+def on_part_speed_range(path: SurfacePath, speed: np.ndarray) -> tuple[float, float]:
+    """(min, max) mm/s of the gun speeds speed (k,) at the points of path on the part that spray: the
+    default range of the blend's speeds beside the part where the path has no speed limits of its own
+    (the robot runs those speeds on the part, so it can run them beside it)."""
+    impact = path.impact_move
+    sprays = np.r_[impact, False] | np.r_[False, impact]
+    on = np.asarray(path.on_surface, dtype=bool) & sprays
+    if not on.any():
+        raise PathError("the path sprays no point on the part; the rim blend has no speed range to keep to")
+    return float(speed[on].min()), float(speed[on].max())
+
+
 def blend_weights(piece: np.ndarray, pair_sample: np.ndarray, pair_piece: np.ndarray, pair_height: np.ndarray,
-                  fixed: np.ndarray, target: np.ndarray, areas: np.ndarray) -> BlendResult:
+                  fixed: np.ndarray, target: np.ndarray, areas: np.ndarray, lower: np.ndarray | None = None,
+                  upper: np.ndarray | None = None) -> BlendResult:
     """The spray weights of the pieces piece (k,) of a path made by separate_pieces (module docstring).
 
     pair_sample, pair_piece (P,): the (vertex, piece) of each depositing pair of a gun beside the part;
     pair_height (P,) mm: what the pair deposits at weight 1 (flow * flux * time); fixed (n,) mm: the
-    coating of the guns on the part; target (n,) mm and areas (n,) mm^2 at the vertices.
+    coating of the guns on the part; target (n,) mm and areas (n,) mm^2 at the vertices; lower, upper
+    (p,): each piece's weights when on (speed_weight_bounds; default [WEIGHT_DROP, WEIGHT_MAX]).
     """
     n = len(target)
     count = int(piece.max()) + 1
     if count == 0:
         return BlendResult(piece, np.zeros(0), np.asarray(fixed, dtype=np.float64).copy())
     matrix = sp.csr_matrix((pair_height, (pair_sample, pair_piece)), shape=(n, count))  # duplicates are summed
-    weight = solve_weights(matrix, fixed, target, areas)
+    weight = solve_weights(matrix, fixed, target, areas, lower, upper)
     return BlendResult(piece, weight, fixed + matrix @ weight)
 
 
-def solve_weights(matrix: sp.csr_matrix, fixed: np.ndarray, target: np.ndarray, areas: np.ndarray) -> np.ndarray:
-    """min sum_v areas_v (fixed_v + (matrix w)_v - target_v)^2 + lambda |w - 1|^2 over w in [0, WEIGHT_MAX]
-    (p,), lambda = REGULARISATION times the mean squared column norm (neighbouring passes beside the part
-    are nearly parallel, so the problem alone is ill-conditioned; the term keeps a piece at its full
-    spray unless the coating asks otherwise). Pieces below WEIGHT_DROP are then switched off (0) and the
-    others solved again; only the vertices some piece reaches enter the problem."""
+def solve_weights(matrix: sp.csr_matrix, fixed: np.ndarray, target: np.ndarray, areas: np.ndarray,
+                  lower: np.ndarray | None = None, upper: np.ndarray | None = None) -> np.ndarray:
+    """min sum_v areas_v (fixed_v + (matrix w)_v - target_v)^2 + lambda |w - 1|^2 over w (p,) with each
+    w_j either 0 (switched off) or in [lower_j, upper_j] (default [WEIGHT_DROP, WEIGHT_MAX]); lambda =
+    REGULARISATION times the mean squared column norm of the pieces that deposit (neighbouring passes
+    beside the part are nearly parallel, so the problem alone is ill-conditioned; the term keeps a piece
+    at its full spray unless the coating asks otherwise).
+
+    First the box [0, upper]; each piece that comes out below its lower bound is then switched off or
+    raised to the bound, whichever lowers the objective more (one piece after another, smallest first,
+    each with the others as they stand), and the pieces left on are solved again in [lower, upper]. Only
+    the vertices some piece reaches enter the problem."""
+    count = matrix.shape[1]
+    lower = np.full(count, WEIGHT_DROP) if lower is None else np.maximum(np.asarray(lower, dtype=np.float64), 0.0)
+    upper = np.full(count, WEIGHT_MAX) if upper is None else np.asarray(upper, dtype=np.float64)
     reached = np.flatnonzero(np.asarray(abs(matrix).sum(axis=1)).ravel() > 0)
     scale = np.sqrt(areas[reached])
     a = sp.csr_matrix(matrix[reached].multiply(scale[:, None]))
     b = (target[reached] - fixed[reached]) * scale
     gram, rhs = (a.T @ a).toarray(), a.T @ b  # the normal equations A^T A w = A^T b
-    weight = np.zeros(matrix.shape[1])
-    active = np.diag(gram) > 0  # a piece that deposits nothing keeps weight 0
-    for _ in range(2):
-        if not active.any():
-            break
-        columns = np.flatnonzero(active)
-        damping = REGULARISATION * np.mean(np.diag(gram)[columns])
-        system = gram[np.ix_(columns, columns)] + damping * np.eye(len(columns))
-        # |A w - b|^2 + damping |w - 1|^2 = w^T (A^T A + damping I) w - 2 (A^T b + damping 1)^T w + const
-        solution = box_quadratic_minimum(system, rhs[columns] + damping, WEIGHT_MAX)
-        weight[:] = 0.0
-        weight[columns] = solution
-        if (weight[columns] >= WEIGHT_DROP).all():
-            break
-        active = weight >= WEIGHT_DROP
-    weight[weight < WEIGHT_DROP] = 0.0
+    weight = np.zeros(count)
+    # a piece that deposits nothing, or whose bounds leave no weight, keeps weight 0
+    columns = np.flatnonzero((np.diag(gram) > 0) & (upper >= lower) & (upper > 0))
+    if len(columns) == 0:
+        return weight
+    damping = REGULARISATION * np.mean(np.diag(gram)[columns])
+    # |A w - b|^2 + damping |w - 1|^2 = w^T (A^T A + damping I) w - 2 (A^T b + damping 1)^T w + const
+    system = gram[np.ix_(columns, columns)] + damping * np.eye(len(columns))
+    linear = rhs[columns] + damping
+    solution = box_quadratic_minimum(system, linear, np.zeros(len(columns)), upper[columns])
+    keep = round_low_weights(system, linear, solution, lower[columns]) > 0
+    if keep.any():
+        inner = np.ix_(keep, keep)
+        # the pieces switched off contribute system[keep, off] @ 0: nothing
+        weight[columns[keep]] = box_quadratic_minimum(system[inner], linear[keep], lower[columns][keep],
+                                                      upper[columns][keep])
     return weight
 
 
-def box_quadratic_minimum(matrix: np.ndarray, rhs: np.ndarray, upper: float, tolerance: float = 1e-7,
-                          max_steps: int = 20000) -> np.ndarray:
-    """argmin 1/2 w^T M w - rhs^T w over w in [0, upper]^p for a positive definite M (p, p): accelerated
-    projected gradient (FISTA with restarts), from w = 1 clipped to the box, until no weight moves by
-    more than tolerance (relative to upper) in a step. A few hundred matrix-vector products for the
-    blend's problems, where a dense least-squares solver spends seconds in threaded BLAS calls on a
-    loaded machine."""
+def round_low_weights(system: np.ndarray, linear: np.ndarray, weight: np.ndarray, lower: np.ndarray) -> np.ndarray:
+    """weight (p,) with each entry below its lower bound lower (p,) set to 0 or to that bound, whichever
+    gives the smaller 1/2 w^T system w - linear^T w with the other entries as they stand (entries in
+    increasing order, each decision kept for the next)."""
+    weight = weight.copy()
+    gradient = system @ weight - linear
+    for j in np.flatnonzero(weight < lower)[np.argsort(weight[weight < lower], kind="stable")]:
+        change = np.array([-weight[j], lower[j] - weight[j]])  # to 0, to the bound
+        gain = change * gradient[j] + 0.5 * system[j, j] * change ** 2
+        step = change[int(np.argmin(gain))]
+        weight[j] += step
+        gradient += system[:, j] * step
+    return weight
+
+
+def box_quadratic_minimum(matrix: np.ndarray, rhs: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                          tolerance: float = 1e-7, max_steps: int = 20000) -> np.ndarray:
+    """argmin 1/2 w^T M w - rhs^T w over w in [lower, upper] (p,) for a positive definite M (p, p):
+    accelerated projected gradient (FISTA with restarts), from w = 1 clipped to the box, until no weight
+    moves by more than tolerance (relative to the largest upper bound) in a step. A few hundred
+    matrix-vector products for the blend's problems, where a dense least-squares solver spends seconds
+    in threaded BLAS calls on a loaded machine."""
     lipschitz = float(np.abs(matrix).sum(axis=1).max())  # >= the largest eigenvalue (Gershgorin)
-    weight = np.clip(np.ones(len(rhs)), 0.0, upper)
+    limit = tolerance * max(float(np.max(upper)), 1e-12)
+    weight = np.clip(np.ones(len(rhs)), lower, upper)
     previous, momentum = weight.copy(), 1.0
     look = weight.copy()
     for _ in range(max_steps):
-        step = np.clip(look - (matrix @ look - rhs) / lipschitz, 0.0, upper)
-        if np.abs(step - weight).max() <= tolerance * upper:
+        step = np.clip(look - (matrix @ look - rhs) / lipschitz, lower, upper)
+        if np.abs(step - weight).max() <= limit:
             return step
         previous, weight = weight, step
         following = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * momentum ** 2))
@@ -187,5 +253,6 @@ def apply_blend(path: SurfacePath, blend: BlendResult) -> SurfacePath:
     return result
 
 
-__all__ = ["BlendResult", "REGULARISATION", "WEIGHT_DROP", "WEIGHT_MAX", "apply_blend", "blend_weights", "box_quadratic_minimum", "gun_pieces", "off_part_pieces",
-           "separate_pieces", "solve_weights"]
+__all__ = ["BlendResult", "REGULARISATION", "WEIGHT_DROP", "WEIGHT_MAX", "apply_blend", "blend_weights",
+           "box_quadratic_minimum", "gun_pieces", "off_part_pieces", "on_part_speed_range", "round_low_weights",
+           "separate_pieces", "solve_weights", "speed_weight_bounds"]

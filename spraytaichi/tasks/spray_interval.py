@@ -104,8 +104,12 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
               f"non-impact {path.travel_length:,.0f} mm")
     from .spray_path import blend_rim
 
+    # the blend keeps the speeds beside the part in the limits (the robot's own, measured along the
+    # final path, are then held there too: hold_final_path); without limits, in those on the part
+    limits = spec.speed_limits_mm_s or (spec.speed_field.speed_range_mm_s if spec.speed_field is not None else None)
     path, spray, blended = blend_rim(spec, context, path,
-                                     lambda path: planner.speed_field_path(path, surface, vertex_guns, speed, cover))
+                                     lambda path: planner.speed_field_path(path, surface, vertex_guns, speed, cover),
+                                     limits)
     facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun, **blended,
              "speed_field": source, "vertex_interval_min_mm": float(interval.min()),
              "vertex_interval_max_mm": float(interval.max())}

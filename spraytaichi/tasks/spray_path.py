@@ -86,14 +86,18 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover, distances=None)
     return path, spray, standoff, facts
 
 
-def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray):
+def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed_range=None):
     """With spec.rim_blend: the path with the spray weights of its overruns and edge passes chosen by the
     coverage the part gets (paths.rim_blend), its spray path (make_spray(path) -> SprayPath) and facts;
-    without: the path, make_spray(path) and {}."""
+    without: the path, make_spray(path) and {}. Each weight keeps the gun speed beside the part in
+    speed_range (low, high) mm/s: the path's speed limits; None: the range of its own speeds on the part."""
     if not spec.rim_blend:
         return path, make_spray(path), {}
     path, piece = rim_blend.separate_pieces(path, rim_blend.off_part_pieces(path, spec.spacing_mm))
     spray = make_spray(path)
+    if speed_range is None:
+        speed_range = rim_blend.on_part_speed_range(path, spray.speed)
+    lower, upper = rim_blend.speed_weight_bounds(piece, spray.speed, *speed_range)
     guns = path_guns(spray, spec.sample_mm)
     gun_row, _ = gun_samples(spray, spec.sample_mm)
     gun_piece = rim_blend.gun_pieces(piece, gun_row)
@@ -103,15 +107,23 @@ def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray):
     fixed = deposited_heights(on, context, spec.visibility) if len(on) else np.zeros(context.surface.n_vertices)
     pair_vertex, pair_gun, heights = pair_heights(beside, context, spec.visibility)
     blend = rim_blend.blend_weights(piece, pair_vertex, gun_piece[gun_piece >= 0][pair_gun], heights, fixed,
-                                    context.target, context.surface.vertex_areas)
+                                    context.target, context.surface.vertex_areas, lower, upper)
     blended = rim_blend.apply_blend(path, blend)
     used = blend.weight[blend.weight > 0]
+    blended_spray = make_spray(blended)
+    beside = ~blended.on_surface & (np.r_[blended.impact_move, False] | np.r_[False, blended.impact_move])
+    speeds = blended_spray.speed[beside]
     facts = {"rim_blend_pieces": blend.n_pieces, "rim_blend_off": blend.n_off,
              "rim_blend_weight_min": float(used.min()) if len(used) else 0.0,
-             "rim_blend_weight_max": float(used.max()) if len(used) else 0.0}
+             "rim_blend_weight_max": float(used.max()) if len(used) else 0.0,
+             "rim_blend_speed_range_mm_s": [float(speed_range[0]), float(speed_range[1])],
+             "rim_blend_speed_beside_min_mm_s": float(speeds.min()) if len(speeds) else 0.0,
+             "rim_blend_speed_beside_max_mm_s": float(speeds.max()) if len(speeds) else 0.0}
     context.say(f"  rim blend: {blend.n_pieces} pieces beside the part, {blend.n_off} switched off, weights "
-                f"{facts['rim_blend_weight_min']:.2f}..{facts['rim_blend_weight_max']:.2f}")
-    return blended, make_spray(blended), facts
+                f"{facts['rim_blend_weight_min']:.2f}..{facts['rim_blend_weight_max']:.2f}, speeds beside the part "
+                f"{facts['rim_blend_speed_beside_min_mm_s']:.0f}..{facts['rim_blend_speed_beside_max_mm_s']:.0f} mm/s "
+                f"(range {speed_range[0]:.0f}..{speed_range[1]:.0f})")
+    return blended, blended_spray, facts
 
 
 def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
