@@ -246,7 +246,11 @@ class SprayPathTask(Strict):
     least `error_band_mm` (default: the footprint radius) from the boundary. `seed_curve: from_optimisation`
     takes the seed curve chosen by an earlier isoline_optimisation task. `rim_blend: true` sets the spray
     weights of the overruns and edge passes beside the part by the coverage the part already gets
-    (least squares against the target over the whole part; see spraytaichi.paths.rim_blend).
+    (least squares against the target over the whole part; see spraytaichi.paths.rim_blend), each
+    weight keeping the gun speed beside the part inside the path's speed range: `speed_limits_mm_s`, the
+    `speed_field`'s range (the robot's own limits are then held along the blended path), or, for paths
+    without limits, [v_min / f, f v_max] over the path's own speeds v on the part, f =
+    `rim_blend_speed_factor` (1: beside the part only speeds the path runs on the part).
     """
 
     class ErrorControl(Strict):
@@ -279,6 +283,7 @@ class SprayPathTask(Strict):
     visibility: bool = True
     error_band_mm: NonNegativeFloat | None = None
     rim_blend: bool = False
+    rim_blend_speed_factor: Annotated[float, Field(ge=1.0, le=10.0)] = 2.0
 
     @model_validator(mode="after")
     def _method_keys(self):

@@ -141,14 +141,21 @@ def test_a_pass_copy_on_the_rim_counts_as_beside_the_part(plate):
 
 
 def test_speed_weight_bounds_keep_each_piece_in_the_range():
-    # piece 0 runs at 100..120 mm/s, piece 1 at 300 mm/s; range [80, 150]: piece 0 may take w in
-    # [120 / 150, 100 / 80] = [0.8, 1.25], piece 1 needs w >= 2 (300 / 150) but at most 300 / 80 = 3.75,
-    # capped by WEIGHT_MAX = 2: [2, 2]
-    piece = np.array([-1, 0, 0, 0, -1, 1, 1])
-    speed = np.array([90.0, 100.0, 120.0, 110.0, 90.0, 300.0, 300.0])
+    # range [80, 150] mm/s; w runs the gun at speed / w. Piece 0 at 100..120 mm/s: w in [120 / 150,
+    # 100 / 80] = [0.8, 1.25]; piece 1 at 300: [2, min(WEIGHT_MAX, 3.75)] = [2, 2]; piece 2 at 400 must go
+    # at w >= 400 / 150 = 2.67 > WEIGHT_MAX, so the cap yields: [2.67, 2.67]; piece 3 at 100 and 400 cannot
+    # keep both in range (w >= 2.67 and w <= 1.25): only off. Per-point highs (a robot's limit) bound each
+    # point: piece 0 with 100 mm/s allowed at its 120 mm/s point needs w >= 1.2.
+    piece = np.array([-1, 0, 0, 0, -1, 1, 1, 2, 3, 3])
+    speed = np.array([90.0, 100.0, 120.0, 110.0, 90.0, 300.0, 300.0, 400.0, 100.0, 400.0])
     lower, upper = rim_blend.speed_weight_bounds(piece, speed, 80.0, 150.0)
-    np.testing.assert_allclose(lower, [0.8, 2.0])
-    np.testing.assert_allclose(upper, [1.25, rim_blend.WEIGHT_MAX])
+    np.testing.assert_allclose(lower, [0.8, 2.0, 400 / 150, 400 / 150])
+    np.testing.assert_allclose(upper, [1.25, rim_blend.WEIGHT_MAX, 400 / 150, 1.25])
+    assert (lower <= upper).tolist() == [True, True, True, False]
+    high = np.full(len(speed), 150.0)
+    high[2] = 100.0
+    lower, upper = rim_blend.speed_weight_bounds(piece, speed, 80.0, high)
+    assert lower[0] == pytest.approx(1.2) and upper[0] == pytest.approx(1.25)
     with pytest.raises(rim_blend.PathError, match=r"speed range .* 0 < low <= high"):
         rim_blend.speed_weight_bounds(piece, speed, 150.0, 80.0)
 
@@ -199,3 +206,29 @@ def test_bounded_blend_keeps_the_speeds_beside_the_part_in_range_and_is_the_box_
     rhs = np.r_[scale[:, 0] * (target - fixed), np.sqrt(damping) * np.ones(int(on.sum()))]
     reference = lsq_linear(system, rhs, bounds=(lower[on], upper[on]), tol=1e-12).x
     np.testing.assert_allclose(blend.weight[on], reference, atol=1e-5)
+
+
+def test_interval_path_with_speed_limits_keeps_the_blended_speeds_in_them(tmp_path, taichi_cpu):
+    # a cover of a plate, then method interval with limits [500, 650] mm/s around its Eq. 3.8 speeds
+    # (~450-750 mm/s): with the blend every sprayed point, beside the part too, runs inside the limits
+    import json
+
+    from scene_helpers import base_scene, run_cli, write_scene
+
+    path = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "method": "interval",
+            "speed_limits_mm_s": [500, 650], "rim_blend": True}
+    scene = base_scene(
+        name="blend-limits", workpiece={"shape": "plane", "size_mm": [150, 150], "edge_mm": 7.5},
+        target={"kind": "constant", "thickness_mm": 0.05},
+        tasks=[{"cover": {"distance_mm": {"desired": 100, "min": 50, "max": 130}, "spacing_mm": 14.0,
+                          "weights": {"error": 1, "distance": 20, "time": 20, "regular": 0.008}}},
+               {"spray_path": path}],
+        output={"images": [], "csv": False})
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    facts = json.loads((out / "report.json").read_text())["tasks"][1]["path"]
+    assert facts["rim_blend_pieces"] > facts["rim_blend_off"] > 0
+    assert facts["rim_blend_speed_range_mm_s"] == [500.0, 650.0]
+    assert facts["rim_blend_weight_min"] < 1.0 < facts["rim_blend_weight_max"]
+    assert 500 - 1e-6 <= facts["speed_min_mm_s"] and facts["speed_max_mm_s"] <= 650 + 1e-6
+    assert 500 - 1e-6 <= facts["rim_blend_speed_beside_min_mm_s"] <= facts["rim_blend_speed_beside_max_mm_s"] <= 650 + 1e-6

@@ -104,26 +104,29 @@ def gun_pieces(piece: np.ndarray, gun_row: np.ndarray) -> np.ndarray:
     return np.where(start >= 0, start, end)
 
 
-def speed_weight_bounds(piece: np.ndarray, speed: np.ndarray, low_mm_s: float,
-                        high_mm_s: float) -> tuple[np.ndarray, np.ndarray]:
+def speed_weight_bounds(piece: np.ndarray, speed: np.ndarray, low_mm_s, high_mm_s) -> tuple[np.ndarray, np.ndarray]:
     """Per piece the weights (lower (p,), upper (p,)) that keep the gun inside [low_mm_s, high_mm_s] over it.
 
     piece (k,): each point's piece (-1 on the part); speed (k,) mm/s: the path's own gun speed at each
-    point (at weight 1). A weight w runs the gun at speed / w, so a piece may take w in
+    point (at weight 1); low_mm_s, high_mm_s: the range, one number each or one per point (k,) (a robot's
+    limit along the path). A weight w runs the gun at speed / w, so a piece may take w in
     [max(WEIGHT_DROP, max speed / high), min(WEIGHT_MAX, min speed / low)] over its points, or 0 (the gun
-    off). A piece whose interval is empty (lower > upper) can only be switched off.
+    off). Where the range asks for a slower gun than WEIGHT_MAX allows (a robot that must slow down
+    there), the upper bound yields to the lower: the piece runs as fast as the range lets it, or is off.
+    A piece whose interval is still empty (its own speeds span more than the range) can only be off.
     """
-    if not (np.isfinite(low_mm_s) and np.isfinite(high_mm_s) and 0 < low_mm_s <= high_mm_s):
+    low = np.broadcast_to(np.asarray(low_mm_s, dtype=np.float64), speed.shape)
+    high = np.broadcast_to(np.asarray(high_mm_s, dtype=np.float64), speed.shape)
+    if not (np.isfinite(low).all() and (low > 0).all() and (high >= low).all() and not np.isnan(high).any()):
         raise PathError(f"the blend's speed range must be [low, high] mm/s with 0 < low <= high, got "
-                        f"[{low_mm_s}, {high_mm_s}]")
+                        f"[{low.min()}, {high.min()}] at the lowest")
     count = int(piece.max()) + 1 if len(piece) else 0
     rows = np.flatnonzero(piece >= 0)
-    fastest = np.zeros(count)
-    slowest = np.full(count, np.inf)
-    np.maximum.at(fastest, piece[rows], speed[rows])
-    np.minimum.at(slowest, piece[rows], speed[rows])
-    lower = np.maximum(WEIGHT_DROP, fastest / high_mm_s)
-    upper = np.minimum(WEIGHT_MAX, slowest / low_mm_s)
+    lower = np.full(count, WEIGHT_DROP)
+    slowest = np.full(count, np.inf)  # the largest weight the range's low end allows
+    np.maximum.at(lower, piece[rows], speed[rows] / high[rows])
+    np.minimum.at(slowest, piece[rows], speed[rows] / low[rows])
+    upper = np.maximum(np.minimum(WEIGHT_MAX, slowest), np.minimum(lower, slowest))
     return lower, upper
 
 

@@ -107,9 +107,17 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
     # the blend keeps the speeds beside the part in the limits (the robot's own, measured along the
     # final path, are then held there too: hold_final_path); without limits, in those on the part
     limits = spec.speed_limits_mm_s or (spec.speed_field.speed_range_mm_s if spec.speed_field is not None else None)
+    robot_limit = None
+    if spec.speed_field is not None:
+        from .speed_field import path_limit
+
+        def robot_limit(path, spray):  # the gun's own speed limit: field units over the spray weight
+            where = f"tasks.{context.index}.spray_path.speed_field (the path before the rim blend)"
+            return path_limit(spec.speed_field, context, path, spray, where) / path.spray_weight
+
     path, spray, blended = blend_rim(spec, context, path,
                                      lambda path: planner.speed_field_path(path, surface, vertex_guns, speed, cover),
-                                     limits)
+                                     limits, robot_limit)
     facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun, **blended,
              "speed_field": source, "vertex_interval_min_mm": float(interval.min()),
              "vertex_interval_max_mm": float(interval.max())}

@@ -86,18 +86,26 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover, distances=None)
     return path, spray, standoff, facts
 
 
-def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed_range=None):
+def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed_range=None, point_limit=None):
     """With spec.rim_blend: the path with the spray weights of its overruns and edge passes chosen by the
     coverage the part gets (paths.rim_blend), its spray path (make_spray(path) -> SprayPath) and facts;
     without: the path, make_spray(path) and {}. Each weight keeps the gun speed beside the part in
-    speed_range (low, high) mm/s: the path's speed limits; None: the range of its own speeds on the part."""
+    speed_range (low, high) mm/s: the path's speed limits; None: the range (v_min, v_max) of its own
+    speeds on the part widened to (v_min / f, f v_max), f = spec.rim_blend_speed_factor; point_limit
+    (path, spray) -> (k,) mm/s: a further upper bound at each point (the robot's limit along the path)."""
     if not spec.rim_blend:
         return path, make_spray(path), {}
     path, piece = rim_blend.separate_pieces(path, rim_blend.off_part_pieces(path, spec.spacing_mm))
     spray = make_spray(path)
+    if not (piece >= 0).any():  # nothing beside the part (a closed part, a path without passes or overruns)
+        return path, spray, {"rim_blend_pieces": 0, "rim_blend_off": 0}
     if speed_range is None:
-        speed_range = rim_blend.on_part_speed_range(path, spray.speed)
-    lower, upper = rim_blend.speed_weight_bounds(piece, spray.speed, *speed_range)
+        slowest, fastest = rim_blend.on_part_speed_range(path, spray.speed)
+        speed_range = (slowest / spec.rim_blend_speed_factor, fastest * spec.rim_blend_speed_factor)
+    low, high = speed_range
+    if point_limit is not None:
+        high = np.maximum(np.minimum(high, point_limit(path, spray)), low)  # below low: the range's low wins
+    lower, upper = rim_blend.speed_weight_bounds(piece, spray.speed, low, high)
     guns = path_guns(spray, spec.sample_mm)
     gun_row, _ = gun_samples(spray, spec.sample_mm)
     gun_piece = rim_blend.gun_pieces(piece, gun_row)
