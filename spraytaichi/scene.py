@@ -248,9 +248,9 @@ class SprayPathTask(Strict):
     weights of the overruns and edge passes beside the part by the coverage the part already gets
     (least squares against the target over the whole part; see spraytaichi.paths.rim_blend), each
     weight keeping the gun speed beside the part inside the path's speed range: `speed_limits_mm_s`, the
-    `speed_field`'s range (the robot's own limits are then held along the blended path), or, for paths
-    without limits, [v_min / f, f v_max] over the path's own speeds v on the part, f =
-    `rim_blend_speed_factor` (1: beside the part only speeds the path runs on the part).
+    `speed_field`'s range and the robot's limits along the path, or, for paths without limits,
+    [v_min / f, f v_max] over the path's own speeds v on the part, f = `rim_blend_speed_factor`
+    (default 2; 1: beside the part only speeds the path runs on the part).
     """
 
     class ErrorControl(Strict):

@@ -12,8 +12,8 @@ piece_mm of path each and chooses one spray weight per piece, w in [0, WEIGHT_MA
 of the whole path - the fixed on-surface part plus w times each piece's own coating, from one deposition
 of the path's guns - is nearest the target in the area-weighted least-squares sense (a bounded, slightly
 damped linear least-squares problem). A weight scales the spray per unit length: the gun runs at
-speed / w over the piece, so a speed range [low, high] the path must keep to (its speed limits, or the
-range of its own speeds on the part) bounds each piece's weight to [max(WEIGHT_DROP, v_max / high),
+speed / w over the piece, so a speed range [low, high] the path must keep to (its speed limits, or a
+range around its own speeds on the part) bounds each piece's weight to [max(WEIGHT_DROP, v_max / high),
 min(WEIGHT_MAX, v_min / low)] over its own speeds v (`speed_weight_bounds`), or 0: switched off (the gun
 is off there: `apply_blend` removes their points and splits the segment). Pieces whose unbounded
 solution falls below their lower bound are switched off or raised to it, whichever the objective
@@ -131,9 +131,9 @@ def speed_weight_bounds(piece: np.ndarray, speed: np.ndarray, low_mm_s, high_mm_
 
 
 def on_part_speed_range(path: SurfacePath, speed: np.ndarray) -> tuple[float, float]:
-    """(min, max) mm/s of the gun speeds speed (k,) at the points of path on the part that spray: the
-    default range of the blend's speeds beside the part where the path has no speed limits of its own
-    (the robot runs those speeds on the part, so it can run them beside it)."""
+    """(min, max) mm/s of the gun speeds speed (k,) at the points of path on the part that spray: where
+    the path has no speed limits of its own, the blend's speeds beside the part stay within a factor
+    of these (the robot runs them on the part, so it can run them beside it)."""
     impact = path.impact_move
     sprays = np.r_[impact, False] | np.r_[False, impact]
     on = np.asarray(path.on_surface, dtype=bool) & sprays

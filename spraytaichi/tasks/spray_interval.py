@@ -104,8 +104,8 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
               f"non-impact {path.travel_length:,.0f} mm")
     from .spray_path import blend_rim
 
-    # the blend keeps the speeds beside the part in the limits (the robot's own, measured along the
-    # final path, are then held there too: hold_final_path); without limits, in those on the part
+    # the blend keeps the speeds beside the part in the limits and, with a speed field, below the robot's
+    # limits measured along the path before the blend; without limits, near those on the part
     limits = spec.speed_limits_mm_s or (spec.speed_field.speed_range_mm_s if spec.speed_field is not None else None)
     robot_limit = None
     if spec.speed_field is not None:
