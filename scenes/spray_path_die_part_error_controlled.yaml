@@ -12,7 +12,9 @@
 # 36.85, without smoothing iteration 1 6.41 / 22.37, 5 3.85 / 13.81; with smoothing iteration 5 4.85 / 19.74.
 # rim_blend (paths/rim_blend.py), measured 2026-12-18: whole part, iteration 5, without smoothing rmse
 # 4.19 -> 1.37 %, max 29.9 -> 5.03 %; with smoothing 5.36 -> 1.41 %, 42.0 -> 5.32 % (inside: the same
-# without smoothing, 1.139 / 3.619 -> 1.138 / 3.599 % with it).
+# without smoothing, 1.139 / 3.619 -> 1.138 / 3.599 % with it). With the blend's speeds bounded to the on-part
+# speed range times rim_blend_speed_factor 2 (75-300 mm/s beside the part, 2026-12-18 10:30): whole part 1.365 /
+# 5.098 % without smoothing, 1.389 / 5.379 % with it; inside unchanged.
 name: spray-path-die-part-error-controlled
 workpiece: {shape: die_part, edge_mm: 5.0, fillet_mm: 16, corner_radius_mm: 17}
 target: {kind: constant, thickness_mm: 0.2}
