@@ -244,13 +244,17 @@ class SprayPathTask(Strict):
     then `error_control.iterations` updates of its interval by the coating error. The moving gun is
     simulated in steps of `sample_mm`. Metrics are reported for the whole part and for the vertices at
     least `error_band_mm` (default: the footprint radius) from the boundary. `seed_curve: from_optimisation`
-    takes the seed curve chosen by an earlier isoline_optimisation task. `rim_blend: true` sets the spray
-    weights of the overruns and edge passes beside the part by the coverage the part already gets
-    (least squares against the target over the whole part; see spraytaichi.paths.rim_blend), each
+    takes the seed curve chosen by an earlier isoline_optimisation task. The rim blend (`rim_blend`) sets
+    the spray weights of the overruns and edge passes beside the part by the coverage the part already
+    gets (least squares against the target over the whole part; see spraytaichi.paths.rim_blend), each
     weight keeping the gun speed beside the part inside the path's speed range: `speed_limits_mm_s`, the
     `speed_field`'s range and the robot's limits along the path, or, for paths without limits,
     [v_min / f, f v_max] over the path's own speeds v on the part, f = `rim_blend_speed_factor`
-    (default 2; 1: beside the part only speeds the path runs on the part).
+    (default 2; 1: beside the part only speeds the path runs on the part). `rim_blend: auto` (the
+    default) runs it for methods velocity and error_controlled and for interval with
+    `speed_limits_mm_s`, and leaves it off for method constant, interval at one speed (both keep one gun
+    speed) and any `speed_field` (beside a robot's limits it makes the held coating worse);
+    `true` / `false` run it or leave it off for every method.
     """
 
     class ErrorControl(Strict):
@@ -282,7 +286,7 @@ class SprayPathTask(Strict):
     smoothing_radius_mm: PositiveFloat | None = None
     visibility: bool = True
     error_band_mm: NonNegativeFloat | None = None
-    rim_blend: bool = False
+    rim_blend: bool | Literal["auto"] = "auto"
     rim_blend_speed_factor: Annotated[float, Field(ge=1.0, le=10.0)] = 2.0
 
     @model_validator(mode="after")

@@ -232,3 +232,39 @@ def test_interval_path_with_speed_limits_keeps_the_blended_speeds_in_them(tmp_pa
     assert facts["rim_blend_weight_min"] < 1.0 < facts["rim_blend_weight_max"]
     assert 500 - 1e-6 <= facts["speed_min_mm_s"] and facts["speed_max_mm_s"] <= 650 + 1e-6
     assert 500 - 1e-6 <= facts["rim_blend_speed_beside_min_mm_s"] <= facts["rim_blend_speed_beside_max_mm_s"] <= 650 + 1e-6
+
+
+FIELD = {"workpiece_pose": {"xyz_m": [1.9, 0, 0.2]}, "speed_range_mm_s": [100, 2000]}
+
+
+@pytest.mark.parametrize("keys, choice", [
+    ({"method": "velocity"}, (True, "auto: on")),
+    ({"method": "error_controlled"}, (True, "auto: on")),
+    ({"method": "interval", "speed_limits_mm_s": [300, 380]}, (True, "auto: on")),
+    ({"method": "constant"}, (False, "auto: off")),
+    ({"method": "interval"}, (False, "auto: off")),
+    ({"method": "interval", "speed_mm_s": 400}, (False, "auto: off")),
+    ({"method": "interval", "speed_field": FIELD}, (False, "auto: off")),
+    ({"method": "constant", "rim_blend": True}, (True, "on")),
+    ({"method": "velocity", "rim_blend": False}, (False, "off")),
+    ({"method": "interval", "speed_field": FIELD, "rim_blend": True},
+     (True, "on")),
+])
+def test_rim_blend_auto_runs_where_the_speed_already_varies_and_no_robot_field_applies(keys, choice):
+    from spraytaichi.scene import SprayPathTask
+    from spraytaichi.tasks.spray_path import rim_blend_choice
+
+    assert rim_blend_choice(SprayPathTask(**keys)) == choice
+
+
+def test_rim_blend_key_takes_true_false_and_auto_from_yaml_and_nothing_else():
+    import yaml
+    from pydantic import ValidationError
+
+    from spraytaichi.scene import SprayPathTask
+
+    assert SprayPathTask().rim_blend == "auto"  # the default
+    for text, value in (("true", True), ("false", False), ("auto", "auto")):
+        assert SprayPathTask(**yaml.safe_load(f"rim_blend: {text}")).rim_blend == value
+    with pytest.raises(ValidationError, match="rim_blend"):
+        SprayPathTask(rim_blend="sometimes")

@@ -140,7 +140,7 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
 def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str):
     """Method error_controlled: the constant path and its updates. Returns (path, spray, heights,
     metrics, facts, outputs) of the last iteration, facts holding the per-iteration records."""
-    from .spray_path import blend_rim, build_surface_path  # the task module imports this one
+    from .spray_path import blend_rim, build_surface_path, rim_blend_choice  # the task module imports this one
 
     surface, gun, target, timer = context.surface, context.gun, context.target, context.timer
     control = spec.error_control
@@ -210,7 +210,7 @@ def error_controlled_run(spec: SprayPathTask, context: TaskContext, prefix: str)
         outputs.append(convergence_image(f"{prefix}/convergence.png", context, records))
     facts = {"pattern": spec.pattern, "method": spec.method, "edge_passes": passes, "overrun_mm": overrun,
              "speed_mm_s": speed, "update_band_mm": band, "smoothing_radius_mm": control.smoothing_radius_mm,
-             "measured": control.measured, "iterations": records}
+             "measured": control.measured, "rim_blend": rim_blend_choice(spec)[1], "iterations": records}
     return path, spray, heights, metrics, facts, outputs
 
 

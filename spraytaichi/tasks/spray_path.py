@@ -86,19 +86,35 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover, distances=None)
     return path, spray, standoff, facts
 
 
+def rim_blend_choice(spec: SprayPathTask) -> tuple[bool, str]:
+    """Whether the rim blend runs for the task, and how that was chosen: "on" / "off" where spec.rim_blend
+    is true / false; for "auto", "auto: on" for methods velocity and error_controlled and for interval
+    with speed_limits_mm_s, "auto: off" for method constant, interval at one speed (paths that keep one
+    gun speed) and any speed_field (the blend beside the robot's limits makes the held coating worse)."""
+    if spec.rim_blend != "auto":
+        return bool(spec.rim_blend), "on" if spec.rim_blend else "off"
+    on = spec.method in ("velocity", "error_controlled") or (
+        spec.method == "interval" and spec.speed_limits_mm_s is not None and spec.speed_field is None)
+    return on, "auto: on" if on else "auto: off"
+
+
 def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed_range=None, point_limit=None):
-    """With spec.rim_blend: the path with the spray weights of its overruns and edge passes chosen by the
-    coverage the part gets (paths.rim_blend), its spray path (make_spray(path) -> SprayPath) and facts;
-    without: the path, make_spray(path) and {}. Each weight keeps the gun speed beside the part in
-    speed_range (low, high) mm/s: the path's speed limits; None: the range (v_min, v_max) of its own
-    speeds on the part widened to (v_min / f, f v_max), f = spec.rim_blend_speed_factor; point_limit
-    (path, spray) -> (k,) mm/s: a further upper bound at each point (the robot's limit along the path)."""
-    if not spec.rim_blend:
-        return path, make_spray(path), {}
+    """Where rim_blend_choice(spec) runs the blend: the path with the spray weights of its overruns and edge
+    passes chosen by the coverage the part gets (paths.rim_blend), its spray path (make_spray(path) ->
+    SprayPath) and facts; otherwise the path, make_spray(path) and {"rim_blend": "off" or "auto: off"}.
+    Each weight keeps the gun speed beside the part in speed_range (low, high) mm/s: the path's speed
+    limits; None: the range (v_min, v_max) of its own speeds on the part widened to (v_min / f, f v_max),
+    f = spec.rim_blend_speed_factor; point_limit (path, spray) -> (k,) mm/s: a further upper bound at
+    each point (the robot's limit along the path)."""
+    on, choice = rim_blend_choice(spec)
+    if not on:
+        context.say(f"  rim blend: {choice}")
+        return path, make_spray(path), {"rim_blend": choice}
     path, piece = rim_blend.separate_pieces(path, rim_blend.off_part_pieces(path, spec.spacing_mm))
     spray = make_spray(path)
     if not (piece >= 0).any():  # nothing beside the part (a closed part, a path without passes or overruns)
-        return path, spray, {"rim_blend_pieces": 0, "rim_blend_off": 0}
+        context.say(f"  rim blend: {choice}, nothing beside the part")
+        return path, spray, {"rim_blend": choice, "rim_blend_pieces": 0, "rim_blend_off": 0}
     if speed_range is None:
         slowest, fastest = rim_blend.on_part_speed_range(path, spray.speed)
         speed_range = (slowest / spec.rim_blend_speed_factor, fastest * spec.rim_blend_speed_factor)
@@ -121,13 +137,13 @@ def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed
     blended_spray = make_spray(blended)
     beside = ~blended.on_surface & (np.r_[blended.impact_move, False] | np.r_[False, blended.impact_move])
     speeds = blended_spray.speed[beside]
-    facts = {"rim_blend_pieces": blend.n_pieces, "rim_blend_off": blend.n_off,
+    facts = {"rim_blend": choice, "rim_blend_pieces": blend.n_pieces, "rim_blend_off": blend.n_off,
              "rim_blend_weight_min": float(used.min()) if len(used) else 0.0,
              "rim_blend_weight_max": float(used.max()) if len(used) else 0.0,
              "rim_blend_speed_range_mm_s": [float(speed_range[0]), float(speed_range[1])],
              "rim_blend_speed_beside_min_mm_s": float(speeds.min()) if len(speeds) else 0.0,
              "rim_blend_speed_beside_max_mm_s": float(speeds.max()) if len(speeds) else 0.0}
-    context.say(f"  rim blend: {blend.n_pieces} pieces beside the part, {blend.n_off} switched off, weights "
+    context.say(f"  rim blend ({choice}): {blend.n_pieces} pieces beside the part, {blend.n_off} switched off, weights "
                 f"{facts['rim_blend_weight_min']:.2f}..{facts['rim_blend_weight_max']:.2f}, speeds beside the part "
                 f"{facts['rim_blend_speed_beside_min_mm_s']:.0f}..{facts['rim_blend_speed_beside_max_mm_s']:.0f} mm/s "
                 f"(range {speed_range[0]:.0f}..{speed_range[1]:.0f})")
