@@ -238,13 +238,13 @@ FIELD = {"workpiece_pose": {"xyz_m": [1.9, 0, 0.2]}, "speed_range_mm_s": [100, 2
 
 
 @pytest.mark.parametrize("keys, choice", [
-    ({"method": "velocity"}, (True, "auto: on")),
-    ({"method": "error_controlled"}, (True, "auto: on")),
-    ({"method": "interval", "speed_limits_mm_s": [300, 380]}, (True, "auto: on")),
-    ({"method": "constant"}, (False, "auto: off")),
-    ({"method": "interval"}, (False, "auto: off")),
-    ({"method": "interval", "speed_mm_s": 400}, (False, "auto: off")),
-    ({"method": "interval", "speed_field": FIELD}, (False, "auto: off")),
+    ({"method": "velocity", "rim_blend": "auto"}, (True, "auto: on")),
+    ({"method": "error_controlled", "rim_blend": "auto"}, (True, "auto: on")),
+    ({"method": "interval", "speed_limits_mm_s": [300, 380], "rim_blend": "auto"}, (True, "auto: on")),
+    ({"method": "constant", "rim_blend": "auto"}, (False, "auto: off")),
+    ({"method": "interval", "rim_blend": "auto"}, (False, "auto: off")),
+    ({"method": "interval", "speed_mm_s": 400, "rim_blend": "auto"}, (False, "auto: off")),
+    ({"method": "interval", "speed_field": FIELD, "rim_blend": "auto"}, (False, "auto: off")),
     ({"method": "constant", "rim_blend": True}, (True, "on")),
     ({"method": "velocity", "rim_blend": False}, (False, "off")),
     ({"method": "interval", "speed_field": FIELD, "rim_blend": True},
@@ -263,8 +263,28 @@ def test_rim_blend_key_takes_true_false_and_auto_from_yaml_and_nothing_else():
 
     from spraytaichi.scene import SprayPathTask
 
-    assert SprayPathTask().rim_blend == "auto"  # the default
+    assert SprayPathTask().rim_blend is False  # the default (auto would fail test_speed_field's user-limits premise)
     for text, value in (("true", True), ("false", False), ("auto", "auto")):
         assert SprayPathTask(**yaml.safe_load(f"rim_blend: {text}")).rim_blend == value
     with pytest.raises(ValidationError, match="rim_blend"):
         SprayPathTask(rim_blend="sometimes")
+
+
+def test_rim_blend_auto_reports_whether_it_ran(tmp_path, taichi_cpu):
+    # a plate: error_controlled (one iteration) under auto runs the blend in every iteration, constant leaves it off
+    import json
+
+    from scene_helpers import base_scene, run_cli, write_scene
+
+    path = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "standoff_mm": 100,
+            "sample_mm": 2, "visibility": False, "rim_blend": "auto"}
+    scene = base_scene(tasks=[{"spray_path": {**path, "method": "error_controlled", "error_control": {"iterations": 1}}},
+                              {"spray_path": {**path, "method": "constant"}}], output={"images": [], "csv": False})
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out]) == 0
+    controlled, constant = (task["path"] for task in json.loads((out / "report.json").read_text())["tasks"])
+    assert controlled["rim_blend"] == "auto: on"
+    assert all(r["rim_blend"] == "auto: on" and r["rim_blend_pieces"] > 0 for r in controlled["iterations"])
+    assert controlled["speed_min_mm_s"] < controlled["speed_max_mm_s"]  # the gun beside the part at its weights
+    assert constant["rim_blend"] == "auto: off" and "rim_blend_pieces" not in constant
+    assert constant["speed_min_mm_s"] == constant["speed_max_mm_s"]
