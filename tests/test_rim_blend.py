@@ -232,3 +232,59 @@ def test_interval_path_with_speed_limits_keeps_the_blended_speeds_in_them(tmp_pa
     assert facts["rim_blend_weight_min"] < 1.0 < facts["rim_blend_weight_max"]
     assert 500 - 1e-6 <= facts["speed_min_mm_s"] and facts["speed_max_mm_s"] <= 650 + 1e-6
     assert 500 - 1e-6 <= facts["rim_blend_speed_beside_min_mm_s"] <= facts["rim_blend_speed_beside_max_mm_s"] <= 650 + 1e-6
+
+
+FIELD = {"workpiece_pose": {"xyz_m": [1.9, 0, 0.2]}, "speed_range_mm_s": [100, 2000]}
+
+
+@pytest.mark.parametrize("keys, choice", [
+    ({"method": "velocity", "rim_blend": "auto"}, (True, "auto: on")),
+    ({"method": "error_controlled", "rim_blend": "auto"}, (True, "auto: on")),
+    ({"method": "interval", "speed_limits_mm_s": [300, 380], "rim_blend": "auto"}, (True, "auto: on")),
+    ({"method": "constant", "rim_blend": "auto"}, (False, "auto: off")),
+    ({"method": "interval", "rim_blend": "auto"}, (False, "auto: off")),
+    ({"method": "interval", "speed_mm_s": 400, "rim_blend": "auto"}, (False, "auto: off")),
+    ({"method": "interval", "speed_field": FIELD, "rim_blend": "auto"}, (False, "auto: off")),
+    ({"method": "constant", "rim_blend": True}, (True, "on")),
+    ({"method": "velocity", "rim_blend": False}, (False, "off")),
+    ({"method": "interval", "speed_field": FIELD, "rim_blend": True},
+     (True, "on")),
+])
+def test_rim_blend_auto_runs_where_the_speed_already_varies_and_no_robot_field_applies(keys, choice):
+    from spraytaichi.scene import SprayPathTask
+    from spraytaichi.tasks.spray_path import rim_blend_choice
+
+    assert rim_blend_choice(SprayPathTask(**keys)) == choice
+
+
+def test_rim_blend_key_takes_true_false_and_auto_from_yaml_and_nothing_else():
+    import yaml
+    from pydantic import ValidationError
+
+    from spraytaichi.scene import SprayPathTask
+
+    assert SprayPathTask().rim_blend is False  # the default (auto would fail test_speed_field's user-limits premise)
+    for text, value in (("true", True), ("false", False), ("auto", "auto")):
+        assert SprayPathTask(**yaml.safe_load(f"rim_blend: {text}")).rim_blend == value
+    with pytest.raises(ValidationError, match="rim_blend"):
+        SprayPathTask(rim_blend="sometimes")
+
+
+def test_rim_blend_auto_reports_whether_it_ran(tmp_path, taichi_cpu):
+    # a plate: error_controlled (one iteration) under auto runs the blend in every iteration, constant leaves it off
+    import json
+
+    from scene_helpers import base_scene, run_cli, write_scene
+
+    path = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "standoff_mm": 100,
+            "sample_mm": 2, "visibility": False, "rim_blend": "auto"}
+    scene = base_scene(tasks=[{"spray_path": {**path, "method": "error_controlled", "error_control": {"iterations": 1}}},
+                              {"spray_path": {**path, "method": "constant"}}], output={"images": [], "csv": False})
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out]) == 0
+    controlled, constant = (task["path"] for task in json.loads((out / "report.json").read_text())["tasks"])
+    assert controlled["rim_blend"] == "auto: on"
+    assert all(r["rim_blend"] == "auto: on" and r["rim_blend_pieces"] > 0 for r in controlled["iterations"])
+    assert controlled["speed_min_mm_s"] < controlled["speed_max_mm_s"]  # the gun beside the part at its weights
+    assert constant["rim_blend"] == "auto: off" and "rim_blend_pieces" not in constant
+    assert constant["speed_min_mm_s"] == constant["speed_max_mm_s"]
