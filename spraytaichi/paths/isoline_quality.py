@@ -42,6 +42,7 @@ import numpy as np
 
 from ..errors import GeodesicError
 from ..geodesic.fields import face_gradients, vertex_gradients
+from ..geodesic.level_sets import PackedIsolines
 from ..surface import operators
 
 
@@ -111,6 +112,28 @@ def line_curvatures(points, normals, counts, closed, *, segment_normals=None, ed
     and inner (N,) bool: the points that turn (all points of a closed line, all but the two ends of an
     open one; none of a line of fewer than 3 points).
     """
+    edges = None
+    if segment_normals is not None and edge_directions is not None:
+        edge_directions = np.asarray(edge_directions, dtype=np.float64)
+        rows = np.flatnonzero((edge_directions != 0.0).any(axis=1))  # a zero row is no edge
+        edges = _unfolding(np.asarray(segment_normals, dtype=np.float64), rows, np.take(edge_directions, rows, axis=0))
+    return _curvatures(points, normals, counts, closed, edges)
+
+
+def _unfolding(segment_normals: np.ndarray, edge_rows: np.ndarray, edge_vectors: np.ndarray) -> tuple:
+    """The unfolding data of _curvatures from segment_normals (N, 3), the rows (r,) of the points inside an edge
+    and those edges' vectors (r, 3)."""
+    edge = _unit(edge_vectors)
+    return _unit(segment_normals), edge_rows, edge, _norm3(edge) > 0.5
+
+
+def _curvatures(points, normals, counts, closed, edges):
+    """line_curvatures with the unfolding data given as edges = (unit segment normals (N, 3), edge_rows (r,)
+    the increasing rows of the points inside a mesh edge, the unit directions (r, 3) of those edges and
+    usable (r,) bool: a direction of length > 0.5 (not a degenerate edge)), or None (see _unfolding).
+
+    Every step is row by row, so working out a quantity for some rows only gives the same values there.
+    """
     points = np.asarray(points, dtype=np.float64)
     normals = _unit(np.asarray(normals, dtype=np.float64))
     counts = np.asarray(counts, dtype=np.int64)
@@ -118,43 +141,49 @@ def line_curvatures(points, normals, counts, closed, *, segment_normals=None, ed
     n = len(points)
     geodesic, normal = np.zeros(n), np.zeros(n)
     first = np.cumsum(counts) - counts                   # (L,) row of each line's first point
-    line = np.repeat(np.arange(len(counts)), counts)     # (N,) line of each point
-    position = np.arange(n) - first[line]                # (N,) index within its line
-    length_of = counts[line]
+    last = first + counts - 1
+    some = counts > 0
     # the following and preceding point in the line (a line's last point is followed by its first)
-    following_row = np.where(position == length_of - 1, first[line], np.arange(n) + 1)
-    preceding_row = np.where(position == 0, first[line] + length_of - 1, np.arange(n) - 1)
-    inner_mask = (length_of >= 3) & (closed[line] | ((position >= 1) & (position <= length_of - 2)))
+    following_row = np.arange(1, n + 1)
+    following_row[last[some]] = first[some]
+    preceding_row = np.arange(-1, n - 1)
+    preceding_row[first[some]] = last[some]
+    inner_mask = np.repeat(counts >= 3, counts)
+    ends = (counts >= 3) & ~closed
+    inner_mask[first[ends]] = False
+    inner_mask[last[ends]] = False
     if n == 0 or not inner_mask.any():
         return geodesic, normal, inner_mask
-    following = points[following_row] - points  # segment j -> j + 1 (the last one closes the loop)
+    following = np.take(points, following_row, axis=0)
+    following -= points  # segment j -> j + 1 (the last one closes the loop)
     lengths = _norm3(following)
     direction = following / np.where(lengths > 0.0, lengths, 1.0)[:, None]  # _unit(following)
     # normal turn of each segment, in the plane spanned by its direction and the mean of its end normals
-    n_next = normals[following_row]
+    n_next = np.take(normals, following_row, axis=0)
     mean = _unit(normals + n_next)
     side = _unit(_cross(mean, direction))
     turn = _signed_angle(normals, n_next, side)  # positive when the normal tilts forwards (convex side)
     inner = np.flatnonzero(inner_mask)
     before = preceding_row[inner]
-    incoming, outgoing = direction[before], direction[inner]
     valid = (lengths[before] > 0.0) & (lengths[inner] > 0.0)
     kappa_g = np.empty(len(inner))
     projected = np.ones(len(inner), dtype=bool)  # the points whose turn is measured in the tangent plane
-    if segment_normals is not None and edge_directions is not None:
-        edge = _unit(np.asarray(edge_directions, dtype=np.float64)[inner])
-        on_edge = np.flatnonzero(_norm3(edge) > 0.5)
-        seg_n = np.asarray(segment_normals, dtype=np.float64)
+    if edges is not None:
+        face_normal, edge_rows, edge, usable = edges
+        usable = usable & inner_mask[edge_rows]
+        # the positions in `inner` of the points inside an edge
+        on_edge = (np.cumsum(inner_mask) - 1)[edge_rows[usable]]
+        edge = np.compress(usable, edge, axis=0)
+        at, behind = inner[on_edge], before[on_edge]
         # the angle of each segment to the edge, measured in its own face; unfolding keeps both
-        edge = edge[on_edge]
-        unfolded = (_signed_angle(edge, outgoing[on_edge], _unit(seg_n[inner[on_edge]]))
-                    - _signed_angle(edge, incoming[on_edge], _unit(seg_n[before[on_edge]])))
+        unfolded = (_signed_angle(edge, np.take(direction, at, axis=0), np.take(face_normal, at, axis=0))
+                    - _signed_angle(edge, np.take(direction, behind, axis=0), np.take(face_normal, behind, axis=0)))
         kappa_g[on_edge] = (unfolded + np.pi) % (2.0 * np.pi) - np.pi
         projected[on_edge] = False
     # the others: projection onto the tangent plane at the point
     rows = np.flatnonzero(projected)
-    normal_at = normals[inner[rows]]
-    incoming, outgoing = incoming[rows], outgoing[rows]
+    normal_at = np.take(normals, inner[rows], axis=0)
+    incoming, outgoing = np.take(direction, before[rows], axis=0), np.take(direction, inner[rows], axis=0)
     a = _unit(incoming - np.einsum("ij,ij->i", incoming, normal_at)[:, None] * normal_at)
     b = _unit(outgoing - np.einsum("ij,ij->i", outgoing, normal_at)[:, None] * normal_at)
     kappa_g[rows] = _signed_angle(a, b, normal_at)
@@ -173,31 +202,82 @@ def isoline_curvatures(isoline, vertices: np.ndarray, faces: np.ndarray,
     return PolylineCurvature(geodesic, normal)
 
 
-def isolines_curvatures(lines, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray | None = None):
-    """isoline_curvatures of a list of Isolines at once: geodesic (N,), normal (N,) and inner (N,) bool
-    (line_curvatures) for their points one line after another (N points in all)."""
+def isolines_curvatures(lines, vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray | None = None, *,
+                        tables: CurvatureTables | None = None):
+    """isoline_curvatures of a list of Isolines (or a PackedIsolines) at once: geodesic (N,), normal (N,) and
+    inner (N,) bool (line_curvatures) for their points one line after another (N points in all). tables:
+    curvature_tables of this mesh and these face normals, to reuse over many calls (the same values, less
+    work per call)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    if face_normals is None and tables is None:
+        face_normals = operators.face_normals(vertices, faces)
+    if not len(lines):
+        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
+    if isinstance(lines, PackedIsolines):
+        face, points, normals = lines.face, lines.points, lines.normals
+        counts, closed = np.diff(lines.start), lines.closed
+        # the point lies on half-edge k -> k + 1 and its third coordinate is 0: it is inside that edge when the
+        # other two are not (the same test as below)
+        k = lines.half_edge % 3
+        flat, base = lines.bary.ravel(), 3 * np.arange(len(face))
+        rows = np.flatnonzero(~(flat[base + k] < 1e-9) & ~(flat[base + np.where(k == 2, 0, k + 1)] < 1e-9))
+        half_edge = lines.half_edge[rows]
+    else:
+        face = np.concatenate([line.face for line in lines]).astype(np.int64, copy=False)
+        points = np.concatenate([line.points for line in lines])
+        normals = np.concatenate([line.normals for line in lines])
+        counts, closed = np.array([len(line.points) for line in lines]), np.array([line.closed for line in lines])
+        bary = np.concatenate([line.bary for line in lines])
+        # a point inside an edge has exactly one barycentric coordinate 0: the edge joins the other two
+        # corners, half-edge (opposite + 1) % 3 of its face
+        zero = bary < 1e-9
+        z0, z1, z2 = zero[:, 0], zero[:, 1], zero[:, 2]
+        rows = np.flatnonzero((z0 ^ z1 ^ z2) & ~(z0 & z1 & z2))
+        opposite = np.where(z0[rows], 0, np.where(z1[rows], 1, 2))
+        half_edge = 3 * face[rows] + (opposite + 1) % 3
+    if tables is None:
+        tables = curvature_tables(vertices, faces, face_normals, half_edges=half_edge, faces_of=face)
+        edges = (tables.unit_normals, rows, tables.edge_unit, tables.edge_usable)
+    else:
+        edges = (np.take(tables.unit_normals, face, axis=0), rows, np.take(tables.edge_unit, half_edge, axis=0),
+                 tables.edge_usable[half_edge])
+    # segment j -> j + 1 lies in the face of point j (level_sets: the face of the piece that leaves it; an
+    # open line's last row is never used)
+    return _curvatures(points, normals, counts, closed, edges)
+
+
+@dataclass(eq=False)
+class CurvatureTables:
+    """What isolines_curvatures works out per mesh (curvature_tables): edge_unit (h, 3) the unit direction of
+    each half-edge (corner k -> k + 1 of face f is half-edge 3 f + k), edge_usable (h,) bool (a direction of
+    length > 0.5: not a degenerate edge), unit_normals (m, 3) the unit face normals."""
+
+    edge_unit: np.ndarray
+    edge_usable: np.ndarray
+    unit_normals: np.ndarray
+
+
+def curvature_tables(vertices: np.ndarray, faces: np.ndarray, face_normals: np.ndarray | None = None, *,
+                     half_edges: np.ndarray | None = None, faces_of: np.ndarray | None = None) -> CurvatureTables:
+    """The CurvatureTables of a mesh (vertices (n, 3), faces (m, 3)) and its face normals (m, 3) (default: from
+    the winding), for every half-edge and face; or, given half_edges (r,) and faces_of (N,), the rows of those
+    half-edges and faces only (what one isolines_curvatures call needs)."""
+    vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     if face_normals is None:
         face_normals = operators.face_normals(vertices, faces)
-    if not lines:
-        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool)
-    face = np.concatenate([line.face for line in lines]).astype(np.int64)
-    bary = np.concatenate([line.bary for line in lines])
-    corners = faces[face]  # (N, 3)
-    # a point inside an edge has exactly one barycentric coordinate 0: the edge joins the other two corners
-    zero = bary < 1e-9
-    inside_edge = zero.sum(axis=1) == 1
-    opposite = np.argmax(zero, axis=1)
-    rows = np.arange(len(corners))
-    start = corners[rows, (opposite + 1) % 3]
-    end = corners[rows, (opposite + 2) % 3]
-    edge = np.where(inside_edge[:, None], vertices[end] - vertices[start], 0.0)
-    # segment j -> j + 1 lies in the face of point j (level_sets: the face of the piece that leaves it; an
-    # open line's last row is never used)
-    return line_curvatures(np.concatenate([line.points for line in lines]),
-                           np.concatenate([line.normals for line in lines]),
-                           np.array([len(line.points) for line in lines]), np.array([line.closed for line in lines]),
-                           segment_normals=face_normals[face], edge_directions=edge)
+    corners = faces.ravel()
+    if half_edges is None:
+        half_edges = np.arange(len(corners))
+    face, corner = half_edges // 3, half_edges % 3
+    start = corners[half_edges]
+    end = corners[3 * face + (corner + 1) % 3]
+    edge = np.take(vertices, end, axis=0)
+    edge -= np.take(vertices, start, axis=0)
+    edge = _unit(edge)
+    normals = np.asarray(face_normals, dtype=np.float64)
+    normals = normals if faces_of is None else np.take(normals, faces_of, axis=0)
+    return CurvatureTables(edge, _norm3(edge) > 0.5, _unit(normals))
 
 
 def grouped_absolute_sum(values: np.ndarray, group: int, closed: bool) -> float:
@@ -218,8 +298,14 @@ def grouped_absolute_sums(values: np.ndarray, counts: np.ndarray, closed: np.nda
     if group < 1:
         raise GeodesicError(f"the curvature group size must be >= 1, got {group}")
     values = np.asarray(values, dtype=np.float64)
-    counts = np.asarray(counts, dtype=np.int64)
-    closed = np.asarray(closed, dtype=bool)
+    source, group_line = _group_layout(np.asarray(counts, dtype=np.int64), np.asarray(closed, dtype=bool), group,
+                                       len(values))
+    return _group_totals(values, source, group_line, group, len(counts))
+
+
+def _group_layout(counts: np.ndarray, closed: np.ndarray, group: int, n_values: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where the groups of grouped_absolute_sums take their values: source (G * group,) rows of the values
+    (n_values, one past the last row, for the zeros that fill up an open line) and the line of each group (G,)."""
     pad = (-counts) % group
     size = counts + pad                                      # values per line after padding
     line = np.repeat(np.arange(len(counts)), size)
@@ -227,12 +313,17 @@ def grouped_absolute_sums(values: np.ndarray, counts: np.ndarray, closed: np.nda
     first = np.cumsum(counts) - counts
     m = counts[line]
     wrapped = first[line] + slot % np.maximum(m, 1)
+    source = np.where((slot < m) | closed[line], wrapped, n_values)
+    return source, line[::group]
+
+
+def _group_totals(values: np.ndarray, source: np.ndarray, group_line: np.ndarray, group: int,
+                  n_lines: int) -> np.ndarray:
+    """(L,) the sums of |group sums| per line for values (V,) laid out by _group_layout."""
     padded = np.concatenate([values, [0.0]])                 # the last entry: the zero of an open line's fill
-    source = np.where((slot < m) | closed[line], wrapped, len(values))
     groups = np.abs(padded[source].reshape(-1, group).sum(axis=1))
-    totals = np.zeros(len(counts))
-    np.add.at(totals, line[::group], groups)
-    return totals
+    # bincount adds each line's groups in order from 0, as np.add.at does
+    return np.bincount(group_line, weights=groups, minlength=n_lines)
 
 
 @dataclass
@@ -249,20 +340,29 @@ class DirectionObjectives:
 
 
 def direction_objectives(lines, vertices: np.ndarray, faces: np.ndarray, *, group: int = 3,
-                         face_normals: np.ndarray | None = None) -> DirectionObjectives:
-    """f_#, f_kn, f_kg of a set of isolines (a list of Isoline) on the mesh (vertices (n, 3), faces (m, 3))."""
-    if face_normals is None:
-        face_normals = operators.face_normals(vertices, faces)
-    if not lines:
+                         face_normals: np.ndarray | None = None,
+                         tables: CurvatureTables | None = None) -> DirectionObjectives:
+    """f_#, f_kn, f_kg of a set of isolines (a list of Isoline, or a PackedIsolines) on the mesh (vertices (n, 3),
+    faces (m, 3));
+    tables: curvature_tables(vertices, faces, face_normals), to reuse over many calls on one mesh."""
+    if not len(lines):
         return DirectionObjectives(count=0, normal=0.0, geodesic=0.0)
-    kappa_g, kappa_n, inner = isolines_curvatures(lines, vertices, faces, face_normals)
-    closed = np.array([line.closed for line in lines])
+    if face_normals is None and tables is None:
+        face_normals = operators.face_normals(vertices, faces)
+    kappa_g, kappa_n, inner = isolines_curvatures(lines, vertices, faces, face_normals, tables=tables)
+    if group < 1:
+        raise GeodesicError(f"the curvature group size must be >= 1, got {group}")
+    if isinstance(lines, PackedIsolines):
+        closed, counts = lines.closed, np.diff(lines.start)
+    else:
+        closed = np.array([line.closed for line in lines])
+        counts = np.array([len(line.points) for line in lines])
     # the values that enter the groups, line by line: every point of a closed line, all but the two ends of
     # an open one (a line of fewer than 3 points turns nowhere and adds nothing)
-    line = np.repeat(np.arange(len(lines)), [len(line.points) for line in lines])
-    kept = np.bincount(line[inner], minlength=len(lines))
-    normal = float(grouped_absolute_sums(kappa_n[inner], kept, closed, group).sum())
-    geodesic = float(grouped_absolute_sums(kappa_g[inner], kept, closed, group).sum())
+    kept = np.where(counts >= 3, np.where(closed, counts, counts - 2), 0)
+    source, group_line = _group_layout(kept, closed, group, int(kept.sum()))
+    normal = float(_group_totals(kappa_n[inner], source, group_line, group, len(lines)).sum())
+    geodesic = float(_group_totals(kappa_g[inner], source, group_line, group, len(lines)).sum())
     return DirectionObjectives(count=len(lines), normal=normal, geodesic=geodesic)
 
 
