@@ -251,7 +251,7 @@ class SprayPathTask(Strict):
     `speed_field`'s range and the robot's limits along the path, or, for paths without limits,
     [v_min / f, f v_max] over the path's own speeds v on the part, f = `rim_blend_speed_factor`
     (default 2; 1: beside the part only speeds the path runs on the part). `rim_blend: true` runs it for
-    every method, `false` (the default) for none; `auto` runs it for methods velocity and
+    every method, `false` for none; `auto` (the default) runs it for methods velocity and
     error_controlled and for interval with `speed_limits_mm_s`, and leaves it off for method constant,
     interval at one speed (both keep one gun speed) and any `speed_field` (beside a robot's limits it
     makes the held coating worse). The report's path facts say which (`rim_blend`: "on", "off",
@@ -287,7 +287,7 @@ class SprayPathTask(Strict):
     smoothing_radius_mm: PositiveFloat | None = None
     visibility: bool = True
     error_band_mm: NonNegativeFloat | None = None
-    rim_blend: bool | Literal["auto"] = False
+    rim_blend: bool | Literal["auto"] = "auto"
     rim_blend_speed_factor: Annotated[float, Field(ge=1.0, le=10.0)] = 2.0
 
     @model_validator(mode="after")

@@ -263,7 +263,7 @@ def test_rim_blend_key_takes_true_false_and_auto_from_yaml_and_nothing_else():
 
     from spraytaichi.scene import SprayPathTask
 
-    assert SprayPathTask().rim_blend is False  # the default (auto would fail test_speed_field's user-limits premise)
+    assert SprayPathTask().rim_blend == "auto"  # the default
     for text, value in (("true", True), ("false", False), ("auto", "auto")):
         assert SprayPathTask(**yaml.safe_load(f"rim_blend: {text}")).rim_blend == value
     with pytest.raises(ValidationError, match="rim_blend"):

@@ -90,7 +90,10 @@ def robot_scene(pose_xyz_m, cover_spacing_mm: float = 14.0) -> dict:
     with the same range and the IRB 4600's limits, the plate at pose_xyz_m in the robot base frame."""
     from scene_helpers import base_scene
 
-    path = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "method": "interval"}
+    # the rim blend off on both paths: the test compares their speed fields (a blend would let the user-limits
+    # path run slower beside the part, within its limits, and not the robot path, which keeps it off)
+    path = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "method": "interval",
+            "rim_blend": False}
     return base_scene(
         name="speed-field-plate", workpiece={"shape": "plane", "size_mm": [200, 200], "edge_mm": 6},
         target={"kind": "constant", "thickness_mm": 0.05},
