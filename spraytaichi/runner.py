@@ -19,11 +19,12 @@ from . import __version__
 from .compute import device
 from .deposition import targets
 from .deposition.gun import GunModel
-from .errors import MeshError, RenderError, SceneError
+from .errors import MeshError, PathError, RenderError, SceneError
 from .io.guns_csv import read_guns_csv
 from .io.output import ResultFolder, write_json
 from .io.results_page import PAGE_NAME, write_results_page
 from .io.tables import write_records, write_table, write_text
+from .paths.patterns import seed_sources
 from .progress import StageTimer
 from .scene import ConstantTarget, FileTarget, GaussianTarget, Scene, gun_model_kwargs, load_scene, resolve
 from .surface.mesh import Surface, load_surface
@@ -159,7 +160,22 @@ def prepare_workpiece(scene: Scene, base: Path, seed: int, timer: StageTimer) ->
     gun = GunModel(**gun_model_kwargs(scene.gun))
     target = build_target(scene, base, surface.vertices)
     check_target(target)
+    check_seed_names(scene, surface)
     return surface, gun, target
+
+
+def check_seed_names(scene: Scene, surface: Surface) -> None:
+    """Raise SceneError now, before any task runs, for a seed curve named by a boundary side that the surface
+    does not have (a mesh file has no named sides) or 'boundary' on a closed surface; a task would otherwise
+    refuse it only after the tasks before it (a cover: minutes) have run."""
+    for index, entry in enumerate(scene.tasks):
+        seed = getattr(entry.spec, "seed_curve", None)
+        if not isinstance(seed, str) or seed == "from_optimisation":
+            continue
+        try:
+            seed_sources(surface, seed)
+        except PathError as error:
+            raise SceneError(f"tasks.{index}.{entry.kind}.seed_curve: {error}") from None
 
 
 def validate_scene(scene_path: str | Path) -> tuple[Scene, Surface]:

@@ -1,6 +1,7 @@
 """Scene validation and the command line, end to end, including bad input that must fail cleanly."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -226,3 +227,26 @@ def test_console_prints_only_its_own_lines(tmp_path):
     done = subprocess.run([sys.executable, "-m", "spraytaichi", "--version"], capture_output=True, text=True)
     from spraytaichi import __version__
     assert done.returncode == 0 and done.stdout.strip() == f"spraytaichi {__version__}"
+
+
+def test_boundary_side_seed_on_a_mesh_file_fails_before_the_tasks(tmp_path, capsys):
+    # A mesh file has no named boundary sides: a spray path seeded at 'boundary_lower' after a cover used to
+    # fail only when its task came, after the cover had run (minutes on a real part); the run must refuse
+    # it before the first task, naming the task's key, as validate does.
+    vertices, faces = grid_plane(size_mm=40.0, edge_mm=4.0)
+    mesh_name = write_mesh(tmp_path, vertices, faces, "plate.obj").name
+    tasks = [{"cover": {"distance_mm": {"desired": 100, "min": 50, "max": 130}, "spacing_mm": 10}},
+             {"spray_path": {"seed_curve": "boundary_lower", "spacing_mm": 8, "method": "velocity"}}]
+    scene_path = write_scene(tmp_path, base_scene(workpiece={"mesh": mesh_name, "units": "mm"}, tasks=tasks))
+    assert run_cli(["validate", scene_path]) == 2
+    assert "tasks.1.spray_path.seed_curve: seed 'boundary_lower'" in capsys.readouterr().err
+    out = tmp_path / "result"
+    assert run_cli(["run", scene_path, "--out", out]) == 2
+    assert not out.exists()
+    err = capsys.readouterr().err
+    assert "task 1/2" not in err, err  # refused before the cover ran
+    assert re.search(r"error: tasks.1.spray_path.seed_curve: .*a mesh file has no named sides", err), err
+    # the same scene with the seed as a polyline along that side runs past the check
+    tasks[1]["spray_path"]["seed_curve"] = {"polyline": [[-20, -20, 0], [20, -20, 0]]}
+    assert run_cli(["validate", write_scene(tmp_path, base_scene(workpiece={"mesh": mesh_name, "units": "mm"},
+                                                                  tasks=tasks))]) == 0
