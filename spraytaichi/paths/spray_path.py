@@ -36,6 +36,9 @@ from .patterns import SurfacePath, distance_to_rim
 
 # Guns of the cover used for each vertex in `cover_at_vertices`.
 COVER_NEIGHBOURS = 6
+# An overrun continues its line in the direction of the chord over at least this many mean edge lengths
+# before the end (see end_direction).
+END_CHORD_EDGES = 0.5
 
 
 @dataclass
@@ -125,10 +128,12 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
             rows.append(index)
             points.append(line)
             continue
-        first = int(leaves_part[index[0]] and reach[index[0]] > 0)
-        last = int(leaves_part[index[-1]] and reach[index[-1]] > 0)
-        before = [line[:1] + reach[index[0]] * _unit(line[0] - line[1])] if first else []
-        after = [line[-1:] + reach[index[-1]] * _unit(line[-1] - line[-2])] if last else []
+        chord = END_CHORD_EDGES * surface.mean_edge_length
+        backwards, forwards = end_direction(line[::-1], chord), end_direction(line, chord)
+        first = int(leaves_part[index[0]] and reach[index[0]] > 0 and backwards is not None)
+        last = int(leaves_part[index[-1]] and reach[index[-1]] > 0 and forwards is not None)
+        before = [line[:1] + reach[index[0]] * backwards] if first else []
+        after = [line[-1:] + reach[index[-1]] * forwards] if last else []
         rows.append(np.concatenate([index[:1]] * first + [index] + [index[-1:]] * last))
         points.append(np.vstack(before + [line] + after))
     rows = np.concatenate(rows)
@@ -158,11 +163,20 @@ def _gap_to_same_level(path: SurfacePath, ends: np.ndarray, reach_mm: float) -> 
     return result
 
 
-def _unit(vector: np.ndarray) -> np.ndarray:
-    length = np.linalg.norm(vector)
-    if length == 0:
-        raise PathError("a path segment has two identical end points; cannot continue it past the boundary")
-    return vector / length
+def end_direction(line: np.ndarray, chord_mm: float) -> np.ndarray | None:
+    """The unit direction (3,) in which the polyline line (k, 3) leaves its last point: from the last of its
+    points at least chord_mm before the end to the end. None where the whole line lies within chord_mm of
+    its end (no direction to continue it in).
+
+    The last step alone is not enough: marching triangles put two consecutive points of a line as close
+    together as round-off where it passes near a mesh vertex, and a pass copied from such a pair is two
+    points a hundredth of a mm apart, whose step points anywhere (an overrun from it ran back over the part).
+    """
+    gap = np.linalg.norm(line - line[-1], axis=1)
+    far = np.flatnonzero(gap >= chord_mm)
+    if not len(far):
+        return None
+    return (line[-1] - line[far[-1]]) / gap[far[-1]]
 
 
 def constant_speed_path(path: SurfacePath, *, standoff_mm: float, speed_mm_s: float) -> SprayPath:
