@@ -200,38 +200,42 @@ def test_path_guns_rejects_a_path_without_impact(plate):
         constant_speed_path(path, standoff_mm=100.0, speed_mm_s=-1.0)
 
 
-def test_overruns_continue_lines_whose_last_points_nearly_coincide(plate):
+def test_overruns_go_on_along_the_line_not_along_a_degenerate_last_step(plate):
     # Marching triangles put two consecutive points of a line round-off apart where it passes near a mesh
-    # vertex, and an edge pass copied from such a pair is two points 0.01 mm apart (a free-form bowl
-    # seeded at a chord, issue 12): the overrun followed the last step alone, so it pointed anywhere and
-    # ran 33 mm back over the part (+42 % inside); two identical last points raised a PathError.
+    # vertex, and an edge pass copied from a few such points is a fraction of a mm long, its step turned by
+    # the copy (a free-form bowl seeded at a chord, issue 12): the overrun followed the last step, so it
+    # pointed anywhere and once ran 33 mm back over the part (+42 % inside); identical last points raised
+    # a PathError.
     zigzag = direction_parallel(plate, "boundary_lower", 20.0)
-    first = segments_of(zigzag)[0]
-    end = first[-1]
+    end = segments_of(zigzag)[0][-1]
     rows = np.concatenate([np.arange(end + 1), [end], np.arange(end + 1, len(zigzag))])
     path = zigzag.take(rows)
     along = path.points[end] - path.points[end - 1]
     along /= np.linalg.norm(along)
     sideways = np.cross([0.0, 0.0, 1.0], along)
     path.points[end + 1] = path.points[end] + 1e-7 * sideways  # a near-duplicate last point, a step sideways
-    # a pass beside the part made of two points 0.01 mm apart ...
-    pair = zigzag.take(np.array([end, end]))
-    pair.segment[:] = zigzag.segment.max() + 1
-    pair.iso_value[:] = -1.0  # levels of their own: an overrun runs only up to another segment of its level
-    pair.points[1] = pair.points[0] + 0.01 * sideways
-    same = zigzag.take(np.array([end, end, end]))  # ... and one whose last two points are identical
-    same.segment[:] = zigzag.segment.max() + 2
-    same.iso_value[:] = -2.0
+    # a pass beside the part copied from the line's last two points, 0.05 mm long and turned sideways ...
+    turned = zigzag.take(np.array([end - 1, end]))
+    turned.points = turned.points + 20.0 * sideways
+    turned.points[1] = turned.points[0] + 0.05 * sideways
+    turned.on_surface[:] = False
+    # ... and one whose last two points are identical, copied from one point
+    same = zigzag.take(np.array([end, end, end]))
     same.points[0] -= 0.01 * along
-    joined = SimpleNamespace(**{name: np.concatenate([getattr(p, name) for p in (path, pair, same)])
-                                for name in ("points", "face", "bary", "normals", "segment", "interval", "iso_value",
-                                             "on_surface", "spray_weight")})
-    path = type(zigzag)(**vars(joined))
+    for number, short in enumerate((turned, same)):
+        short.segment[:] = zigzag.segment.max() + 1 + number
+        short.iso_value[:] = -1.0 - number  # levels of their own: an overrun stops at a segment of its level
+    path = type(zigzag)(**{name: np.concatenate([getattr(p, name) for p in (path, turned, same)])
+                           for name in ("points", "face", "bary", "normals", "segment", "interval", "iso_value",
+                                        "on_surface", "spray_weight")})
     longer = add_overruns(path, 30.0, plate)
     # the line goes on along its own direction, 30 mm past its end ...
     last = np.flatnonzero(longer.segment == path.segment[end])[-1]
-    np.testing.assert_allclose(longer.points[last] - path.points[end + 1], 30.0 * along, atol=1e-5)
-    # ... and the two short passes, which have no direction to go on in, get no overrun (and no error)
-    for short in (pair, same):
-        assert (longer.segment == short.segment[0]).sum() == len(short)
-    assert len(longer) == len(path) + 2 * zigzag.n_segments
+    np.testing.assert_allclose(longer.points[last] - path.points[end + 1], 30.0 * along, atol=1e-4)  # 1e-7 over 0.22 mm
+    # ... the short pass along the points it was copied from, not along its turned step (its other end was
+    # copied from a point inside the part and gets no overrun) ...
+    rows = np.flatnonzero(longer.segment == turned.segment[0])
+    assert len(rows) == 3
+    np.testing.assert_allclose(longer.points[rows[-1]] - turned.points[1], 30.0 * along, atol=1e-9)
+    # ... and the pass copied from one point has no direction to go on in: no overrun, and no error
+    assert (longer.segment == same.segment[0]).sum() == len(same)

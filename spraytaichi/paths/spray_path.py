@@ -36,9 +36,11 @@ from .patterns import SurfacePath, distance_to_rim
 
 # Guns of the cover used for each vertex in `cover_at_vertices`.
 COVER_NEIGHBOURS = 6
-# An overrun continues its line in the direction of the chord over at least this many mean edge lengths
-# before the end (see end_direction).
-END_CHORD_EDGES = 0.5
+# A path segment shorter than this many mean edge lengths continues past its end along the points it was
+# copied from (see end_direction).
+SHORT_PASS_EDGES = 0.5
+# Points of a segment closer than this many mean edge lengths to its end give it no direction (see end_direction).
+ROUND_OFF_EDGES = 0.01
 
 
 @dataclass
@@ -128,8 +130,9 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
             rows.append(index)
             points.append(line)
             continue
-        chord = END_CHORD_EDGES * surface.mean_edge_length
-        backwards, forwards = end_direction(line[::-1], chord), end_direction(line, chord)
+        copied_from = np.einsum("kc,kcd->kd", path.bary[index], surface.vertices[surface.faces[path.face[index]]])
+        backwards = end_direction(line[::-1], copied_from[::-1], surface.mean_edge_length)
+        forwards = end_direction(line, copied_from, surface.mean_edge_length)
         first = int(leaves_part[index[0]] and reach[index[0]] > 0 and backwards is not None)
         last = int(leaves_part[index[-1]] and reach[index[-1]] > 0 and forwards is not None)
         before = [line[:1] + reach[index[0]] * backwards] if first else []
@@ -163,20 +166,27 @@ def _gap_to_same_level(path: SurfacePath, ends: np.ndarray, reach_mm: float) -> 
     return result
 
 
-def end_direction(line: np.ndarray, chord_mm: float) -> np.ndarray | None:
-    """The unit direction (3,) in which the polyline line (k, 3) leaves its last point: from the last of its
-    points at least chord_mm before the end to the end. None where the whole line lies within chord_mm of
-    its end (no direction to continue it in).
+def end_direction(line: np.ndarray, copied_from: np.ndarray, edge_mm: float) -> np.ndarray | None:
+    """The unit direction (3,) in which the polyline line (k, 3) leaves its last point, or None where it has
+    none (all its points identical).
 
-    The last step alone is not enough: marching triangles put two consecutive points of a line as close
-    together as round-off where it passes near a mesh vertex, and a pass copied from such a pair is two
-    points a hundredth of a mm apart, whose step points anywhere (an overrun from it ran back over the part).
+    copied_from (k, 3): the surface points line's points were copied from (the points themselves for a line
+    on the surface); edge_mm: the mesh's mean edge length. A line at least SHORT_PASS_EDGES edge lengths long
+    goes on along its last step, from the last point farther than ROUND_OFF_EDGES edge lengths from its end (marching triangles put two points of an isoline
+    round-off apart where it passes near a mesh vertex; their step points anywhere). A shorter
+    one is an edge pass copied from a few points of an isoline (`patterns.open_side_passes` moves every
+    point along its own gradient direction, so a copy of points a tenth of a mm apart turns with the
+    gradient and its step points anywhere; one went 33 mm back over a bowl, +42 % inside): it goes on along
+    the last such step of the points it was copied from, the isoline's own direction there.
     """
-    gap = np.linalg.norm(line - line[-1], axis=1)
-    far = np.flatnonzero(gap >= chord_mm)
-    if not len(far):
+    length = np.linalg.norm(np.diff(line, axis=0), axis=1).sum()
+    points = line if length >= SHORT_PASS_EDGES * edge_mm else copied_from
+    steps = points[-1] - points[:-1]  # from every earlier point to the end
+    moved = np.flatnonzero(np.linalg.norm(steps, axis=1) > ROUND_OFF_EDGES * edge_mm)
+    if not len(moved):
         return None
-    return (line[-1] - line[far[-1]]) / gap[far[-1]]
+    step = steps[moved[-1]]
+    return step / np.linalg.norm(step)
 
 
 def constant_speed_path(path: SurfacePath, *, standoff_mm: float, speed_mm_s: float) -> SprayPath:
