@@ -8,6 +8,7 @@ import pytest
 from scene_helpers import assert_failed_cleanly, base_scene, run_cli, write_scene
 
 from spraytaichi.errors import SceneError
+from spraytaichi.paths.milling import SAMPLES_PER_INTERVAL
 from spraytaichi.scene import parse_scene
 
 MILLING = {"tool_radius_mm": 10, "cusp_height_mm": 0.2, "pattern": "direction_parallel", "seed_curve": "boundary_lower",
@@ -60,3 +61,33 @@ def test_milling_a_part_more_concave_than_the_tool_fails_cleanly(tmp_path, capsy
     assert run_cli(["run", write_scene(tmp_path, scene), "--out", out]) == 2
     assert_failed_cleanly(tmp_path, out, capsys, r"tasks\.0\.milling: the surface is more concave than the tool of "
                                                  r"radius 25 mm at \d+ vertices")
+
+
+def test_maxima_between_segments_on_long_cad_triangles(tmp_path, taichi_cpu):
+    # A CAD-style mesh file (issue 12): a 40 mm plate of strips 2 mm wide and 22 / 18 mm long across the
+    # passes, the middle row of vertices under a pass. The cusp statistics sampled each face 4 times finer
+    # than its edges, 4.5-5.5 mm apart across 4 mm passes, and read the maxima between segments as ~0
+    # (a CAD door: "0.00..1.03 h_0"); long faces are now sampled SAMPLES_PER_INTERVAL times finer than the
+    # path interval.
+    xs = np.linspace(-20.0, 20.0, 21)
+    ys = np.array([-20.0, 2.0, 20.0])  # passes at y = -18 + 4 k: the middle row lies under one
+    vertices = np.array([[x, y, 0.0] for y in ys for x in xs])
+    n = len(xs)
+    faces = []
+    for row in range(len(ys) - 1):
+        for col in range(n - 1):
+            a, b, c, d = row * n + col, row * n + col + 1, (row + 1) * n + col + 1, (row + 1) * n + col
+            faces += [[a, b, c], [a, c, d]]
+    lines = [f"v {x} {y} {z}" for x, y, z in vertices] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    (tmp_path / "strips.obj").write_text("\n".join(lines) + "\n")
+    milling = dict(MILLING, seed_curve={"polyline": [[-20.0, -20.0, 0.0], [20.0, -20.0, 0.0]]})
+    scene = base_scene(workpiece={"mesh": "strips.obj", "units": "mm"}, tasks=[{"milling": milling}])
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    metrics = json.loads((out / "report.json").read_text())["tasks"][0]["metrics"]
+    r, w = 10.0, 4.0
+    exact = r - np.sqrt(r * r - w * w / 4)  # two balls w apart over a plane
+    # samples at most w / S apart (S = SAMPLES_PER_INTERVAL) come within w / 2S of the ridge, where the ball
+    # w / 2 - w / 2S from the pass leaves (1 - 1 / S)^2 of the cusp (h ~ d^2 / 2r; old sampling: 0 here)
+    bound = (1.0 - 1.0 / SAMPLES_PER_INTERVAL) ** 2
+    assert metrics["ridge_min_mm"] > bound * exact and metrics["ridge_max_mm"] < 1.02 * exact, metrics

@@ -48,6 +48,10 @@ from ..surface.curvature import CurvatureTensors, curvature_tensors
 from . import milling_centres, milling_seams, patterns
 from .milling_centres import face_samples
 
+# The cusp statistics sample every face at least this many times finer than the local path interval (see
+# statistic_samples), up to MAX_FACE_LEVEL subdivisions of a face's edges.
+SAMPLES_PER_INTERVAL = 4
+MAX_FACE_LEVEL = 64
 MAX_INTERVAL_FACTOR = 10.0  # the interval where the surface nearly fits the ball, relative to a plane's
 
 
@@ -340,6 +344,28 @@ def local_maxima(surface, radius_mm: np.ndarray, points: np.ndarray, values: np.
     return out
 
 
+def statistic_samples(surface, interval: np.ndarray, level: int) -> tuple[np.ndarray, np.ndarray]:
+    """Face samples (k, 3) and their normals (k, 3) for the cusp statistics: every face subdivided `level`
+    times (`face_samples`), or more where its longest edge over SAMPLES_PER_INTERVAL exceeds the path
+    interval at its vertices (interval (n,) mm; the smallest of the three), at most MAX_FACE_LEVEL times.
+
+    A cusp ridge lies half an interval from the passes; samples farther apart than a fraction of the
+    interval miss it. On a mesh with edges of about the interval or less this is `face_samples(surface,
+    level)`; on a CAD mesh whose strips are 30 mm long against 3 mm passes, `level` = 4 put the samples
+    7.5 mm apart and the maxima between segments read 0 where a sample fell under a pass.
+    """
+    corners = surface.vertices[surface.faces]
+    longest = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1)
+    local = np.maximum(interval[surface.faces].min(axis=1), 1e-9)
+    levels = np.clip(np.ceil(SAMPLES_PER_INTERVAL * longest / local), level, MAX_FACE_LEVEL).astype(np.int64)
+    points, normals = [], []
+    for value in np.unique(levels):
+        p, n = face_samples(surface, int(value), np.flatnonzero(levels == value))
+        points.append(p)
+        normals.append(n)
+    return np.vstack(points), np.vstack(normals)
+
+
 def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: float, cusp_height_mm: float,
                 sample_mm: float, cap_mm: float, level: int = 4) -> tuple[dict, np.ndarray]:
     """Cusp statistics over the interior (away from a boundary band of one path interval: the spacing
@@ -347,7 +373,7 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
 
     cusp (n,): the material left at the vertices. cusp_max/p95/mean_mm: over the interior vertices.
     ridge_*: the cusp maxima between neighbouring segments: the milling simulation is rerun at
-    `face_samples` (level times finer than the mesh) and `local_maxima` takes, for every vertex at
+    `statistic_samples` (level times finer than the mesh, finer where the faces are long) and `local_maxima` takes, for every vertex at
     least two intervals inside, the largest cusp of the interior samples and vertices within one local
     path interval (capped at the band); in mm and as fractions of h_0. strip_max_*: the range of the per-strip maxima
     (vertices between consecutive isolines). Returns (report, ridge (n,) mm, NaN outside the interior).
@@ -358,7 +384,7 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
     if not deep.any():
         raise PathError(f"no vertex lies {2 * band:.3g} mm (two path intervals) inside the boundary: the part is "
                         "too small for the cusp statistics")
-    points, normals = face_samples(surface, level)
+    points, normals = statistic_samples(surface, np.minimum(plan.interval, band), level)
     dense = cusp_at(points, normals, plan.path, tool_radius_mm, sample_mm, cap_mm, float(plan.curvature.k1.max()))
     points = np.vstack([points, surface.vertices])
     dense = np.concatenate([dense, cusp])
@@ -391,4 +417,5 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
 
 __all__ = ["MillingPlan", "plan_milling_path", "cusp_interval", "cusp_adapted_metric", "isotropic_spacing",
            "check_tool_fits", "vertex_intervals", "MAX_INTERVAL_FACTOR", "path_samples", "cusp_heights", "cusp_at", "face_samples",
+           "statistic_samples",
            "interior_vertices", "rim_band", "strip_maxima", "local_maxima", "cusp_report"]
