@@ -122,6 +122,19 @@ def face_layouts(len_next: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return layout
 
 
+def flat_face_message(faces: np.ndarray, len_next: np.ndarray) -> str:
+    """The error for an isotropic mesh whose edge lengths (m, 3) cannot keep the triangle inequality: name the
+    flattest face and what makes it so."""
+    excess = (len_next.sum(axis=1) - len_next.max(axis=1)) / len_next.max(axis=1) - 1.0
+    f = int(np.argmin(excess))
+    ratio = len_next[f].min() / len_next[f].max()
+    return (f"face {f} {faces[f].tolist()} is flat to round-off (its two shorter edges exceed the longest by "
+            f"{excess[f]:.1e} relative; shortest/longest edge {ratio:.1e}): two of its vertices nearly coincide or "
+            "its corners are collinear, and the faces around it cannot keep the triangle inequality. Load the mesh "
+            "with spraytaichi.surface.mesh.load_surface (its repair merges such vertices) or "
+            "spraytaichi.surface.repair.repair_mesh first")
+
+
 class GeodesicSolver:
     """Geodesic distances on one mesh, set up once and solved for many source sets.
 
@@ -169,7 +182,12 @@ class GeodesicSolver:
         if (lengths <= 0).any():
             e = edges[np.flatnonzero(lengths <= 0)[0]]
             raise MeshError(f"edge ({int(e[0])}, {int(e[1])}) has zero length")
-        lengths = metric_module.enforce_triangle_inequality(lengths, face_edges)
+        try:
+            lengths = metric_module.enforce_triangle_inequality(lengths, face_edges)
+        except GeodesicError:
+            if metric is not None:
+                raise
+            raise MeshError(flat_face_message(faces, lengths[face_edges])) from None
         self.vertices = work_vertices
         self.faces = work_faces
         self.len_next = lengths[face_edges]  # (M, 3) metric length of edge v_i -> v_i+1
