@@ -122,6 +122,14 @@ def face_layouts(len_next: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return layout
 
 
+# The triangle-inequality margin (relative) for the mesh's own edge lengths (metric None). They violate the
+# inequality only by round-off, and every edge the margin shortens shortens the distances along it: with
+# the metric case's 1e-6, rows of collinear CAD vertices (fans of flat faces) carried paths up to 1e-6
+# relative below the straight chord, and the exact mode was 0.06 % off libigl on laikago's chassis
+# (docs/reproductions.md, geodesics on unseen meshes).
+ISOTROPIC_MARGIN = 1e-12
+
+
 def flat_face_message(faces: np.ndarray, len_next: np.ndarray) -> str:
     """The error for an isotropic mesh whose edge lengths (m, 3) cannot keep the triangle inequality: name the
     flattest face and what makes it so."""
@@ -182,8 +190,9 @@ class GeodesicSolver:
         if (lengths <= 0).any():
             e = edges[np.flatnonzero(lengths <= 0)[0]]
             raise MeshError(f"edge ({int(e[0])}, {int(e[1])}) has zero length")
+        margin = 1e-6 if metric is not None else ISOTROPIC_MARGIN
         try:
-            lengths = metric_module.enforce_triangle_inequality(lengths, face_edges)
+            lengths = metric_module.enforce_triangle_inequality(lengths, face_edges, relative_margin=margin)
         except GeodesicError:
             if metric is not None:
                 raise

@@ -83,14 +83,16 @@ def scaled_edge_lengths(vertices: np.ndarray, edges: np.ndarray, tensors: np.nda
     return scaling_factors(vertices, edges, tensors).mean(axis=1)
 
 
-def enforce_triangle_inequality(lengths: np.ndarray, face_edges: np.ndarray, rounds: int = 20) -> np.ndarray:
-    """Shorten edges so that every face's edges satisfy the strict triangle inequality.
+def enforce_triangle_inequality(lengths: np.ndarray, face_edges: np.ndarray, rounds: int = 20,
+                                relative_margin: float = 1e-6) -> np.ndarray:
+    """Shorten edges so that every face's edges satisfy the strict triangle inequality: each edge at most
+    (1 - relative_margin) times the sum of the other two.
 
     lengths (E,), face_edges (m, 3) edge index per face corner. Returns new lengths; raises
     GeodesicError naming a face that cannot be fixed.
     """
     lengths = lengths.copy()
-    margin = 1.0 - 1e-6
+    margin = 1.0 - relative_margin
     for _ in range(rounds):
         l = lengths[face_edges]
         bound = margin * (l.sum(axis=1, keepdims=True) - l)
