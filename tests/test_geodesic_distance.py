@@ -372,3 +372,18 @@ def test_triangle_inequality_is_restored():
     fixed = enforce_triangle_inequality(lengths, np.array([[0, 1, 2]]))
     assert fixed[2] < fixed[0] + fixed[1] and fixed[2] == pytest.approx(2.0, rel=1e-5)
     assert np.array_equal(fixed[:2], lengths[:2])
+
+
+def test_a_flat_cap_face_does_not_shorten_the_straight_edge_below_the_chord(taichi_cpu):
+    """A planar mesh with a cap face (a, b, p): p 1e-4 edge lengths off the midpoint of a-b, so its edges
+    keep the triangle inequality only by 2e-8 relative. The distance from a to b is the edge a-b, exactly
+    the chord: the mesh's own lengths may be shortened only at round-off (a 1e-6 margin took 1e-6 off it)."""
+    vertices = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [5.0, 8.0, 0.0], [5.0, -8.0, 0.0],
+                         [5.0, 1e-3, 0.0]])
+    a, b, c, d, p = range(5)
+    faces = np.array([[a, b, p], [a, p, c], [p, b, c], [b, a, d]])
+    for exact in (False, True):
+        dist, _ = GeodesicSolver(vertices, faces, exact=exact).solve([a])
+        chord = np.linalg.norm(vertices - vertices[a], axis=1)
+        assert (dist >= chord * (1.0 - 1e-9)).all(), (exact, (dist - chord).min())
+        assert dist[b] == pytest.approx(10.0, rel=1e-11)

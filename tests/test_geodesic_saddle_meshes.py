@@ -16,6 +16,7 @@ import pytest
 import trimesh
 
 from spraytaichi.geodesic.distance import GeodesicSolver
+from spraytaichi.surface.mesh import load_surface
 from spraytaichi.surface.saddle_rich import noisy_plate, noisy_sphere, torus
 from spraytaichi.surface.shapes import make_shape
 
@@ -28,6 +29,12 @@ def cad_mesh(relative_path: str):
     """A CAD mesh shipped by pybullet's data package, in mm, duplicate STL vertices merged."""
     mesh = trimesh.load(f"{pybullet_data.getDataPath()}/{relative_path}", force="mesh", process=True)
     return np.asarray(mesh.vertices, dtype=np.float64) * 1000.0, np.asarray(mesh.faces)
+
+
+def loaded_mesh(relative_path: str):
+    """A mesh of pybullet's data package loaded as the command line loads a `workpiece: {mesh: ...}` (with repair)."""
+    surface = load_surface(f"{pybullet_data.getDataPath()}/{relative_path}", units="m")
+    return surface.vertices, surface.faces
 
 
 def exact_distance(vertices, faces, source: int) -> np.ndarray:
@@ -57,6 +64,18 @@ SADDLE_MESHES = {
     "die part": lambda: (lambda s: (s.vertices, s.faces))(make_shape("die_part", edge_mm=4.0)),
     "CAD: xarm6 base shell": lambda: cad_mesh("xarm/xarm_description/meshes/xarm6/visual/base.stl"),
     "CAD: xarm6 link 6 shell": lambda: cad_mesh("xarm/xarm_description/meshes/xarm6/visual/link6.stl"),
+    # unseen meshes of the 2026-12-18 survey (docs/reproductions.md), loaded with repair as scenes load them:
+    # the Stanford bunny (a scan), and the bicycle frame (CAD), whose needle edges (ends 5e-9 of the part
+    # apart) stopped the solver before repair merged them
+    "scan: bunny": lambda: loaded_mesh("bunny.obj"),
+    "CAD: bicycle frame": lambda: loaded_mesh("bicycle/files/frame_scaled.stl"),
+}
+
+# Unseen meshes where only the exact mode meets the bars: the default's 3 windows per half-edge lose paths
+# along CAD fans of long thin faces (differential arm: 0.6 % mean, 7.4 % p99 at the second source; laikago
+# chassis: 0.19-0.31 % mean, 3.3-4.9 % p99), all of them too long, none below the chord.
+EXACT_ONLY_MESHES = {
+    "CAD: differential arm": lambda: loaded_mesh("differential/diff_arm.stl"),
 }
 
 
@@ -76,6 +95,20 @@ def test_vertex_source_meets_the_exact_distances(saddle_case):
         assert mean <= MEAN_BAR and p99 <= P99_BAR, f"{name}: mean {mean:.3%}, p99 {p99:.3%}, max {worst:.3%}"
         assert below == 0, f"{name}: {below} vertices below the straight chord"
         assert (sid == 0).all()
+
+
+@pytest.mark.parametrize("name", list(EXACT_ONLY_MESHES))
+def test_exact_mode_meets_the_bars_where_the_default_does_not(name, taichi_cpu):
+    vertices, faces = EXACT_ONLY_MESHES[name]()
+    solver = GeodesicSolver(vertices, faces, exact=True)
+    for source in (len(vertices) // 3, (2 * len(vertices)) // 3):
+        d, _ = solver.solve([source])
+        mean, p99, worst, below = error_figures(d, exact_distance(vertices, faces, source), vertices, faces,
+                                                vertices[source])
+        assert mean <= MEAN_BAR and p99 <= P99_BAR, f"{name}: mean {mean:.3%}, p99 {p99:.3%}, max {worst:.3%}"
+        assert below == 0, f"{name}: {below} vertices below the straight chord"
+        # at round-off: 3e-11 here; 7e-5 while the mesh's own edge lengths were shortened by a 1e-6 margin
+        assert worst < 1e-8, f"{name}: max {worst:.1e}"
 
 
 def test_torus_at_three_refinements_stays_within_the_bars(taichi_cpu):
