@@ -3,6 +3,7 @@ vertices of irregular triangulations, anisotropic and weighted cases, and bad in
 
 import numpy as np
 import pytest
+from helpers import grid_plane
 
 from spraytaichi.errors import GeodesicError, MeshError
 from spraytaichi.geodesic.distance import GeodesicSolver, distance
@@ -387,3 +388,26 @@ def test_a_flat_cap_face_does_not_shorten_the_straight_edge_below_the_chord(taic
         chord = np.linalg.norm(vertices - vertices[a], axis=1)
         assert (dist >= chord * (1.0 - 1e-9)).all(), (exact, (dist - chord).min())
         assert dist[b] == pytest.approx(10.0, rel=1e-11)
+
+
+def test_a_needle_face_on_a_plate_solves_exactly(taichi_cpu):
+    """An edge split 1e-7 of its length from one end (2e-7 mm; CAD exports leave such pairs, e.g. pybullet's
+    bicycle frame) leaves two needle faces whose edges keep the triangle inequality only by about 1e-7
+    relative: a 1e-6 margin could not be kept around them (GeodesicError). On the flat convex plate the
+    distance is the straight one."""
+    vertices, faces = grid_plane(20.0, 2.0, jitter=0.2, seed=1)
+    a, b = 60, 61
+    p = len(vertices)
+    vertices = np.vstack([vertices, vertices[a] + 1e-7 * (vertices[b] - vertices[a])])
+    split = []
+    for face in faces.tolist():
+        for i in range(3):
+            u, v, w = face[i], face[(i + 1) % 3], face[(i + 2) % 3]
+            if {u, v} == {a, b}:
+                split += [[u, p, w], [p, v, w]]
+                break
+        else:
+            split.append(face)
+    d, _ = GeodesicSolver(vertices, np.array(split)).solve([a])
+    straight = np.linalg.norm(vertices - vertices[a], axis=1)
+    assert np.abs(d - straight).max() < 1e-9 * straight.max()

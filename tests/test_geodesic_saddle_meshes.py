@@ -65,10 +65,11 @@ SADDLE_MESHES = {
     "CAD: xarm6 base shell": lambda: cad_mesh("xarm/xarm_description/meshes/xarm6/visual/base.stl"),
     "CAD: xarm6 link 6 shell": lambda: cad_mesh("xarm/xarm_description/meshes/xarm6/visual/link6.stl"),
     # unseen meshes of the 2026-12-18 survey (docs/reproductions.md), loaded with repair as scenes load them:
-    # the Stanford bunny (a scan), and the bicycle frame (CAD), whose needle edges (ends 5e-9 of the part
-    # apart) stopped the solver before repair merged them
+    # the Stanford bunny (a scan), the bicycle wheel (CAD, 71 % saddles, 372 faces with an angle below 1
+    # degree) and kuka's link 3 (CAD, open: 3 boundary loops)
     "scan: bunny": lambda: loaded_mesh("bunny.obj"),
-    "CAD: bicycle frame": lambda: loaded_mesh("bicycle/files/frame_scaled.stl"),
+    "CAD: bicycle wheel": lambda: loaded_mesh("bicycle/files/wheel_scaled.stl"),
+    "CAD: kuka iiwa link 3 (open)": lambda: loaded_mesh("kuka_iiwa/meshes/link_3.stl"),
 }
 
 # Unseen meshes where only the exact mode meets the bars: the default's 3 windows per half-edge lose paths

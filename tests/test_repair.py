@@ -100,54 +100,11 @@ def test_repair_false_keeps_the_strict_refusal():
 
 
 def test_cad_ring_slivers_are_dropped_and_their_holes_closed():
-    """11 zero-area slivers, and (since 2026-12-18) 3 needle edges whose ends merge (their 6 faces then
-    repeat a vertex; one of them was also a sliver): 16 faces dropped, the other 10 slivers' holes closed."""
     surface = load_surface(cad_mesh("differential/diff_ring.stl"))
-    assert surface.repair["zero_area_faces"] == 16 and surface.repair["closed_sliver_holes"] == 10
-    assert surface.repair["merged_vertices"] == 3
-    assert sum(surface.repair[key] for key in ("duplicate_faces", "non_manifold_edges",
+    assert surface.repair["zero_area_faces"] == 11 and surface.repair["closed_sliver_holes"] == 11
+    assert sum(surface.repair[key] for key in ("merged_vertices", "duplicate_faces", "non_manifold_edges",
                                                "interior_faces", "split_vertices", "unused_vertices")) == 0
-    assert surface.n_faces == 57_634 and surface.boundary_loops == []  # still closed
-
-
-def split_edge(vertices, faces, a: int, b: int, t: float):
-    """Split the edge a-b at a + t (b - a) by a new vertex (appended), each face beside it in two."""
-    p = len(vertices)
-    vertices = np.vstack([vertices, vertices[a] + t * (vertices[b] - vertices[a])])
-    out = []
-    for face in faces.tolist():
-        for i in range(3):
-            u, v, w = face[i], face[(i + 1) % 3], face[(i + 2) % 3]
-            if {u, v} == {a, b}:
-                out += [[u, p, w], [p, v, w]]
-                break
-        else:
-            out.append(face)
-    return vertices, np.array(out, dtype=np.int64)
-
-
-def test_a_needle_edge_is_merged_and_the_plate_solves_exactly(taichi_cpu):
-    """An edge split 1e-7 of its length from one end (2e-7 mm, 1e-8 of the part: above the rounding that
-    merges duplicates) leaves two needle faces the geodesic solver cannot keep above its triangle-inequality
-    margin. Repair merges the new vertex into the end: the plate's own faces come back, and on the flat convex
-    plate the geodesic distance is the straight distance."""
-    from spraytaichi.geodesic.distance import GeodesicSolver
-
-    vertices, faces = grid_plane(20.0, 2.0, jitter=0.2, seed=1)
-    split_vertices, split_faces = split_edge(vertices, faces, 60, 61, 1e-7)
-    with pytest.raises(MeshError, match="is flat to round-off"):
-        GeodesicSolver(split_vertices, split_faces)
-    repaired_vertices, repaired_faces, report = repair_mesh(split_vertices, split_faces)
-    assert report["merged_vertices"] == 1 and report["zero_area_faces"] == 2
-    def face_corners(v, f):  # each face as its sorted corner positions: independent of the vertex order
-        return sorted(tuple(sorted(map(tuple, v[face]))) for face in f)
-
-    assert len(repaired_vertices) == len(vertices) and len(repaired_faces) == len(faces)
-    assert face_corners(repaired_vertices, repaired_faces) == face_corners(vertices, faces)
-    source = int(np.flatnonzero((repaired_vertices == vertices[60]).all(axis=1))[0])
-    d, _ = GeodesicSolver(repaired_vertices, repaired_faces).solve([source])
-    straight = np.linalg.norm(repaired_vertices - vertices[60], axis=1)
-    assert np.abs(d - straight).max() < 1e-9 * straight.max()
+    assert surface.n_faces == 57_640 and surface.boundary_loops == []  # still closed
 
 
 @pytest.mark.filterwarnings("ignore:.*connected components")

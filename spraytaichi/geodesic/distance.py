@@ -138,9 +138,8 @@ def flat_face_message(faces: np.ndarray, len_next: np.ndarray) -> str:
     ratio = len_next[f].min() / len_next[f].max()
     return (f"face {f} {faces[f].tolist()} is flat to round-off (its two shorter edges exceed the longest by "
             f"{excess[f]:.1e} relative; shortest/longest edge {ratio:.1e}): two of its vertices nearly coincide or "
-            "its corners are collinear, and the faces around it cannot keep the triangle inequality. Load the mesh "
-            "with spraytaichi.surface.mesh.load_surface (its repair merges such vertices) or "
-            "spraytaichi.surface.repair.repair_mesh first")
+            "its corners are collinear, and the faces around it cannot keep the triangle inequality even by a "
+            "round-off margin: merge the nearly coincident vertices or drop the face")
 
 
 class GeodesicSolver:

@@ -1,7 +1,6 @@
 """Mesh repair on load: turn a CAD export into a mesh that `Surface` accepts and every task can use.
 
-`repair_mesh(vertices, faces)` merges duplicate vertices (and the ends of needle edges, far shorter than
-the faces beside them), drops zero-area faces (closing the zero-width
+`repair_mesh(vertices, faces)` merges duplicate vertices, drops zero-area faces (closing the zero-width
 hole a sliver leaves) and duplicate faces, makes non-manifold edges manifold, splits non-manifold
 (bow-tie) vertices, and drops vertices no face uses. It returns the repaired arrays and a report of what
 it changed and how many. A mesh that needs none of this comes back unchanged (the same arrays, bit for
@@ -38,41 +37,6 @@ def merge_duplicate_vertices(vertices: np.ndarray, faces: np.ndarray, decimals: 
     faces = inverse.ravel()[faces]
     used, remap = np.unique(faces, return_inverse=True)
     return vertices[first][used], remap.reshape(faces.shape).astype(np.int64)
-
-
-# A needle edge: shorter than NEEDLE_RATIO times the longest edge of a face beside it, in a face that is also
-# flat, its two shorter edges longer than the longest by at most FLAT_EXCESS (relative). Its two ends are
-# one point for every purpose (CAD exports leave such pairs 1e-9..1e-7 of the part size apart, just above the
-# rounding of merge_duplicate_vertices), and the geodesic solver cannot keep such a face's edges above its
-# triangle-inequality margin (1e-6 relative) when it shortens edges to enforce it (GeodesicError).
-NEEDLE_RATIO = 1e-5
-FLAT_EXCESS = 1e-5
-
-
-def merge_needle_edges(vertices: np.ndarray, faces: np.ndarray,
-                       ratio: float = NEEDLE_RATIO) -> tuple[np.ndarray, np.ndarray, int]:
-    """Merge the two ends of every needle edge: shorter than `ratio` times the longest edge of a face at it,
-    in a face whose two shorter edges exceed the longest by at most FLAT_EXCESS (relative).
-
-    Chains of such edges merge into one vertex, the lowest index of the chain (its position kept). Faces
-    that then repeat a vertex are left for the caller to drop. vertices (n, 3), faces (m, 3) -> vertices
-    (n', 3) (unused ones dropped, order kept), faces (m, 3), number of vertices merged away.
-    Unchanged arrays when no edge is that short.
-    """
-    lengths = np.linalg.norm(vertices[np.roll(faces, -1, axis=1)] - vertices[faces], axis=2)  # edge v_i -> v_i+1
-    longest = lengths.max(axis=1, keepdims=True)
-    flat = lengths.sum(axis=1, keepdims=True) - longest <= (1.0 + FLAT_EXCESS) * longest
-    short = (lengths < ratio * longest) & flat
-    if not short.any():
-        return vertices, faces, 0
-    ends = np.stack([faces[short], np.roll(faces, -1, axis=1)[short]], axis=1)
-    graph = sp.coo_matrix((np.ones(len(ends)), (ends[:, 0], ends[:, 1])), shape=(len(vertices), len(vertices)))
-    _, label = csgraph.connected_components(graph, directed=False)
-    lowest = np.full(label.max() + 1, len(vertices), dtype=np.int64)
-    np.minimum.at(lowest, label, np.arange(len(vertices)))
-    merged = lowest[label][faces]
-    kept, merged, dropped = drop_unused_vertices(vertices, merged)
-    return kept, merged, dropped
 
 
 def weld_identical_corners(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -115,8 +79,6 @@ def repair_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
     report["unused_vertices"] = len(vertices) - n_used
     vertices, faces = merge_duplicate_vertices(vertices, faces)  # also drops the unused vertices
     report["merged_vertices"] = n_used - len(vertices)
-    vertices, faces, needles = merge_needle_edges(vertices, faces)
-    report["merged_vertices"] += needles
     repeated = repeated_vertex_faces(faces)
     slivers = zero_area_faces(vertices, faces) & ~repeated
     report["zero_area_faces"] = int((repeated | slivers).sum())
