@@ -122,6 +122,26 @@ def face_layouts(len_next: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return layout
 
 
+# The triangle-inequality margin (relative) for the mesh's own edge lengths (metric None). They violate the
+# inequality only by round-off, and every edge the margin shortens shortens the distances along it: with
+# the metric case's 1e-6, rows of collinear CAD vertices (fans of flat faces) carried paths up to 1e-6
+# relative below the straight chord, and the exact mode was 0.06 % off libigl on laikago's chassis
+# (docs/reproductions.md, geodesics on unseen meshes).
+ISOTROPIC_MARGIN = 1e-12
+
+
+def flat_face_message(faces: np.ndarray, len_next: np.ndarray) -> str:
+    """The error for an isotropic mesh whose edge lengths (m, 3) cannot keep the triangle inequality: name the
+    flattest face and what makes it so."""
+    excess = (len_next.sum(axis=1) - len_next.max(axis=1)) / len_next.max(axis=1) - 1.0
+    f = int(np.argmin(excess))
+    ratio = len_next[f].min() / len_next[f].max()
+    return (f"face {f} {faces[f].tolist()} is flat to round-off (its two shorter edges exceed the longest by "
+            f"{excess[f]:.1e} relative; shortest/longest edge {ratio:.1e}): two of its vertices nearly coincide or "
+            "its corners are collinear, and the faces around it cannot keep the triangle inequality even by a "
+            "round-off margin: merge the nearly coincident vertices or drop the face")
+
+
 class GeodesicSolver:
     """Geodesic distances on one mesh, set up once and solved for many source sets.
 
@@ -169,7 +189,13 @@ class GeodesicSolver:
         if (lengths <= 0).any():
             e = edges[np.flatnonzero(lengths <= 0)[0]]
             raise MeshError(f"edge ({int(e[0])}, {int(e[1])}) has zero length")
-        lengths = metric_module.enforce_triangle_inequality(lengths, face_edges)
+        margin = 1e-6 if metric is not None else ISOTROPIC_MARGIN
+        try:
+            lengths = metric_module.enforce_triangle_inequality(lengths, face_edges, relative_margin=margin)
+        except GeodesicError:
+            if metric is not None:
+                raise
+            raise MeshError(flat_face_message(faces, lengths[face_edges])) from None
         self.vertices = work_vertices
         self.faces = work_faces
         self.len_next = lengths[face_edges]  # (M, 3) metric length of edge v_i -> v_i+1
