@@ -171,6 +171,18 @@ def test_all_levels_at_once_equal_the_per_level_walk_bit_for_bit():
     assert_same_isolines(got, expected)
 
 
+
+def isolines_recording_walks(monkeypatch, vertices, faces, values, levels):
+    """isolines(...) and the list of the levels it sent to walked_level_isolines."""
+    walked = []
+
+    def recording_walk(*args):
+        walked.append(args[3])
+        return walked_level_isolines(*args)
+
+    monkeypatch.setattr(level_sets, "walked_level_isolines", recording_walk)
+    return isolines(vertices, faces, values, levels), walked
+
 def test_a_level_on_a_non_manifold_edge_is_walked_and_keeps_its_place(monkeypatch):
     # a fin triangle on an interior edge of the plate makes that edge shared by three faces: the levels
     # crossing it go to the walk, the others through the vectorised pass, and the order stays by level
@@ -182,14 +194,7 @@ def test_a_level_on_a_non_manifold_edge_is_walked_and_keeps_its_place(monkeypatc
     crossing = float(values[edge].mean())
     levels = [-3.3, crossing, 4.1]
     expected = walked_reference(vertices, faces, values, levels)
-    walked = []
-
-    def recording_walk(*args):
-        walked.append(args[3])
-        return walked_level_isolines(*args)
-
-    monkeypatch.setattr(level_sets, "walked_level_isolines", recording_walk)
-    got = isolines(vertices, faces, values, levels)
+    got, walked = isolines_recording_walks(monkeypatch, vertices, faces, values, levels)
     assert walked == [crossing]
     assert_same_isolines(got, expected)
     assert [line.value for line in got][0] == -3.3 and got[-1].value == 4.1
@@ -216,14 +221,7 @@ def test_a_face_wound_the_other_way_sends_the_levels_through_it_to_the_walk(monk
     through = float(0.5 * (corner.min() + corner.max()))
     levels = [-5.3, through, 6.1]
     expected = walked_reference(vertices, faces, values, levels)
-    walked = []
-
-    def recording_walk(*args):
-        walked.append(args[3])
-        return walked_level_isolines(*args)
-
-    monkeypatch.setattr(level_sets, "walked_level_isolines", recording_walk)
-    got = isolines(vertices, faces, values, levels)
+    got, walked = isolines_recording_walks(monkeypatch, vertices, faces, values, levels)
     assert walked == [through]
     assert_same_isolines(got, expected)
     assert level_sets.packed_isolines(vertices, faces, values, levels) is None
