@@ -171,7 +171,6 @@ def test_all_levels_at_once_equal_the_per_level_walk_bit_for_bit():
     assert_same_isolines(got, expected)
 
 
-
 def isolines_recording_walks(monkeypatch, vertices, faces, values, levels):
     """isolines(...) and the list of the levels it sent to walked_level_isolines."""
     walked = []
@@ -182,6 +181,7 @@ def isolines_recording_walks(monkeypatch, vertices, faces, values, levels):
 
     monkeypatch.setattr(level_sets, "walked_level_isolines", recording_walk)
     return isolines(vertices, faces, values, levels), walked
+
 
 def test_a_level_on_a_non_manifold_edge_is_walked_and_keeps_its_place(monkeypatch):
     # a fin triangle on an interior edge of the plate makes that edge shared by three faces: the levels

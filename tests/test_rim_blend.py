@@ -35,6 +35,19 @@ def simulate(plate, gun, spray, bvh):
     return guns, samples, pairs, coating_heights(gun, guns, samples, pairs)
 
 
+def blend_problem(plate, plate_path, gun, bvh, speed: float):
+    """The plate path cut into pieces and run at one speed: (path, piece, spray, pairs, coating, each pair's
+    piece, each pair's height, which pairs are beside the part, the coating of the guns on the part)."""
+    path, piece = rim_blend.separate_pieces(plate_path, rim_blend.off_part_pieces(plate_path, 10.0))
+    spray = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed)
+    guns, samples, pairs, coating = simulate(plate, gun, spray, bvh)
+    pair_piece = rim_blend.gun_pieces(piece, gun_samples(spray)[0])[pairs.gun]
+    heights = gun.flow * pair_fluxes(gun, guns, samples, pairs) * guns.times[pairs.gun]
+    beside = pair_piece >= 0
+    fixed = np.bincount(pairs.sample[~beside], weights=heights[~beside], minlength=plate.n_vertices)
+    return path, piece, spray, pairs, coating, pair_piece, heights, beside, fixed
+
+
 def test_separated_path_has_every_move_in_one_piece_and_sprays_the_same(plate, plate_path):
     gun, bvh = GunModel(), TriangleBVH(plate.vertices, plate.faces)
     path = plate_path
@@ -56,14 +69,8 @@ def test_blend_predicts_the_coating_of_the_blended_path_and_lowers_the_error(pla
     gun, bvh = GunModel(), TriangleBVH(plate.vertices, plate.faces)
     target = np.full(plate.n_vertices, 0.02)
     speed = speed_for_height(gun, 0.02, 10.0)
-    path, piece = rim_blend.separate_pieces(plate_path, rim_blend.off_part_pieces(plate_path, 10.0))
-    spray = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed)
-    guns, samples, pairs, unblended = simulate(plate, gun, spray, bvh)
-    gun_piece = rim_blend.gun_pieces(piece, gun_samples(spray)[0])
-    pair_piece = gun_piece[pairs.gun]
-    heights = gun.flow * pair_fluxes(gun, guns, samples, pairs) * guns.times[pairs.gun]
-    beside = pair_piece >= 0
-    fixed = np.bincount(pairs.sample[~beside], weights=heights[~beside], minlength=plate.n_vertices)
+    path, piece, spray, pairs, unblended, pair_piece, heights, beside, fixed = blend_problem(plate, plate_path, gun,
+                                                                                          bvh, speed)
     blend = rim_blend.blend_weights(piece, pairs.sample[beside], pair_piece[beside], heights[beside], fixed, target,
                                     plate.vertex_areas)
     assert blend.n_pieces == piece.max() + 1 and 0 < blend.n_off < blend.n_pieces
@@ -170,14 +177,8 @@ def test_bounded_blend_keeps_the_speeds_beside_the_part_in_range_and_is_the_box_
     target = 0.02 * (1.0 + plate.vertices[:, 0] / 180.0)
     speed = speed_for_height(gun, 0.02, 10.0)
     low, high = 0.8 * speed, 1.25 * speed
-    path, piece = rim_blend.separate_pieces(plate_path, rim_blend.off_part_pieces(plate_path, 10.0))
-    spray = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed)
-    guns, samples, pairs, _ = simulate(plate, gun, spray, bvh)
-    gun_piece = rim_blend.gun_pieces(piece, gun_samples(spray)[0])
-    pair_piece = gun_piece[pairs.gun]
-    heights = gun.flow * pair_fluxes(gun, guns, samples, pairs) * guns.times[pairs.gun]
-    beside = pair_piece >= 0
-    fixed = np.bincount(pairs.sample[~beside], weights=heights[~beside], minlength=plate.n_vertices)
+    path, piece, spray, pairs, _, pair_piece, heights, beside, fixed = blend_problem(plate, plate_path, gun, bvh,
+                                                                                  speed)
     lower, upper = rim_blend.speed_weight_bounds(piece, spray.speed, low, high)
     np.testing.assert_allclose(lower, 0.8)
     np.testing.assert_allclose(upper, 1.25)
