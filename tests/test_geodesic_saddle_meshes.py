@@ -86,16 +86,22 @@ def saddle_case(request, taichi_cpu):
     return request.param, vertices, faces, GeodesicSolver(vertices, faces)
 
 
+def assert_meets_the_bars(name, solver, vertices, faces, source: int) -> float:
+    """Issue 10's bars for one vertex source against libigl's exact distances; returns the max relative error."""
+    d, sid = solver.solve([source])
+    mean, p99, worst, below = error_figures(d, exact_distance(vertices, faces, source), vertices, faces,
+                                            vertices[source])
+    assert mean <= MEAN_BAR and p99 <= P99_BAR, f"{name}: mean {mean:.3%}, p99 {p99:.3%}, max {worst:.3%}"
+    assert below == 0, f"{name}: {below} vertices below the straight chord"
+    assert (sid == 0).all()
+    return worst
+
+
 def test_vertex_source_meets_the_exact_distances(saddle_case):
     name, vertices, faces, solver = saddle_case
     assert solver.saddle_fraction > 0.25, f"{name} is not saddle-rich ({solver.saddle_fraction:.0%} saddles)"
     for source in (len(vertices) // 3, (2 * len(vertices)) // 3):
-        d, sid = solver.solve([source])
-        mean, p99, worst, below = error_figures(d, exact_distance(vertices, faces, source), vertices, faces,
-                                                vertices[source])
-        assert mean <= MEAN_BAR and p99 <= P99_BAR, f"{name}: mean {mean:.3%}, p99 {p99:.3%}, max {worst:.3%}"
-        assert below == 0, f"{name}: {below} vertices below the straight chord"
-        assert (sid == 0).all()
+        assert_meets_the_bars(name, solver, vertices, faces, source)
 
 
 @pytest.mark.parametrize("name", list(EXACT_ONLY_MESHES))
@@ -103,11 +109,7 @@ def test_exact_mode_meets_the_bars_where_the_default_does_not(name, taichi_cpu):
     vertices, faces = EXACT_ONLY_MESHES[name]()
     solver = GeodesicSolver(vertices, faces, exact=True)
     for source in (len(vertices) // 3, (2 * len(vertices)) // 3):
-        d, _ = solver.solve([source])
-        mean, p99, worst, below = error_figures(d, exact_distance(vertices, faces, source), vertices, faces,
-                                                vertices[source])
-        assert mean <= MEAN_BAR and p99 <= P99_BAR, f"{name}: mean {mean:.3%}, p99 {p99:.3%}, max {worst:.3%}"
-        assert below == 0, f"{name}: {below} vertices below the straight chord"
+        worst = assert_meets_the_bars(name, solver, vertices, faces, source)
         # at round-off: 3e-11 here; 7e-5 while the mesh's own edge lengths were shortened by a 1e-6 margin
         assert worst < 1e-8, f"{name}: max {worst:.1e}"
 
