@@ -36,11 +36,6 @@ from .patterns import SurfacePath, distance_to_rim
 
 # Guns of the cover used for each vertex in `cover_at_vertices`.
 COVER_NEIGHBOURS = 6
-# A path segment shorter than this many mean edge lengths continues past its end along the points it was
-# copied from (see end_direction).
-SHORT_PASS_EDGES = 0.5
-# Points of a segment closer than this many mean edge lengths to its end give it no direction (see end_direction).
-ROUND_OFF_EDGES = 0.01
 
 
 @dataclass
@@ -130,13 +125,10 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
             rows.append(index)
             points.append(line)
             continue
-        copied_from = np.einsum("kc,kcd->kd", path.bary[index], surface.vertices[surface.faces[path.face[index]]])
-        backwards = end_direction(line[::-1], copied_from[::-1], surface.mean_edge_length)
-        forwards = end_direction(line, copied_from, surface.mean_edge_length)
-        first = int(leaves_part[index[0]] and reach[index[0]] > 0 and backwards is not None)
-        last = int(leaves_part[index[-1]] and reach[index[-1]] > 0 and forwards is not None)
-        before = [line[:1] + reach[index[0]] * backwards] if first else []
-        after = [line[-1:] + reach[index[-1]] * forwards] if last else []
+        first = int(leaves_part[index[0]] and reach[index[0]] > 0)
+        last = int(leaves_part[index[-1]] and reach[index[-1]] > 0)
+        before = [line[:1] + reach[index[0]] * _unit(line[0] - line[1])] if first else []
+        after = [line[-1:] + reach[index[-1]] * _unit(line[-1] - line[-2])] if last else []
         rows.append(np.concatenate([index[:1]] * first + [index] + [index[-1:]] * last))
         points.append(np.vstack(before + [line] + after))
     rows = np.concatenate(rows)
@@ -166,27 +158,11 @@ def _gap_to_same_level(path: SurfacePath, ends: np.ndarray, reach_mm: float) -> 
     return result
 
 
-def end_direction(line: np.ndarray, copied_from: np.ndarray, edge_mm: float) -> np.ndarray | None:
-    """The unit direction (3,) in which the polyline line (k, 3) leaves its last point, or None where it has
-    none (all its points identical).
-
-    copied_from (k, 3): the surface points line's points were copied from (the points themselves for a line
-    on the surface); edge_mm: the mesh's mean edge length. A line at least SHORT_PASS_EDGES edge lengths long
-    goes on along its last step, from the last point farther than ROUND_OFF_EDGES edge lengths from its end (marching triangles put two points of an isoline
-    round-off apart where it passes near a mesh vertex; their step points anywhere). A shorter
-    one is an edge pass copied from a few points of an isoline (`patterns.open_side_passes` moves every
-    point along its own gradient direction, so a copy of points a tenth of a mm apart turns with the
-    gradient and its step points anywhere; one went 33 mm back over a bowl, +42 % inside): it goes on along
-    the last such step of the points it was copied from, the isoline's own direction there.
-    """
-    length = np.linalg.norm(np.diff(line, axis=0), axis=1).sum()
-    points = line if length >= SHORT_PASS_EDGES * edge_mm else copied_from
-    steps = points[-1] - points[:-1]  # from every earlier point to the end
-    moved = np.flatnonzero(np.linalg.norm(steps, axis=1) > ROUND_OFF_EDGES * edge_mm)
-    if not len(moved):
-        return None
-    step = steps[moved[-1]]
-    return step / np.linalg.norm(step)
+def _unit(vector: np.ndarray) -> np.ndarray:
+    length = np.linalg.norm(vector)
+    if length == 0:
+        raise PathError("a path segment has two identical end points; cannot continue it past the boundary")
+    return vector / length
 
 
 def constant_speed_path(path: SurfacePath, *, standoff_mm: float, speed_mm_s: float) -> SprayPath:
