@@ -281,6 +281,203 @@ def cusp_at(points: np.ndarray, normals: np.ndarray, path: patterns.SurfacePath,
                          tool_reach(radius, cap, max_convex_curvature))
 
 
+@dataclass
+class SweptPath:
+    """The ball centres of a path as straight pieces, for the swept-ball simulation
+    (spraytaichi.compute.milling_kernels.material_left_swept).
+
+    starts, ends (c, 3) mm: the centre segments (contact point + r normal, impact moves split at most
+    sample_mm apart), in tool order; chain (c,) int: pieces joined end to end share a chain (one
+    segment of the path); position (c,) int: the piece's place along its chain.
+    """
+
+    starts: np.ndarray
+    ends: np.ndarray
+    chain: np.ndarray
+    position: np.ndarray
+
+
+# Capsules at most this many places apart along one chain belong to the same pass: where the winner
+# changes between them the swept material is smooth (no ridge to look for).
+SAME_PASS_PLACES = 2
+# The apex of two passes is first looked for among the pieces this many places either side of each
+# end's winner (ridge_apexes).
+PAIR_WINDOW = 3
+
+
+def swept_path(path: patterns.SurfacePath, tool_radius_mm: float, sample_mm: float) -> SweptPath:
+    """The centre segments of the path's impact moves (see SweptPath): each move split into pieces at most
+    sample_mm long, the normals interpolated linearly and renormalised at the split points."""
+    step = check_positive("sample_mm", sample_mm)
+    radius = check_positive("tool_radius_mm", tool_radius_mm)
+    impact = np.flatnonzero(path.impact_move)
+    if len(impact) == 0:
+        empty = np.zeros((0, 3))
+        return SweptPath(empty, empty, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    a, b = path.points[impact], path.points[impact + 1]
+    na, nb = path.normals[impact], path.normals[impact + 1]
+    pieces = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / step).astype(np.int64), 1)
+    move = np.repeat(np.arange(len(impact)), pieces)
+    first = np.repeat(np.cumsum(pieces) - pieces, pieces)
+    counts = np.repeat(pieces, pieces)
+
+    def centres(fraction):
+        f = fraction[:, None]
+        normal = (1 - f) * na[move] + f * nb[move]
+        return (1 - f) * a[move] + f * b[move] + radius * normal / np.linalg.norm(normal, axis=1, keepdims=True)
+
+    place = np.arange(pieces.sum()) - first
+    starts, ends = centres(place / counts), centres((place + 1) / counts)
+    # a chain breaks where a piece does not start at the previous piece's end (a new path segment)
+    joined = np.zeros(len(starts), dtype=bool)
+    joined[1:] = (impact[move[1:]] == impact[move[:-1]]) | (impact[move[1:]] == impact[move[:-1]] + 1)
+    chain = np.cumsum(~joined) - 1
+    position = np.arange(len(starts)) - np.searchsorted(chain, chain)
+    return SweptPath(starts, ends, chain, position)
+
+
+def swept_cusp_at(points: np.ndarray, normals: np.ndarray, swept: SweptPath, tool_radius_mm: float, cap_mm: float,
+                  max_convex_curvature: float) -> tuple[np.ndarray, np.ndarray]:
+    """The material left (k,) mm at query points (k, 3) along unit normals (k, 3) after the ball swept
+    continuously along the centre segments (no feed marks), at most cap_mm, and the winning segment
+    (k,) int (-1: none leaves less than cap_mm); see compute.milling_kernels.material_left_swept."""
+    from ..compute.milling_kernels import material_left_swept, tool_reach
+
+    radius = check_positive("tool_radius_mm", tool_radius_mm)
+    cap = check_positive("cap_mm", cap_mm)
+    return material_left_swept(points, normals, swept.starts, swept.ends, radius, cap,
+                               tool_reach(radius, cap, max_convex_curvature))
+
+
+def same_pass(swept: SweptPath, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """(k,) bool: the winners first (k,) and second (k,) are pieces of one pass (the same chain, at most
+    SAME_PASS_PLACES apart), or both -1 (no piece)."""
+    both = (first >= 0) & (second >= 0)
+    i, j = np.where(both, first, 0), np.where(both, second, 0)
+    near = (swept.chain[i] == swept.chain[j]) & (np.abs(swept.position[i] - swept.position[j]) <= SAME_PASS_PLACES)
+    return (both & near) | ((first < 0) & (second < 0))
+
+
+def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, winner: np.ndarray,
+                 edges: np.ndarray, evaluate, swept: SweptPath, tool_radius_mm: float, cap_mm: float,
+                 tolerance_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ridges of the material along sample edges, by bisection on the change of winner.
+
+    points, normals (k, 3), material (k,) mm, winner (k,): the samples; edges (e, 2): pairs of sample
+    indices (straight lines on the surface's faces); evaluate(points, normals) -> (material, winner):
+    the swept simulation. The material is the lowest of the passes' smooth, convex profiles, so along an
+    edge its maximum lies at an end or where the winning pass changes (the apex of the V between two
+    passes). Every edge whose ends are won by different passes (both cut) is bisected, keeping the
+    winner of its first end on one side, until the bracket is shorter than tolerance_mm; the apex is
+    the bracket's end with more material. To spare full simulations, every edge is first bisected on
+    its two end passes alone (compute.milling_kernels.pair_ridges, PAIR_WINDOW pieces either side);
+    where the full simulation at that apex agrees (no other pass cuts lower) it is the apex. Returns the apexes (a, 3), their normals (a, 3) and material
+    (a,) mm, a lower bound on the true apex by at most the profile's slope times tolerance_mm.
+    """
+    from ..compute.milling_kernels import pair_ridges
+
+    ia, ib = edges[:, 0], edges[:, 1]
+    use = (winner[ia] >= 0) & (winner[ib] >= 0) & ~same_pass(swept, winner[ia], winner[ib])
+    ia, ib = ia[use], ib[use]
+    length = float(np.linalg.norm(points[ib] - points[ia], axis=1).max()) if len(ia) else 0.0
+    steps = int(np.ceil(np.log2(max(length / tolerance_mm, 1.0))))
+    # first the two passes alone (the pieces round each end's winner): one full simulation at their apex
+    # tells whether a third pass cuts lower there; only those edges are bisected on the full simulation
+    apex, apex_normal, height = pair_ridges(points[ia], normals[ia], points[ib], normals[ib], winner[ia], winner[ib],
+                                            swept.starts, swept.ends, swept.chain, tool_radius_mm, cap_mm,
+                                            PAIR_WINDOW, steps)
+    full, _ = evaluate(apex, apex_normal)
+    clear = full >= height - 1e-9
+    ia, ib = ia[~clear], ib[~clear]
+    pa, pb, na, nb = points[ia], points[ib], normals[ia], normals[ib]
+    ha, hb, wa, wb = material[ia], material[ib], winner[ia], winner[ib]
+    for _ in range(steps if len(ia) else 0):
+        pm, nm = 0.5 * (pa + pb), na + nb
+        nm = nm / np.linalg.norm(nm, axis=1, keepdims=True)
+        hm, wm = evaluate(pm, nm)
+        left = same_pass(swept, wa, wm)  # the apex lies between the midpoint and b
+        pa, na, ha, wa = (np.where(left[:, None], pm, pa), np.where(left[:, None], nm, na), np.where(left, hm, ha),
+                          np.where(left, wm, wa))
+        pb, nb, hb, wb = (np.where(left[:, None], pb, pm), np.where(left[:, None], nb, nm), np.where(left, hb, hm),
+                          np.where(left, wb, wm))
+    higher = hb > ha
+    return (np.vstack([apex[clear], np.where(higher[:, None], pb, pa)]),
+            np.vstack([apex_normal[clear], np.where(higher[:, None], nb, na)]),
+            np.concatenate([full[clear], np.maximum(ha, hb)]))
+
+
+def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The barycentric grid (i, j, L - i - j) / L, all indices >= 0, on every face (L = levels (m,) ints),
+    its vertices and edges shared between neighbouring faces made one: points (k, 3), their normals (k, 3)
+    (interpolated from the vertex normals), and the grid's edges (e, 2) as pairs of point indices (those
+    of the triangles (i, j), (i + 1, j), (i, j + 1): every grid edge once per face)."""
+    points, normals, edges, offset = [], [], [], 0
+    for level in np.unique(levels):
+        level = int(level)
+        faces = surface.faces[levels == level]
+        grid = np.array([(i, j, level - i - j) for i in range(level + 1) for j in range(level + 1 - i)])
+        index = {(int(i), int(j)): n for n, (i, j, _) in enumerate(grid)}
+        local = np.array([[index[(i, j)], index[(i + 1, j)], index[(i, j + 1)]]
+                          for i in range(level) for j in range(level - i)])
+        local = np.concatenate([local[:, [0, 1]], local[:, [1, 2]], local[:, [2, 0]]])
+        weights = grid / level
+        p = np.einsum("gc,mcd->mgd", weights, surface.vertices[faces]).reshape(-1, 3)
+        n = np.einsum("gc,mcd->mgd", weights, surface.vertex_normals[faces]).reshape(-1, 3)
+        e = (local[None, :, :] + len(grid) * np.arange(len(faces))[:, None, None]).reshape(-1, 2)
+        points.append(p)
+        normals.append(n)
+        edges.append(e + offset)
+        offset += len(p)
+    points, normals, edges = np.vstack(points), np.vstack(normals), np.vstack(edges)
+    # points on shared edges and vertices come once per face: one copy each (1e-6 mm apart at most)
+    key = np.round(points * 1e6).astype(np.int64)
+    order = np.lexsort(key.T)
+    fresh = np.ones(len(order), dtype=bool)
+    fresh[1:] = (key[order[1:]] != key[order[:-1]]).any(axis=1)
+    inverse = np.empty(len(order), dtype=np.int64)
+    inverse[order] = np.cumsum(fresh) - 1
+    first = order[fresh]
+    edges = np.sort(inverse[edges], axis=1)
+    edges = edges[np.unique(edges[:, 0] * len(first) + edges[:, 1], return_index=True)[1]]
+    n = normals[first]
+    return points[first], n / np.linalg.norm(n, axis=1, keepdims=True), edges[edges[:, 0] != edges[:, 1]]
+
+
+def statistic_levels(surface, interval: np.ndarray, level: int,
+                     samples_per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
+    """(m,) ints: how many times each face's edges are subdivided for the cusp statistics: `level`, or
+    more where its longest edge over samples_per_interval exceeds the path interval at its vertices
+    (interval (n,) mm; the smallest of the three), at most MAX_FACE_LEVEL."""
+    corners = surface.vertices[surface.faces]
+    longest = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1)
+    local = np.maximum(interval[surface.faces].min(axis=1), 1e-9)
+    return np.clip(np.ceil(samples_per_interval * longest / local), level, MAX_FACE_LEVEL).astype(np.int64)
+
+
+def exact_ridge_samples(surface, plan: MillingPlan, tool_radius_mm: float, sample_mm: float, cap_mm: float,
+                        interval: np.ndarray, level: int = 1, samples_per_interval: int = SAMPLES_PER_INTERVAL,
+                        tolerance_mm: float = 2e-4) -> tuple[np.ndarray, np.ndarray, int]:
+    """Samples of the material left by the ball swept continuously along the path, with the ridges between
+    passes found exactly: the face grid (`face_grid` at `statistic_levels`) and, on every grid edge where
+    the winning pass changes, the apex of the V (`ridge_apexes`, to tolerance_mm along the edge).
+
+    Returns points (k, 3), material (k,) mm, of which the first g are the grid's (the rest the apexes),
+    and g. The largest of them within a disc that crosses a ridge is the ridge's height there up to
+    its variation along the ridge between grid edges, whatever the grid density across the passes.
+    """
+    swept = swept_path(plan.path, tool_radius_mm, sample_mm)
+    k1_max = float(plan.curvature.k1.max())
+
+    def evaluate(points, normals):
+        return swept_cusp_at(points, normals, swept, tool_radius_mm, cap_mm, k1_max)
+
+    points, normals, edges = face_grid(surface, statistic_levels(surface, interval, level, samples_per_interval))
+    material, winner = evaluate(points, normals)
+    apex, _, height = ridge_apexes(points, normals, material, winner, edges, evaluate, swept, tool_radius_mm, cap_mm,
+                                   tolerance_mm)
+    return np.vstack([points, apex]), np.concatenate([material, height]), len(points)
+
+
 def cusp_heights(surface, path: patterns.SurfacePath, tool_radius_mm: float, sample_mm: float,
                  cap_mm: float | None = None, curvature: CurvatureTensors | None = None) -> np.ndarray:
     """Material left (n,) mm at every vertex along its normal (see cusp_at); cap_mm defaults to r / 5."""
@@ -344,7 +541,8 @@ def local_maxima(surface, radius_mm: np.ndarray, points: np.ndarray, values: np.
     return out
 
 
-def statistic_samples(surface, interval: np.ndarray, level: int) -> tuple[np.ndarray, np.ndarray]:
+def statistic_samples(surface, interval: np.ndarray, level: int,
+                      samples_per_interval: int = SAMPLES_PER_INTERVAL) -> tuple[np.ndarray, np.ndarray]:
     """Face samples (k, 3) and their normals (k, 3) for the cusp statistics: every face subdivided `level`
     times (`face_samples`), or more where its longest edge over SAMPLES_PER_INTERVAL exceeds the path
     interval at its vertices (interval (n,) mm; the smallest of the three), at most MAX_FACE_LEVEL times.
@@ -354,10 +552,7 @@ def statistic_samples(surface, interval: np.ndarray, level: int) -> tuple[np.nda
     level)`; on a CAD mesh whose strips are 30 mm long against 3 mm passes, `level` = 4 put the samples
     7.5 mm apart and the maxima between segments read 0 where a sample fell under a pass.
     """
-    corners = surface.vertices[surface.faces]
-    longest = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(axis=1)
-    local = np.maximum(interval[surface.faces].min(axis=1), 1e-9)
-    levels = np.clip(np.ceil(SAMPLES_PER_INTERVAL * longest / local), level, MAX_FACE_LEVEL).astype(np.int64)
+    levels = statistic_levels(surface, interval, level, samples_per_interval)
     points, normals = [], []
     for value in np.unique(levels):
         p, n = face_samples(surface, int(value), np.flatnonzero(levels == value))
@@ -367,16 +562,23 @@ def statistic_samples(surface, interval: np.ndarray, level: int) -> tuple[np.nda
 
 
 def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: float, cusp_height_mm: float,
-                sample_mm: float, cap_mm: float, level: int = 4) -> tuple[dict, np.ndarray]:
+                sample_mm: float, cap_mm: float, level: int | None = None, exact: bool = True,
+                samples_per_interval: int = SAMPLES_PER_INTERVAL) -> tuple[dict, np.ndarray]:
     """Cusp statistics over the interior (away from a boundary band of one path interval: the spacing
     of an isotropic path, the largest Eq. 3.3 interval over the part for a cusp-adapted one).
 
     cusp (n,): the material left at the vertices. cusp_max/p95/mean_mm: over the interior vertices.
-    ridge_*: the cusp maxima between neighbouring segments: the milling simulation is rerun at
-    `statistic_samples` (level times finer than the mesh, finer where the faces are long) and `local_maxima` takes, for every vertex at
-    least two intervals inside, the largest cusp of the interior samples and vertices within one local
-    path interval (capped at the band); in mm and as fractions of h_0. strip_max_*: the range of the per-strip maxima
-    (vertices between consecutive isolines). Returns (report, ridge (n,) mm, NaN outside the interior).
+    ridge_*: the cusp maxima between neighbouring segments: `local_maxima` takes, for every vertex at
+    least two intervals inside, the largest cusp of the interior samples within one local path interval
+    (capped at the band); in mm and as fractions of h_0. exact (default): the samples of
+    `exact_ridge_samples` (the ball swept continuously along the path, the face grid and the apexes of
+    the ridges on its edges), so the maxima are the ridges' heights whatever the sampling; exact False:
+    the ball samples' simulation at `statistic_samples` and the vertices (cusp), which reads the sharp
+    ridges up to 44 % low with samples a quarter interval apart. Both sample the faces level times finer
+    than the mesh (default: 1 exact, the mesh itself; 4 sampled), finer where the faces are long against
+    the interval (samples_per_interval samples per interval).
+    strip_max_*: the range of the per-strip maxima (vertices between consecutive isolines).
+    Returns (report, ridge (n,) mm, NaN outside the interior).
     """
     band = rim_band(plan.metric, plan.spacing, plan.curvature, tool_radius_mm, cusp_height_mm)
     inside = interior_vertices(surface, band)
@@ -384,10 +586,18 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
     if not deep.any():
         raise PathError(f"no vertex lies {2 * band:.3g} mm (two path intervals) inside the boundary: the part is "
                         "too small for the cusp statistics")
-    points, normals = statistic_samples(surface, np.minimum(plan.interval, band), level)
-    dense = cusp_at(points, normals, plan.path, tool_radius_mm, sample_mm, cap_mm, float(plan.curvature.k1.max()))
-    points = np.vstack([points, surface.vertices])
-    dense = np.concatenate([dense, cusp])
+    interval = np.minimum(plan.interval, band)
+    level = (1 if exact else 4) if level is None else level
+    n_apexes = 0
+    if exact:
+        points, dense, n_grid = exact_ridge_samples(surface, plan, tool_radius_mm, sample_mm, cap_mm, interval, level,
+                                                    samples_per_interval)
+        n_apexes = len(points) - n_grid
+    else:
+        points, normals = statistic_samples(surface, interval, level, samples_per_interval)
+        dense = cusp_at(points, normals, plan.path, tool_radius_mm, sample_mm, cap_mm, float(plan.curvature.k1.max()))
+        points = np.vstack([points, surface.vertices])
+        dense = np.concatenate([dense, cusp])
     from scipy.spatial import cKDTree
 
     gap, _ = cKDTree(surface.vertices[surface.boundary_vertices]).query(points) if surface.boundary_loops else (
@@ -407,6 +617,7 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
         "strip_max_max_mm": float(strips.max()) if len(strips) else float("nan"),
         "ridge_fraction_in_0.7_1.1_h0": float(np.mean((ridge >= 0.7 * cusp_height_mm) & (ridge <= 1.1 * cusp_height_mm))),
         "band_mm": band, "n_interior_vertices": int(inside.sum()), "n_ridge_vertices": int(deep.sum()),
+        "n_ridge_apexes": n_apexes,
     }
     report.update({f"{key[:-3]}_over_h0": value / h0 for key, value in list(report.items())
                    if key.startswith(("ridge_", "cusp_max")) and key.endswith("_mm")})
@@ -417,5 +628,6 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
 
 __all__ = ["MillingPlan", "plan_milling_path", "cusp_interval", "cusp_adapted_metric", "isotropic_spacing",
            "check_tool_fits", "vertex_intervals", "MAX_INTERVAL_FACTOR", "path_samples", "cusp_heights", "cusp_at", "face_samples",
-           "statistic_samples",
+           "statistic_samples", "statistic_levels", "face_grid", "SweptPath", "swept_path", "swept_cusp_at", "same_pass",
+           "ridge_apexes", "exact_ridge_samples", "SAME_PASS_PLACES",
            "interior_vertices", "rim_band", "strip_maxima", "local_maxima", "cusp_report"]
