@@ -187,35 +187,38 @@ def _pair_ridges(first: VEC3_ARRAY, first_normal: VEC3_ARRAY, second: VEC3_ARRAY
 @ti.kernel
 def _material_left_swept(points: VEC3_ARRAY, normals: VEC3_ARRAY, starts: VEC3_ARRAY, ends: VEC3_ARRAY,
                          cell_start: I32_ARRAY, origin_x: ti.f64, origin_y: ti.f64, origin_z: ti.f64, cell: ti.f64,
-                         nx: ti.i32, ny: ti.i32, nz: ti.i32, radius: ti.f64, cap: ti.f64, reach: ti.f64,
+                         nx: ti.i32, ny: ti.i32, nz: ti.i32, radius: ti.f64, half_length: ti.f64, reach: ti.f64,
                          out: F64_ARRAY, winner: I32_ARRAY):
     for i in range(points.shape[0]):
         x = points[i]
         m = normals[i]
         q = x + radius * m
-        best = cap
+        best = out[i]  # the cap, or a value known to be reached (the winner stays -1 unless a capsule cuts lower)
         who = -1
         cx = ti.cast(ti.floor((q[0] - origin_x) / cell), ti.i32)
         cy = ti.cast(ti.floor((q[1] - origin_y) / cell), ti.i32)
         cz = ti.cast(ti.floor((q[2] - origin_z) / cell), ti.i32)
-        for dz in range(-1, 2):
-            for dy in range(-1, 2):
-                for dx in range(-1, 2):
-                    gx, gy, gz = cx + dx, cy + dy, cz + dz
-                    if 0 <= gx < nx and 0 <= gy < ny and 0 <= gz < nz:
-                        k = gx + nx * (gy + ny * gz)
-                        for j in range(cell_start[k], cell_start[k + 1]):
-                            a = starts[j]
-                            e = ends[j] - a
-                            length2 = e.dot(e)
-                            foot = 0.0
-                            if length2 > 0.0:
-                                foot = ti.min(ti.max((q - a).dot(e) / length2, 0.0), 1.0)
-                            if (a + foot * e - q).norm() <= reach:
-                                entry, leave = _capsule_span(x, m, a, ends[j], radius)
-                                if leave >= 0.0 and entry < best:
-                                    best = entry
-                                    who = j
+        for o in range(27):
+            o_c = (o + 13) % 27  # the cell of q first: a low `best` early lets the bound below skip most capsules
+            gx, gy, gz = cx + o_c % 3 - 1, cy + (o_c // 3) % 3 - 1, cz + o_c // 9 - 1
+            if 0 <= gx < nx and 0 <= gy < ny and 0 <= gz < nz:
+                k = gx + nx * (gy + ny * gz)
+                for j in range(cell_start[k], cell_start[k + 1]):
+                    a = starts[j]
+                    e = ends[j] - a
+                    length2 = e.dot(e)
+                    foot = 0.0
+                    if length2 > 0.0:
+                        foot = ti.min(ti.max((q - a).dot(e) / length2, 0.0), 1.0)
+                    if (a + foot * e - q).norm() <= reach:
+                        # the capsule lies inside the ball round its midpoint of radius r + half_length:
+                        # where that ball enters no lower than `best`, neither does the capsule
+                        bound, _ = _sphere_span(x, m, a + 0.5 * e, radius + half_length)
+                        if bound < best:
+                            entry, leave = _capsule_span(x, m, a, ends[j], radius)
+                            if leave >= 0.0 and entry < best:
+                                best = entry
+                                who = j
         out[i] = ti.max(best, 0.0)
         winner[i] = who
 
@@ -246,18 +249,23 @@ def material_left(points: np.ndarray, normals: np.ndarray, centres: np.ndarray, 
 
 
 def material_left_swept(points: np.ndarray, normals: np.ndarray, starts: np.ndarray, ends: np.ndarray,
-                        radius_mm: float, cap_mm: float, reach_mm: float) -> tuple[np.ndarray, np.ndarray]:
+                        radius_mm: float, cap_mm: float, reach_mm: float, below: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Material left (k,) mm at each query point (k, 3) along its unit normal (k, 3) after a ball of
     radius radius_mm swept along the centre segments starts (c, 3) -> ends (c, 3) (capsules; see module
     docstring), at most cap_mm, and the winner (k,) int: the index of the capsule that leaves the least
     material, -1 where none leaves less than cap_mm. Capsules tested: those whose segment comes within
-    reach_mm of point + r normal (tool_reach)."""
+    reach_mm of point + r normal (tool_reach). below (k,) mm, optional: only capsules that leave less
+    than this are looked for (the material is then the lower of below and theirs, the winner -1 where
+    none does): the check that no other pass cuts lower than a known one, much faster."""
     ensure_init()
     points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
     normals = np.ascontiguousarray(normals, dtype=np.float64).reshape(-1, 3)
     starts = np.ascontiguousarray(starts, dtype=np.float64).reshape(-1, 3)
     ends = np.ascontiguousarray(ends, dtype=np.float64).reshape(-1, 3)
     out = np.full(len(points), float(cap_mm))
+    if below is not None:
+        out = np.ascontiguousarray(np.minimum(np.asarray(below, dtype=np.float64), cap_mm))
     winner = np.full(len(points), -1, dtype=np.int32)
     if len(points) == 0 or len(starts) == 0:
         return out, winner
@@ -267,7 +275,8 @@ def material_left_swept(points: np.ndarray, normals: np.ndarray, starts: np.ndar
     order, start, origin, shape = grid_order(0.5 * (starts + ends), cell)
     _material_left_swept(points, normals, np.ascontiguousarray(starts[order]), np.ascontiguousarray(ends[order]),
                          start, float(origin[0]), float(origin[1]), float(origin[2]), cell, int(shape[0]),
-                         int(shape[1]), int(shape[2]), float(radius_mm), float(cap_mm), float(reach_mm), out, winner)
+                         int(shape[1]), int(shape[2]), float(radius_mm), half * (1 + 1e-9) + 1e-12,
+                         float(reach_mm), out, winner)
     found = winner >= 0
     winner[found] = order[winner[found]].astype(np.int32)
     return out, winner

@@ -337,16 +337,16 @@ def swept_path(path: patterns.SurfacePath, tool_radius_mm: float, sample_mm: flo
 
 
 def swept_cusp_at(points: np.ndarray, normals: np.ndarray, swept: SweptPath, tool_radius_mm: float, cap_mm: float,
-                  max_convex_curvature: float) -> tuple[np.ndarray, np.ndarray]:
+                  max_convex_curvature: float, below: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The material left (k,) mm at query points (k, 3) along unit normals (k, 3) after the ball swept
-    continuously along the centre segments (no feed marks), at most cap_mm, and the winning segment
-    (k,) int (-1: none leaves less than cap_mm); see compute.milling_kernels.material_left_swept."""
+    continuously along the centre segments (no feed marks), at most cap_mm (or below (k,)), and the
+    winning segment (k,) int (-1: none leaves less); see compute.milling_kernels.material_left_swept."""
     from ..compute.milling_kernels import material_left_swept, tool_reach
 
     radius = check_positive("tool_radius_mm", tool_radius_mm)
     cap = check_positive("cap_mm", cap_mm)
     return material_left_swept(points, normals, swept.starts, swept.ends, radius, cap,
-                               tool_reach(radius, cap, max_convex_curvature))
+                               tool_reach(radius, cap, max_convex_curvature), below)
 
 
 def same_pass(swept: SweptPath, first: np.ndarray, second: np.ndarray) -> np.ndarray:
@@ -364,8 +364,8 @@ def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, 
     """The ridges of the material along sample edges, by bisection on the change of winner.
 
     points, normals (k, 3), material (k,) mm, winner (k,): the samples; edges (e, 2): pairs of sample
-    indices (straight lines on the surface's faces); evaluate(points, normals) -> (material, winner):
-    the swept simulation. The material is the lowest of the passes' smooth, convex profiles, so along an
+    indices (straight lines on the surface's faces); evaluate(points, normals, below=None) -> (material,
+    winner): the swept simulation (swept_cusp_at). The material is the lowest of the passes' smooth, convex profiles, so along an
     edge its maximum lies at an end or where the winning pass changes (the apex of the V between two
     passes). Every edge whose ends are won by different passes (both cut) is bisected, keeping the
     winner of its first end on one side, until the bracket is shorter than tolerance_mm; the apex is
@@ -386,8 +386,8 @@ def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, 
     apex, apex_normal, height = pair_ridges(points[ia], normals[ia], points[ib], normals[ib], winner[ia], winner[ib],
                                             swept.starts, swept.ends, swept.chain, tool_radius_mm, cap_mm,
                                             PAIR_WINDOW, steps)
-    full, _ = evaluate(apex, apex_normal)
-    clear = full >= height - 1e-9
+    _, other = evaluate(apex, apex_normal, below=height - 1e-9)
+    clear = (other < 0) | (height <= 1e-9)  # (a zero apex: the two passes overlap below the surface there)
     ia, ib = ia[~clear], ib[~clear]
     pa, pb, na, nb = points[ia], points[ib], normals[ia], normals[ib]
     ha, hb, wa, wb = material[ia], material[ib], winner[ia], winner[ib]
@@ -403,7 +403,7 @@ def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, 
     higher = hb > ha
     return (np.vstack([apex[clear], np.where(higher[:, None], pb, pa)]),
             np.vstack([apex_normal[clear], np.where(higher[:, None], nb, na)]),
-            np.concatenate([full[clear], np.maximum(ha, hb)]))
+            np.concatenate([height[clear], np.maximum(ha, hb)]))
 
 
 def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -468,8 +468,8 @@ def exact_ridge_samples(surface, plan: MillingPlan, tool_radius_mm: float, sampl
     swept = swept_path(plan.path, tool_radius_mm, sample_mm)
     k1_max = float(plan.curvature.k1.max())
 
-    def evaluate(points, normals):
-        return swept_cusp_at(points, normals, swept, tool_radius_mm, cap_mm, k1_max)
+    def evaluate(points, normals, below=None):
+        return swept_cusp_at(points, normals, swept, tool_radius_mm, cap_mm, k1_max, below)
 
     points, normals, edges = face_grid(surface, statistic_levels(surface, interval, level, samples_per_interval))
     material, winner = evaluate(points, normals)
