@@ -408,27 +408,27 @@ def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, 
 
 def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The barycentric grid (i, j, L - i - j) / L, all indices >= 0, on every face (L = levels (m,) ints),
-    its vertices and edges shared between neighbouring faces made one: points (k, 3), their normals (k, 3)
-    (interpolated from the vertex normals), and the grid's edges (e, 2) as pairs of point indices (those
-    of the triangles (i, j), (i + 1, j), (i, j + 1): every grid edge once per face)."""
-    points, normals, edges, offset = [], [], [], 0
+    its points on vertices and edges shared between neighbouring faces made one: points (k, 3), their
+    normals (k, 3) (interpolated from the vertex normals), and the grid's triangles (t, 3) as point
+    indices (L^2 per face: (i, j), (i + 1, j), (i, j + 1) and (i + 1, j), (i + 1, j + 1), (i, j + 1))."""
+    points, normals, triangles, offset = [], [], [], 0
     for level in np.unique(levels):
         level = int(level)
         faces = surface.faces[levels == level]
         grid = np.array([(i, j, level - i - j) for i in range(level + 1) for j in range(level + 1 - i)])
         index = {(int(i), int(j)): n for n, (i, j, _) in enumerate(grid)}
-        local = np.array([[index[(i, j)], index[(i + 1, j)], index[(i, j + 1)]]
-                          for i in range(level) for j in range(level - i)])
-        local = np.concatenate([local[:, [0, 1]], local[:, [1, 2]], local[:, [2, 0]]])
+        local = [[index[(i, j)], index[(i + 1, j)], index[(i, j + 1)]] for i in range(level) for j in range(level - i)]
+        local += [[index[(i + 1, j)], index[(i + 1, j + 1)], index[(i, j + 1)]]
+                  for i in range(level - 1) for j in range(level - 1 - i)]
+        local = np.array(local)
         weights = grid / level
         p = np.einsum("gc,mcd->mgd", weights, surface.vertices[faces]).reshape(-1, 3)
         n = np.einsum("gc,mcd->mgd", weights, surface.vertex_normals[faces]).reshape(-1, 3)
-        e = (local[None, :, :] + len(grid) * np.arange(len(faces))[:, None, None]).reshape(-1, 2)
+        triangles.append((local[None, :, :] + len(grid) * np.arange(len(faces))[:, None, None]).reshape(-1, 3) + offset)
         points.append(p)
         normals.append(n)
-        edges.append(e + offset)
         offset += len(p)
-    points, normals, edges = np.vstack(points), np.vstack(normals), np.vstack(edges)
+    points, normals, triangles = np.vstack(points), np.vstack(normals), np.vstack(triangles)
     # points on shared edges and vertices come once per face: one copy each (1e-6 mm apart at most)
     key = np.round(points * 1e6).astype(np.int64)
     order = np.lexsort(key.T)
@@ -437,10 +437,67 @@ def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
     inverse = np.empty(len(order), dtype=np.int64)
     inverse[order] = np.cumsum(fresh) - 1
     first = order[fresh]
-    edges = np.sort(inverse[edges], axis=1)
-    edges = edges[np.unique(edges[:, 0] * len(first) + edges[:, 1], return_index=True)[1]]
     n = normals[first]
-    return points[first], n / np.linalg.norm(n, axis=1, keepdims=True), edges[edges[:, 0] != edges[:, 1]]
+    return points[first], n / np.linalg.norm(n, axis=1, keepdims=True), inverse[triangles]
+
+
+def grid_edges(triangles: np.ndarray) -> np.ndarray:
+    """The distinct edges (e, 2) of triangles (t, 3), smaller index first, without degenerate ones."""
+    edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
+    edges = edges[edges[:, 0] != edges[:, 1]]
+    count = int(triangles.max()) + 1 if len(triangles) else 1
+    return edges[np.unique(edges[:, 0] * count + edges[:, 1], return_index=True)[1]]
+
+
+# Grid triangles whose corners three different passes win hold a junction of ridges (where the ridge of
+# two passes meets a third: the isolines' corners at seams, the ends of passes); they are split this
+# many times round it (junction_samples).
+JUNCTION_ROUNDS = 8
+# the children of a split triangle: corners 0, 1, 2 and the midpoints 3 (0 1), 4 (1 2), 5 (2 0)
+CHILDREN = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])
+CHILD_EDGES = np.array([[0, 3], [3, 1], [1, 4], [4, 2], [2, 5], [5, 0], [3, 4], [4, 5], [5, 3]])
+
+
+def junctions(swept: SweptPath, winners: np.ndarray) -> np.ndarray:
+    """(t,) bool: triangles whose corner winners (t, 3) are three different passes (all cut)."""
+    w0, w1, w2 = winners[:, 0], winners[:, 1], winners[:, 2]
+    return ((winners >= 0).all(axis=1) & ~same_pass(swept, w0, w1) & ~same_pass(swept, w1, w2)
+            & ~same_pass(swept, w2, w0))
+
+
+def junction_samples(points: np.ndarray, normals: np.ndarray, material: np.ndarray, winner: np.ndarray,
+                     triangles: np.ndarray, evaluate, swept: SweptPath, tool_radius_mm: float, cap_mm: float,
+                     tolerance_mm: float, rounds: int = JUNCTION_ROUNDS) -> tuple[np.ndarray, np.ndarray]:
+    """Samples round the junctions of ridges, where the material has its peaks (three passes leave the
+    same): every grid triangle (triangles (t, 3) into points, normals (k, 3), material (k,), winner
+    (k,)) won by three different passes is split into four, the new points simulated and the ridges on
+    the children's edges bisected for (ridge_apexes); the children that still hold a junction are split
+    again, `rounds` times, so the samples close in on the peak by 2^-rounds of the grid's spacing.
+    Returns the new points (j, 3) and their material (j,) mm."""
+    keep = junctions(swept, winner[triangles])
+    p, n, h, w = (points[triangles[keep]], normals[triangles[keep]], material[triangles[keep]],
+                  winner[triangles[keep]])
+    found_points, found_material = [np.zeros((0, 3))], [np.zeros(0)]
+    for _ in range(rounds):
+        if len(p) == 0:
+            break
+        mid_p = 0.5 * (p + p[:, [1, 2, 0]])  # (t, 3 midpoints, 3)
+        mid_n = n + n[:, [1, 2, 0]]
+        mid_n /= np.linalg.norm(mid_n, axis=2, keepdims=True)
+        mid_h, mid_w = evaluate(mid_p.reshape(-1, 3), mid_n.reshape(-1, 3))
+        p, n = np.concatenate([p, mid_p], axis=1), np.concatenate([n, mid_n], axis=1)  # (t, 6, 3)
+        h, w = np.concatenate([h, mid_h.reshape(-1, 3)], axis=1), np.concatenate([w, mid_w.reshape(-1, 3)], axis=1)
+        six = 6 * np.arange(len(p))
+        edges = (CHILD_EDGES[None, :, :] + six[:, None, None]).reshape(-1, 2)
+        apex, _, height = ridge_apexes(p.reshape(-1, 3), n.reshape(-1, 3), h.reshape(-1), w.reshape(-1), edges,
+                                       evaluate, swept, tool_radius_mm, cap_mm, tolerance_mm)
+        found_points += [mid_p.reshape(-1, 3), apex]
+        found_material += [mid_h, height]
+        child = (CHILDREN[None, :, :] + six[:, None, None]).reshape(-1, 3)
+        p, n, h, w = p.reshape(-1, 3)[child], n.reshape(-1, 3)[child], h.reshape(-1)[child], w.reshape(-1)[child]
+        keep = junctions(swept, w)
+        p, n, h, w = p[keep], n[keep], h[keep], w[keep]
+    return np.vstack(found_points), np.concatenate(found_material)
 
 
 def statistic_levels(surface, interval: np.ndarray, level: int,
@@ -458,8 +515,9 @@ def exact_ridge_samples(surface, plan: MillingPlan, tool_radius_mm: float, sampl
                         interval: np.ndarray, level: int = 1, samples_per_interval: int = SAMPLES_PER_INTERVAL,
                         tolerance_mm: float = 2e-4) -> tuple[np.ndarray, np.ndarray, int]:
     """Samples of the material left by the ball swept continuously along the path, with the ridges between
-    passes found exactly: the face grid (`face_grid` at `statistic_levels`) and, on every grid edge where
-    the winning pass changes, the apex of the V (`ridge_apexes`, to tolerance_mm along the edge).
+    passes found exactly: the face grid (`face_grid` at `statistic_levels`), on every grid edge where
+    the winning pass changes the apex of the V (`ridge_apexes`, to tolerance_mm along the edge), and the
+    samples that close in on the peaks where three passes meet (`junction_samples`).
 
     Returns points (k, 3), material (k,) mm, of which the first g are the grid's (the rest the apexes),
     and g. The largest of them within a disc that crosses a ridge is the ridge's height there up to
@@ -471,11 +529,13 @@ def exact_ridge_samples(surface, plan: MillingPlan, tool_radius_mm: float, sampl
     def evaluate(points, normals, below=None):
         return swept_cusp_at(points, normals, swept, tool_radius_mm, cap_mm, k1_max, below)
 
-    points, normals, edges = face_grid(surface, statistic_levels(surface, interval, level, samples_per_interval))
+    points, normals, triangles = face_grid(surface, statistic_levels(surface, interval, level, samples_per_interval))
     material, winner = evaluate(points, normals)
-    apex, _, height = ridge_apexes(points, normals, material, winner, edges, evaluate, swept, tool_radius_mm, cap_mm,
-                                   tolerance_mm)
-    return np.vstack([points, apex]), np.concatenate([material, height]), len(points)
+    apex, _, height = ridge_apexes(points, normals, material, winner, grid_edges(triangles), evaluate, swept,
+                                   tool_radius_mm, cap_mm, tolerance_mm)
+    peak, peak_height = junction_samples(points, normals, material, winner, triangles, evaluate, swept, tool_radius_mm,
+                                         cap_mm, tolerance_mm)
+    return np.vstack([points, apex, peak]), np.concatenate([material, height, peak_height]), len(points)
 
 
 def cusp_heights(surface, path: patterns.SurfacePath, tool_radius_mm: float, sample_mm: float,
@@ -629,5 +689,6 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
 __all__ = ["MillingPlan", "plan_milling_path", "cusp_interval", "cusp_adapted_metric", "isotropic_spacing",
            "check_tool_fits", "vertex_intervals", "MAX_INTERVAL_FACTOR", "path_samples", "cusp_heights", "cusp_at", "face_samples",
            "statistic_samples", "statistic_levels", "face_grid", "SweptPath", "swept_path", "swept_cusp_at", "same_pass",
-           "ridge_apexes", "exact_ridge_samples", "SAME_PASS_PLACES",
+           "ridge_apexes", "exact_ridge_samples", "SAME_PASS_PLACES", "PAIR_WINDOW", "grid_edges", "junctions",
+           "junction_samples", "JUNCTION_ROUNDS",
            "interior_vertices", "rim_band", "strip_maxima", "local_maxima", "cusp_report"]
