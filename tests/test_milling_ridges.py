@@ -5,11 +5,14 @@ plane and along convex and concave cylinders against the two-ball closed forms, 
 The ridge between two passes is a sharp V: samples a quarter interval apart read it up to 44 % low
 (exact=False); the exact statistic bisects for the apex where the winning pass changes."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from spraytaichi.compute.milling_kernels import material_left_swept, material_left_swept_reference, tool_reach
 from spraytaichi.paths import milling
+from spraytaichi.paths.patterns import SurfacePath
 from spraytaichi.surface.mesh import Surface
 from spraytaichi.surface.shapes import make_shape
 
@@ -73,16 +76,41 @@ def test_exact_maxima_over_a_plane_at_any_sampling(taichi_cpu):
     assert sampled["ridge_min_over_h0"] < 0.9
 
 
+def passes_along_a_cylinder(R, convex, w, count, half_length):
+    """Passes along the axis (y) of the shapes' cylinder of radius R (convex: axis at z = -R, concave:
+    the mirror image, axis at z = R), w apart in arc length, as contact points on the exact cylinder
+    (face 0, barycentric 0: no lift) every 0.5 mm with the normals away from the material."""
+    y = np.arange(-half_length, half_length + 1e-9, 0.5)
+    points, normals, segment = [], [], []
+    for k, a in enumerate((w / R) * (np.arange(count) - (count - 1) / 2)):
+        if convex:
+            point, normal = np.array([R * np.sin(a), 0.0, R * (np.cos(a) - 1)]), np.array([np.sin(a), 0.0, np.cos(a)])
+        else:
+            point, normal = np.array([R * np.sin(a), 0.0, R * (1 - np.cos(a))]), np.array([-np.sin(a), 0.0, np.cos(a)])
+        points.append(point + np.outer(y, [0.0, 1.0, 0.0]))
+        normals.append(np.tile(normal, (len(y), 1)))
+        segment.append(np.full(len(y), k))
+    points, normals, segment = np.vstack(points), np.vstack(normals), np.concatenate(segment)
+    return SurfacePath(points=points, face=np.zeros(len(points), dtype=np.int64), bary=np.zeros((len(points), 3)),
+                       normals=normals, segment=segment, interval=np.full(len(points), w),
+                       iso_value=segment.astype(float))
+
+
 @pytest.mark.parametrize("name, R, convex", [("cylinder", 60.0, True), ("interior_cylinder", 40.0, False)])
 def test_exact_maxima_along_cylinders(name, R, convex, taichi_cpu):
     """Passes along the axis of a convex and a concave cylinder, w apart (arc length): the two-ball cusp
-    within 0.5 %. The residue is the mesh's: 0.4 mm chords lie up to e^2 / 8R = 0.0005 mm inside the
-    cylinder (0.3 % of the cusp); with 1 mm edges the maxima read up to 2 % high."""
-    surface = shape_surface(name, edge_mm=0.4, size_mm=(32.0, 32.0), radius_mm=R, jitter=0.3)
+    within 0.5 % on a 1 mm mesh at 4 and 16 samples per interval. The samples are lifted from the flat
+    faces onto the smooth surface through the vertex normals (milling.chord_lift): on the faces
+    themselves, 1 mm chords lie up to e^2 / 8R = 0.003 mm inside the cylinder and the maxima read up to
+    2.4 % high. (The passes are put on the exact cylinder here: the isolines of the mesh's distance
+    wiggle by their own discretisation, up to 0.8 % in the cusp at 1 mm edges.)"""
+    surface = shape_surface(name, edge_mm=1.0, size_mm=(40.0, 40.0), radius_mm=R, jitter=0.3)
     r, w = 10.0, 4.0
     h = two_ball_cusp(w, r, R, convex)
     plan = milling.plan_milling_path(surface, tool_radius_mm=r, cusp_height_mm=h, metric="isotropic", spacing_mm=w,
-                                     seed="boundary_left")
+                                     seed="boundary_left", seam_passes=False, centre_passes=False)
+    plan = dataclasses.replace(plan, path=passes_along_a_cylinder(R, convex, w, 10, 20.0))
     cusp = milling.cusp_heights(surface, plan.path, r, 0.5, 1.0, plan.curvature)
-    report, _ = milling.cusp_report(surface, plan, cusp, r, h, 0.5, 1.0)
-    assert report["ridge_min_over_h0"] > 0.995 and report["ridge_max_over_h0"] < 1.005, report
+    for samples in (4, 16):
+        report, _ = milling.cusp_report(surface, plan, cusp, r, h, 0.5, 1.0, samples_per_interval=samples)
+        assert report["ridge_min_over_h0"] > 0.995 and report["ridge_max_over_h0"] < 1.005, (samples, report)

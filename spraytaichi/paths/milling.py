@@ -281,6 +281,21 @@ def cusp_at(points: np.ndarray, normals: np.ndarray, path: patterns.SurfacePath,
                          tool_reach(radius, cap, max_convex_curvature))
 
 
+def chord_lift(corners: np.ndarray, corner_normals: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """How far (..., ) mm the smooth surface through a face's corners (..., 3, 3) with their unit normals
+    (..., 3, 3) lies above the flat face at barycentric weights (..., 3), along the normal:
+    sum over corner pairs of w_i w_j (x_j - x_i) . (n_j - n_i) / 2, the quadratic (Nagata-type) patch.
+    Over a circle of radius R a chord of length L gives L^2 / R for the dot product, so the face's
+    midpoint of an edge lies L^2 / 8R below the arc (a 1 mm chord on a 16 mm fillet: 0.008 mm, 8 % of a
+    0.1 mm cusp); positive where the part is convex seen from the normal side."""
+    lift = np.zeros(weights.shape[:-1])
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        bend = np.einsum("...d,...d->...", corners[..., j, :] - corners[..., i, :],
+                         corner_normals[..., j, :] - corner_normals[..., i, :])
+        lift = lift + weights[..., i] * weights[..., j] * bend
+    return 0.5 * lift
+
+
 @dataclass
 class SweptPath:
     """The ball centres of a path as straight pieces, for the swept-ball simulation
@@ -305,16 +320,23 @@ SAME_PASS_PLACES = 2
 PAIR_WINDOW = 3
 
 
-def swept_path(path: patterns.SurfacePath, tool_radius_mm: float, sample_mm: float) -> SweptPath:
+def swept_path(path: patterns.SurfacePath, tool_radius_mm: float, sample_mm: float, surface=None) -> SweptPath:
     """The centre segments of the path's impact moves (see SweptPath): each move split into pieces at most
-    sample_mm long, the normals interpolated linearly and renormalised at the split points."""
+    sample_mm long, the normals interpolated linearly and renormalised at the split points. With the
+    surface, the contact points on it are first lifted from their flat faces onto the smooth surface
+    through the vertices and their normals (chord_lift), as the cusp statistics' samples are."""
     step = check_positive("sample_mm", sample_mm)
     radius = check_positive("tool_radius_mm", tool_radius_mm)
     impact = np.flatnonzero(path.impact_move)
     if len(impact) == 0:
         empty = np.zeros((0, 3))
         return SweptPath(empty, empty, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
-    a, b = path.points[impact], path.points[impact + 1]
+    contact = path.points
+    if surface is not None:
+        corners = surface.faces[path.face]
+        lift = chord_lift(surface.vertices[corners], surface.vertex_normals[corners], path.bary)
+        contact = contact + np.where(path.on_surface, lift, 0.0)[:, None] * path.normals
+    a, b = contact[impact], contact[impact + 1]
     na, nb = path.normals[impact], path.normals[impact + 1]
     pieces = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / step).astype(np.int64), 1)
     move = np.repeat(np.arange(len(impact)), pieces)
@@ -360,7 +382,7 @@ def same_pass(swept: SweptPath, first: np.ndarray, second: np.ndarray) -> np.nda
 
 def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, winner: np.ndarray,
                  edges: np.ndarray, evaluate, swept: SweptPath, tool_radius_mm: float, cap_mm: float,
-                 tolerance_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 tolerance_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The ridges of the material along sample edges, by bisection on the change of winner.
 
     points, normals (k, 3), material (k,) mm, winner (k,): the samples; edges (e, 2): pairs of sample
@@ -369,16 +391,17 @@ def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, 
     edge its maximum lies at an end or where the winning pass changes (the apex of the V between two
     passes). Every edge whose ends are won by different passes (both cut) is bisected, keeping the
     winner of its first end on one side, until the bracket is shorter than tolerance_mm; the apex is
-    the bracket's end with more material. To spare full simulations, every edge is first bisected on
+    the bracket's end with more material (and the index of its edge). To spare full simulations, every edge is first bisected on
     its two end passes alone (compute.milling_kernels.pair_ridges, PAIR_WINDOW pieces either side);
-    where the full simulation at that apex agrees (no other pass cuts lower) it is the apex. Returns the apexes (a, 3), their normals (a, 3) and material
-    (a,) mm, a lower bound on the true apex by at most the profile's slope times tolerance_mm.
+    where the full simulation at that apex agrees (no other pass cuts lower) it is the apex. Returns the
+    apexes (a, 3), their normals (a, 3), material (a,) mm (a lower bound on the true apex by at most
+    the profile's slope times tolerance_mm) and edges (a,).
     """
     from ..compute.milling_kernels import pair_ridges
 
     ia, ib = edges[:, 0], edges[:, 1]
     use = (winner[ia] >= 0) & (winner[ib] >= 0) & ~same_pass(swept, winner[ia], winner[ib])
-    ia, ib = ia[use], ib[use]
+    ia, ib, edge = ia[use], ib[use], np.flatnonzero(use)
     length = float(np.linalg.norm(points[ib] - points[ia], axis=1).max()) if len(ia) else 0.0
     steps = int(np.ceil(np.log2(max(length / tolerance_mm, 1.0))))
     # first the two passes alone (the pieces round each end's winner): one full simulation at their apex
@@ -403,15 +426,16 @@ def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, 
     higher = hb > ha
     return (np.vstack([apex[clear], np.where(higher[:, None], pb, pa)]),
             np.vstack([apex_normal[clear], np.where(higher[:, None], nb, na)]),
-            np.concatenate([height[clear], np.maximum(ha, hb)]))
+            np.concatenate([height[clear], np.maximum(ha, hb)]), np.concatenate([edge[clear], edge[~clear]]))
 
 
-def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The barycentric grid (i, j, L - i - j) / L, all indices >= 0, on every face (L = levels (m,) ints),
     its points on vertices and edges shared between neighbouring faces made one: points (k, 3), their
-    normals (k, 3) (interpolated from the vertex normals), and the grid's triangles (t, 3) as point
-    indices (L^2 per face: (i, j), (i + 1, j), (i, j + 1) and (i + 1, j), (i + 1, j + 1), (i, j + 1))."""
-    points, normals, triangles, offset = [], [], [], 0
+    normals (k, 3) (interpolated from the vertex normals), the grid's triangles (t, 3) as point indices
+    (L^2 per face: (i, j), (i + 1, j), (i, j + 1) and (i + 1, j), (i + 1, j + 1), (i, j + 1)) and the
+    face of each (t,)."""
+    points, normals, triangles, owner, offset = [], [], [], [], 0
     for level in np.unique(levels):
         level = int(level)
         faces = surface.faces[levels == level]
@@ -424,6 +448,7 @@ def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
         weights = grid / level
         p = np.einsum("gc,mcd->mgd", weights, surface.vertices[faces]).reshape(-1, 3)
         n = np.einsum("gc,mcd->mgd", weights, surface.vertex_normals[faces]).reshape(-1, 3)
+        owner.append(np.repeat(np.flatnonzero(levels == level), len(local)))
         triangles.append((local[None, :, :] + len(grid) * np.arange(len(faces))[:, None, None]).reshape(-1, 3) + offset)
         points.append(p)
         normals.append(n)
@@ -438,15 +463,31 @@ def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
     inverse[order] = np.cumsum(fresh) - 1
     first = order[fresh]
     n = normals[first]
-    return points[first], n / np.linalg.norm(n, axis=1, keepdims=True), inverse[triangles]
+    return points[first], n / np.linalg.norm(n, axis=1, keepdims=True), inverse[triangles], np.concatenate(owner)
 
 
-def grid_edges(triangles: np.ndarray) -> np.ndarray:
-    """The distinct edges (e, 2) of triangles (t, 3), smaller index first, without degenerate ones."""
+def grid_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct edges (e, 2) of triangles (t, 3), smaller index first, without degenerate ones, and
+    the triangle (e,) each comes from (the first)."""
     edges = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1)
-    edges = edges[edges[:, 0] != edges[:, 1]]
+    source = np.tile(np.arange(len(triangles)), 3)
+    good = edges[:, 0] != edges[:, 1]
+    edges, source = edges[good], source[good]
     count = int(triangles.max()) + 1 if len(triangles) else 1
-    return edges[np.unique(edges[:, 0] * count + edges[:, 1], return_index=True)[1]]
+    first = np.unique(edges[:, 0] * count + edges[:, 1], return_index=True)[1]
+    return edges[first], source[first]
+
+
+def lift_at(surface, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """chord_lift (k,) mm at points (k, 3) on (the planes of) the given faces (k,)."""
+    corners = surface.vertices[surface.faces[faces]]
+    e1, e2, d = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0], points - corners[:, 0]
+    a11, a12, a22 = (np.einsum("kd,kd->k", e1, e1), np.einsum("kd,kd->k", e1, e2), np.einsum("kd,kd->k", e2, e2))
+    b1, b2 = np.einsum("kd,kd->k", d, e1), np.einsum("kd,kd->k", d, e2)
+    det = np.maximum(a11 * a22 - a12 * a12, 1e-300)
+    u, v = (a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det
+    bary = np.column_stack([1.0 - u - v, u, v])
+    return chord_lift(corners, surface.vertex_normals[surface.faces[faces]], bary)
 
 
 # Grid triangles whose corners three different passes win hold a junction of ridges (where the ridge of
@@ -466,18 +507,21 @@ def junctions(swept: SweptPath, winners: np.ndarray) -> np.ndarray:
 
 
 def junction_samples(points: np.ndarray, normals: np.ndarray, material: np.ndarray, winner: np.ndarray,
-                     triangles: np.ndarray, evaluate, swept: SweptPath, tool_radius_mm: float, cap_mm: float,
-                     tolerance_mm: float, rounds: int = JUNCTION_ROUNDS) -> tuple[np.ndarray, np.ndarray]:
+                     triangles: np.ndarray, owner: np.ndarray, evaluate, swept: SweptPath, tool_radius_mm: float,
+                     cap_mm: float, tolerance_mm: float, rounds: int = JUNCTION_ROUNDS
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Samples round the junctions of ridges, where the material has its peaks (three passes leave the
     same): every grid triangle (triangles (t, 3) into points, normals (k, 3), material (k,), winner
     (k,)) won by three different passes is split into four, the new points simulated and the ridges on
     the children's edges bisected for (ridge_apexes); the children that still hold a junction are split
     again, `rounds` times, so the samples close in on the peak by 2^-rounds of the grid's spacing.
-    Returns the new points (j, 3) and their material (j,) mm."""
+    owner (t,): the face of each triangle. Returns the new points (j, 3), their material (j,) mm and
+    their faces (j,)."""
     keep = junctions(swept, winner[triangles])
     p, n, h, w = (points[triangles[keep]], normals[triangles[keep]], material[triangles[keep]],
                   winner[triangles[keep]])
-    found_points, found_material = [np.zeros((0, 3))], [np.zeros(0)]
+    face = owner[keep]
+    found_points, found_material, found_faces = [np.zeros((0, 3))], [np.zeros(0)], [np.zeros(0, dtype=np.int64)]
     for _ in range(rounds):
         if len(p) == 0:
             break
@@ -489,15 +533,17 @@ def junction_samples(points: np.ndarray, normals: np.ndarray, material: np.ndarr
         h, w = np.concatenate([h, mid_h.reshape(-1, 3)], axis=1), np.concatenate([w, mid_w.reshape(-1, 3)], axis=1)
         six = 6 * np.arange(len(p))
         edges = (CHILD_EDGES[None, :, :] + six[:, None, None]).reshape(-1, 2)
-        apex, _, height = ridge_apexes(p.reshape(-1, 3), n.reshape(-1, 3), h.reshape(-1), w.reshape(-1), edges,
-                                       evaluate, swept, tool_radius_mm, cap_mm, tolerance_mm)
+        apex, _, height, source = ridge_apexes(p.reshape(-1, 3), n.reshape(-1, 3), h.reshape(-1), w.reshape(-1),
+                                               edges, evaluate, swept, tool_radius_mm, cap_mm, tolerance_mm)
         found_points += [mid_p.reshape(-1, 3), apex]
         found_material += [mid_h, height]
+        found_faces += [np.repeat(face, 3), face[source // len(CHILD_EDGES)]]
         child = (CHILDREN[None, :, :] + six[:, None, None]).reshape(-1, 3)
         p, n, h, w = p.reshape(-1, 3)[child], n.reshape(-1, 3)[child], h.reshape(-1)[child], w.reshape(-1)[child]
+        face = np.repeat(face, len(CHILDREN))
         keep = junctions(swept, w)
-        p, n, h, w = p[keep], n[keep], h[keep], w[keep]
-    return np.vstack(found_points), np.concatenate(found_material)
+        p, n, h, w, face = p[keep], n[keep], h[keep], w[keep], face[keep]
+    return np.vstack(found_points), np.concatenate(found_material), np.concatenate(found_faces)
 
 
 def statistic_levels(surface, interval: np.ndarray, level: int,
@@ -513,29 +559,41 @@ def statistic_levels(surface, interval: np.ndarray, level: int,
 
 def exact_ridge_samples(surface, plan: MillingPlan, tool_radius_mm: float, sample_mm: float, cap_mm: float,
                         interval: np.ndarray, level: int = 1, samples_per_interval: int = SAMPLES_PER_INTERVAL,
-                        tolerance_mm: float = 2e-4) -> tuple[np.ndarray, np.ndarray, int]:
+                        tolerance_mm: float = 2e-4, lift: bool = True) -> tuple[np.ndarray, np.ndarray, int]:
     """Samples of the material left by the ball swept continuously along the path, with the ridges between
     passes found exactly: the face grid (`face_grid` at `statistic_levels`), on every grid edge where
     the winning pass changes the apex of the V (`ridge_apexes`, to tolerance_mm along the edge), and the
     samples that close in on the peaks where three passes meet (`junction_samples`).
 
+    lift: the samples and the contact points lie on the smooth surface through the vertices and their
+    normals (chord_lift), so a mesh's facets do not add their sag (up to L^2 / 8R) to the cusps.
     Returns points (k, 3), material (k,) mm, of which the first g are the grid's (the rest the apexes),
     and g. The largest of them within a disc that crosses a ridge is the ridge's height there up to
     its variation along the ridge between grid edges, whatever the grid density across the passes.
     """
-    swept = swept_path(plan.path, tool_radius_mm, sample_mm)
+    swept = swept_path(plan.path, tool_radius_mm, sample_mm, surface if lift else None)
     k1_max = float(plan.curvature.k1.max())
 
     def evaluate(points, normals, below=None):
         return swept_cusp_at(points, normals, swept, tool_radius_mm, cap_mm, k1_max, below)
 
-    points, normals, triangles = face_grid(surface, statistic_levels(surface, interval, level, samples_per_interval))
+    points, normals, triangles, owner = face_grid(surface, statistic_levels(surface, interval, level,
+                                                                            samples_per_interval))
     material, winner = evaluate(points, normals)
-    apex, _, height = ridge_apexes(points, normals, material, winner, grid_edges(triangles), evaluate, swept,
-                                   tool_radius_mm, cap_mm, tolerance_mm)
-    peak, peak_height = junction_samples(points, normals, material, winner, triangles, evaluate, swept, tool_radius_mm,
-                                         cap_mm, tolerance_mm)
-    return np.vstack([points, apex, peak]), np.concatenate([material, height, peak_height]), len(points)
+    edges, edge_triangle = grid_edges(triangles)
+    apex, _, height, source = ridge_apexes(points, normals, material, winner, edges, evaluate, swept, tool_radius_mm,
+                                           cap_mm, tolerance_mm)
+    peak, peak_height, peak_face = junction_samples(points, normals, material, winner, triangles, owner, evaluate,
+                                                    swept, tool_radius_mm, cap_mm, tolerance_mm)
+    point_face = np.empty(len(points), dtype=np.int64)
+    point_face[triangles.reshape(-1)] = np.repeat(owner, 3)
+    samples = np.vstack([points, apex, peak])
+    left = np.concatenate([material, height, peak_height])
+    if lift:
+        # the material above the smooth surface: the same normal line, the surface lift higher up it
+        faces = np.concatenate([point_face, owner[edge_triangle[source]], peak_face])
+        left = np.maximum(left - lift_at(surface, faces, samples), 0.0)
+    return samples, left, len(points)
 
 
 def cusp_heights(surface, path: patterns.SurfacePath, tool_radius_mm: float, sample_mm: float,
@@ -690,5 +748,5 @@ __all__ = ["MillingPlan", "plan_milling_path", "cusp_interval", "cusp_adapted_me
            "check_tool_fits", "vertex_intervals", "MAX_INTERVAL_FACTOR", "path_samples", "cusp_heights", "cusp_at", "face_samples",
            "statistic_samples", "statistic_levels", "face_grid", "SweptPath", "swept_path", "swept_cusp_at", "same_pass",
            "ridge_apexes", "exact_ridge_samples", "SAME_PASS_PLACES", "PAIR_WINDOW", "grid_edges", "junctions",
-           "junction_samples", "JUNCTION_ROUNDS",
+           "junction_samples", "JUNCTION_ROUNDS", "chord_lift", "lift_at",
            "interior_vertices", "rim_band", "strip_maxima", "local_maxima", "cusp_report"]
