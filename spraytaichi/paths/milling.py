@@ -382,7 +382,7 @@ def same_pass(swept: SweptPath, first: np.ndarray, second: np.ndarray) -> np.nda
 
 def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, winner: np.ndarray,
                  edges: np.ndarray, evaluate, swept: SweptPath, tool_radius_mm: float, cap_mm: float,
-                 tolerance_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                 tolerance_mm: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The ridges of the material along sample edges, by bisection on the change of winner.
 
     points, normals (k, 3), material (k,) mm, winner (k,): the samples; edges (e, 2): pairs of sample
@@ -395,7 +395,8 @@ def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, 
     its two end passes alone (compute.milling_kernels.pair_ridges, PAIR_WINDOW pieces either side);
     where the full simulation at that apex agrees (no other pass cuts lower) it is the apex. Returns the
     apexes (a, 3), their normals (a, 3), material (a,) mm (a lower bound on the true apex by at most
-    the profile's slope times tolerance_mm) and edges (a,).
+    the profile's slope times tolerance_mm), edges (a,), and crowded (e,) bool: the edges where a third
+    pass cuts lower than the two end passes' apex (a junction of ridges lies near).
     """
     from ..compute.milling_kernels import pair_ridges
 
@@ -424,9 +425,11 @@ def ridge_apexes(points: np.ndarray, normals: np.ndarray, material: np.ndarray, 
         pb, nb, hb, wb = (np.where(left[:, None], pb, pm), np.where(left[:, None], nb, nm), np.where(left, hb, hm),
                           np.where(left, wb, wm))
     higher = hb > ha
+    crowded = np.zeros(len(edges), dtype=bool)
+    crowded[edge[~clear]] = True
     return (np.vstack([apex[clear], np.where(higher[:, None], pb, pa)]),
             np.vstack([apex_normal[clear], np.where(higher[:, None], nb, na)]),
-            np.concatenate([height[clear], np.maximum(ha, hb)]), np.concatenate([edge[clear], edge[~clear]]))
+            np.concatenate([height[clear], np.maximum(ha, hb)]), np.concatenate([edge[clear], edge[~clear]]), crowded)
 
 
 def face_grid(surface, levels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -478,6 +481,18 @@ def grid_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return edges[first], source[first]
 
 
+def triangle_edge_index(triangles: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(t, 3) the row of `edges` (grid_edges) of each triangle's edges 01, 12, 20 (-1: degenerate)."""
+    count = int(max(triangles.max(), edges.max())) + 1 if len(triangles) else 1
+    keys = edges[:, 0] * count + edges[:, 1]
+    out = np.full(triangles.shape, -1, dtype=np.int64)
+    for k, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        a, b = np.minimum(triangles[:, i], triangles[:, j]), np.maximum(triangles[:, i], triangles[:, j])
+        at = np.clip(np.searchsorted(keys, a * count + b), 0, max(len(keys) - 1, 0))
+        out[:, k] = np.where((a != b) & (keys[at] == a * count + b), at, -1)
+    return out
+
+
 def lift_at(surface, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
     """chord_lift (k,) mm at points (k, 3) on (the planes of) the given faces (k,)."""
     corners = surface.vertices[surface.faces[faces]]
@@ -497,6 +512,7 @@ JUNCTION_ROUNDS = 8
 # the children of a split triangle: corners 0, 1, 2 and the midpoints 3 (0 1), 4 (1 2), 5 (2 0)
 CHILDREN = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])
 CHILD_EDGES = np.array([[0, 3], [3, 1], [1, 4], [4, 2], [2, 5], [5, 0], [3, 4], [4, 5], [5, 3]])
+CHILD_EDGE_ROWS = np.array([[0, 8, 5], [1, 2, 6], [7, 3, 4], [6, 7, 8]])  # each child's edges in CHILD_EDGES
 
 
 def junctions(swept: SweptPath, winners: np.ndarray) -> np.ndarray:
@@ -507,17 +523,19 @@ def junctions(swept: SweptPath, winners: np.ndarray) -> np.ndarray:
 
 
 def junction_samples(points: np.ndarray, normals: np.ndarray, material: np.ndarray, winner: np.ndarray,
-                     triangles: np.ndarray, owner: np.ndarray, evaluate, swept: SweptPath, tool_radius_mm: float,
-                     cap_mm: float, tolerance_mm: float, rounds: int = JUNCTION_ROUNDS
+                     triangles: np.ndarray, owner: np.ndarray, crowded: np.ndarray, evaluate, swept: SweptPath,
+                     tool_radius_mm: float, cap_mm: float, tolerance_mm: float, rounds: int = JUNCTION_ROUNDS
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Samples round the junctions of ridges, where the material has its peaks (three passes leave the
     same): every grid triangle (triangles (t, 3) into points, normals (k, 3), material (k,), winner
     (k,)) won by three different passes is split into four, the new points simulated and the ridges on
     the children's edges bisected for (ridge_apexes); the children that still hold a junction are split
     again, `rounds` times, so the samples close in on the peak by 2^-rounds of the grid's spacing.
-    owner (t,): the face of each triangle. Returns the new points (j, 3), their material (j,) mm and
-    their faces (j,)."""
-    keep = junctions(swept, winner[triangles])
+    owner (t,): the face of each triangle; crowded (t,) bool: triangles with an edge where a third pass
+    cut lower than the apex of its end passes (ridge_apexes), split as well (a third pass's thin wedge
+    may reach into a triangle between its corners). Returns the new points (j, 3), their material (j,)
+    mm and their faces (j,)."""
+    keep = junctions(swept, winner[triangles]) | crowded
     p, n, h, w = (points[triangles[keep]], normals[triangles[keep]], material[triangles[keep]],
                   winner[triangles[keep]])
     face = owner[keep]
@@ -533,15 +551,17 @@ def junction_samples(points: np.ndarray, normals: np.ndarray, material: np.ndarr
         h, w = np.concatenate([h, mid_h.reshape(-1, 3)], axis=1), np.concatenate([w, mid_w.reshape(-1, 3)], axis=1)
         six = 6 * np.arange(len(p))
         edges = (CHILD_EDGES[None, :, :] + six[:, None, None]).reshape(-1, 2)
-        apex, _, height, source = ridge_apexes(p.reshape(-1, 3), n.reshape(-1, 3), h.reshape(-1), w.reshape(-1),
-                                               edges, evaluate, swept, tool_radius_mm, cap_mm, tolerance_mm)
+        apex, _, height, source, busy = ridge_apexes(p.reshape(-1, 3), n.reshape(-1, 3), h.reshape(-1),
+                                                     w.reshape(-1), edges, evaluate, swept, tool_radius_mm, cap_mm,
+                                                     tolerance_mm)
+        busy = busy.reshape(-1, len(CHILD_EDGES))[:, CHILD_EDGE_ROWS].any(axis=2).reshape(-1)  # (4 t,)
         found_points += [mid_p.reshape(-1, 3), apex]
         found_material += [mid_h, height]
         found_faces += [np.repeat(face, 3), face[source // len(CHILD_EDGES)]]
         child = (CHILDREN[None, :, :] + six[:, None, None]).reshape(-1, 3)
         p, n, h, w = p.reshape(-1, 3)[child], n.reshape(-1, 3)[child], h.reshape(-1)[child], w.reshape(-1)[child]
         face = np.repeat(face, len(CHILDREN))
-        keep = junctions(swept, w)
+        keep = junctions(swept, w) | busy
         p, n, h, w, face = p[keep], n[keep], h[keep], w[keep], face[keep]
     return np.vstack(found_points), np.concatenate(found_material), np.concatenate(found_faces)
 
@@ -581,10 +601,12 @@ def exact_ridge_samples(surface, plan: MillingPlan, tool_radius_mm: float, sampl
                                                                             samples_per_interval))
     material, winner = evaluate(points, normals)
     edges, edge_triangle = grid_edges(triangles)
-    apex, _, height, source = ridge_apexes(points, normals, material, winner, edges, evaluate, swept, tool_radius_mm,
-                                           cap_mm, tolerance_mm)
-    peak, peak_height, peak_face = junction_samples(points, normals, material, winner, triangles, owner, evaluate,
-                                                    swept, tool_radius_mm, cap_mm, tolerance_mm)
+    apex, _, height, source, crowded = ridge_apexes(points, normals, material, winner, edges, evaluate, swept,
+                                                    tool_radius_mm, cap_mm, tolerance_mm)
+    rows = triangle_edge_index(triangles, edges)
+    busy = (np.where(rows >= 0, crowded[np.maximum(rows, 0)], False)).any(axis=1)
+    peak, peak_height, peak_face = junction_samples(points, normals, material, winner, triangles, owner, busy,
+                                                    evaluate, swept, tool_radius_mm, cap_mm, tolerance_mm)
     point_face = np.empty(len(points), dtype=np.int64)
     point_face[triangles.reshape(-1)] = np.repeat(owner, 3)
     samples = np.vstack([points, apex, peak])
@@ -748,5 +770,5 @@ __all__ = ["MillingPlan", "plan_milling_path", "cusp_interval", "cusp_adapted_me
            "check_tool_fits", "vertex_intervals", "MAX_INTERVAL_FACTOR", "path_samples", "cusp_heights", "cusp_at", "face_samples",
            "statistic_samples", "statistic_levels", "face_grid", "SweptPath", "swept_path", "swept_cusp_at", "same_pass",
            "ridge_apexes", "exact_ridge_samples", "SAME_PASS_PLACES", "PAIR_WINDOW", "grid_edges", "junctions",
-           "junction_samples", "JUNCTION_ROUNDS", "chord_lift", "lift_at",
+           "junction_samples", "JUNCTION_ROUNDS", "chord_lift", "lift_at", "triangle_edge_index",
            "interior_vertices", "rim_band", "strip_maxima", "local_maxima", "cusp_report"]
