@@ -27,6 +27,15 @@
   where two fronts meet head on) the material is up to one increment from the loop, twice the regular
   half interval; where the simulated cusp there exceeds 1.1 h_0 a pass along the island's skeleton
   removes it (centre_passes, on by default).
+- The cusp statistics (cusp_report): the maxima between segments are the heights of the ridges the
+  ball leaves between neighbouring passes. A ridge is a sharp V (over a plane a point s from it reads
+  (1 - 2 s / w)^2 of it, to leading order), so samples a quarter interval apart read it up to 44 % low.
+  The exact statistic (default) simulates the ball swept continuously along the path (capsules, no feed
+  marks: compute.milling_kernels.material_left_swept) on a face grid of SAMPLES_PER_INTERVAL samples per
+  interval, bisects every grid edge whose ends two different passes win for the V's apex
+  (ridge_apexes), closes in on the peaks where three passes meet (junction_samples), and measures
+  above the smooth surface through the vertex normals (chord_lift) rather than the flat faces. Over a
+  plane and cylinders it gives the two-ball closed form within 0.5 % at 4 to 32 samples per interval.
 - The isotropic alternative: constant spacing; `isotropic_spacing` is the spacing that meets h_0 at
   the most convex point (the largest k1, the smallest Eq. 3.3 interval), the reference the
   cusp-adapted path is compared with.
