@@ -198,3 +198,67 @@ def test_path_guns_rejects_a_path_without_impact(plate):
         path_guns(spray)
     with pytest.raises(PathError, match="speed must be a positive"):
         constant_speed_path(path, standoff_mm=100.0, speed_mm_s=-1.0)
+
+
+def joined(*paths):
+    """One SurfacePath of the rows of paths, in that order."""
+    names = ("points", "face", "bary", "normals", "segment", "interval", "iso_value", "on_surface", "spray_weight")
+    return type(paths[0])(**{name: np.concatenate([getattr(p, name) for p in paths]) for name in names})
+
+
+def test_a_short_edge_pass_runs_its_overrun_along_the_line_it_was_copied_from(plate):
+    # A bowl seeded at a chord (issue 12): `open_side_passes` copied two isoline points 0.06 mm apart
+    # at the rim, each along its own gradient direction, so the copy's one step had turned; the overrun
+    # followed that step and ran 33 mm back over the part (+42 % inside). Here: the zigzag's first line
+    # ends on the right side (x = 100 mm, heading +x); a pass 20 mm beside it copies its last two points,
+    # its step turned to point back over the plate (-x, and sideways).
+    zigzag = direction_parallel(plate, "boundary_lower", 20.0)
+    line = segments_of(zigzag)[0]
+    along = zigzag.points[line[-1]] - zigzag.points[line[-2]]
+    along /= np.linalg.norm(along)
+    assert along[0] > 0.99 and abs(zigzag.points[line[-1], 0] - 100.0) < 1e-6
+    short = zigzag.take(line[-2:])
+    short.points = short.points + [0.0, -20.0, 0.0]  # below the lower side: beside the part
+    short.points[1] = short.points[0] + 0.06 * np.array([-0.6, 0.8, 0.0])
+    short.on_surface[:] = False
+    short.segment[:] = zigzag.segment.max() + 1
+    short.iso_value[:] = -20.0  # a level of its own: an overrun stops at a segment of its level
+    longer = add_overruns(joined(zigzag, short), 30.0, plate)
+    rows = np.flatnonzero(longer.segment == short.segment[0])
+    # its first end was copied from a point inside the part (no overrun), its last from the rim
+    assert len(rows) == 3
+    np.testing.assert_allclose(longer.points[rows[-1]], short.points[1] + 30.0 * along, atol=1e-9)
+    assert longer.points[rows[-1], 0] > 129.0  # past the rim, not back over the plate
+    # the line itself leaves along its own last step, as before
+    last = np.flatnonzero(longer.segment == zigzag.segment[line[0]])[-1]
+    np.testing.assert_allclose(longer.points[last], zigzag.points[line[-1]] + 30.0 * along, atol=1e-9)
+
+
+def test_a_segment_of_round_off_points_leaves_as_its_end_and_overrun_or_not_at_all(plate):
+    # Segments whose points all lie within ROUND_OFF_EDGES edges of their end spray nothing and have no
+    # direction of their own; before, identical end points raised a PathError and near-identical ones
+    # ran the overrun along a round-off step.
+    zigzag = direction_parallel(plate, "boundary_lower", 20.0)
+    line = segments_of(zigzag)[0]
+    end = zigzag.points[line[-1]]
+    along = end - zigzag.points[line[-2]]
+    along /= np.linalg.norm(along)
+    # copied from the line's last two points (a direction), all three within 1e-4 mm of each other ...
+    directed = zigzag.take(np.r_[line[-2], line[-1], line[-1]])
+    directed.points = end + [0.0, -20.0, 0.0] + 1e-4 * np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    # ... and copied from one point (no direction), identical points
+    lost = zigzag.take(np.r_[line[-1], line[-1], line[-1]])
+    lost.points = np.repeat(end[None] + [0.0, -40.0, 0.0], 3, axis=0)
+    for number, extra in enumerate((directed, lost)):
+        extra.on_surface[:] = False
+        extra.segment[:] = zigzag.segment.max() + 1 + number
+        extra.iso_value[:] = -20.0 * (number + 1)
+    longer = add_overruns(joined(zigzag, directed, lost), 30.0, plate)
+    rows = np.flatnonzero(longer.segment == directed.segment[0])
+    assert len(rows) == 2  # its end point, then 30 mm along the line it was copied from
+    np.testing.assert_allclose(longer.points[rows], [directed.points[-1], directed.points[-1] + 30.0 * along],
+                               atol=1e-9)
+    assert not (longer.segment == lost.segment[0]).any()
+    # every segment that leaves has distinct consecutive points
+    step = np.linalg.norm(np.diff(longer.points, axis=0), axis=1)
+    assert step[longer.impact_move].min() > 0

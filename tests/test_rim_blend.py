@@ -289,3 +289,28 @@ def test_rim_blend_auto_reports_whether_it_ran(tmp_path, taichi_cpu):
     assert controlled["speed_min_mm_s"] < controlled["speed_max_mm_s"]  # the gun beside the part at its weights
     assert constant["rim_blend"] == "auto: off" and "rim_blend_pieces" not in constant
     assert constant["speed_min_mm_s"] == constant["speed_max_mm_s"]
+
+
+def test_velocity_path_gun_stands_still_over_the_blend_joins(plate, plate_path):
+    # separate_pieces puts an off-surface copy of an isoline's end where the line meets its overrun; the
+    # velocity path took the cover's guns around off-surface points by position, so the gun jumped between
+    # the end and its copy in a move of no length and no time (up to 3.3 mm on the cell's CAD panel), and
+    # a tool path sampled inside that jump got equal time stamps. A synthetic cover whose axis tilts
+    # nonlinearly in x: the two interpolations differ.
+    from spraytaichi.paths.spray_path import cover_at_vertices, velocity_adapted_path
+
+    x = plate.vertices[:, 0]
+    axis = np.column_stack([0.4 * np.sin(x / 7.0), 0.2 * np.cos(x / 5.0), np.ones_like(x)])
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    cover = type("Cover", (), {"base": plate.vertices, "axis": axis, "distance": 100.0 + 0.1 * x,
+                               "time_density": np.full(len(x), 1e-4)})()
+    path, _ = rim_blend.separate_pieces(plate_path, rim_blend.off_part_pieces(plate_path, 10.0))
+    spray = velocity_adapted_path(path, plate, cover_at_vertices(cover, plate.vertices), cover)
+    step = np.linalg.norm(np.diff(path.points, axis=0), axis=1)
+    joins = np.flatnonzero(step == 0)
+    assert len(joins) > 10
+    gun_step = np.linalg.norm(np.diff(spray.gun_position, axis=0), axis=1)
+    assert gun_step[joins].max() < 1e-9
+    # points beside the part still take the cover's guns around their own position
+    far = ~path.on_surface & (np.abs(path.points[:, 0]) > 50.0)
+    np.testing.assert_allclose(spray.distance[far], cover_at_vertices(cover, path.points[far]).distance, rtol=1e-12)

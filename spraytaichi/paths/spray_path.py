@@ -36,6 +36,12 @@ from .patterns import SurfacePath, distance_to_rim
 
 # Guns of the cover used for each vertex in `cover_at_vertices`.
 COVER_NEIGHBOURS = 6
+# A path segment shorter than this many mean edge lengths is an edge pass copied from a few points of an
+# isoline; it leaves the part in the direction of the points it was copied from (see end_direction).
+SHORT_PASS_EDGES = 0.5
+# Points closer than this many mean edge lengths count as one point: they give a segment no direction,
+# and a point off the surface this close to its mesh location is on the surface (velocity_adapted_path).
+ROUND_OFF_EDGES = 0.01
 
 
 @dataclass
@@ -117,18 +123,30 @@ def add_overruns(path: SurfacePath, overrun_mm: float, surface) -> SurfacePath:
     leaves_part[ends] = distance_to_rim(surface, source) <= 1e-3 * surface.mean_edge_length
     reach = np.full(len(path), float(overrun_mm))
     reach[ends] = np.minimum(overrun_mm, _gap_to_same_level(path, ends, overrun_mm))
+    copied_from = np.einsum("kc,kcd->kd", path.bary, surface.vertices[surface.faces[path.face]])
+    round_off = ROUND_OFF_EDGES * surface.mean_edge_length
     rows, points = [], []
     for segment in np.unique(path.segment):
         index = np.flatnonzero(path.segment == segment)
         line = path.points[index]
-        if len(index) < 2 or np.linalg.norm(line[-1] - line[0]) < 1e-9:
-            rows.append(index)
+        one_point = np.linalg.norm(line - line[-1], axis=1).max() <= round_off
+        if len(index) < 2 or (np.linalg.norm(line[-1] - line[0]) < 1e-9 and not one_point):
+            rows.append(index)  # a single point, or a loop
             points.append(line)
             continue
-        first = int(leaves_part[index[0]] and reach[index[0]] > 0)
-        last = int(leaves_part[index[-1]] and reach[index[-1]] > 0)
-        before = [line[:1] + reach[index[0]] * _unit(line[0] - line[1])] if first else []
-        after = [line[-1:] + reach[index[-1]] * _unit(line[-1] - line[-2])] if last else []
+        source = copied_from[index]
+        backwards = end_direction(line[::-1], source[::-1], surface.mean_edge_length)
+        forwards = end_direction(line, source, surface.mean_edge_length)
+        first = int(leaves_part[index[0]] and reach[index[0]] > 0 and backwards is not None)
+        last = int(leaves_part[index[-1]] and reach[index[-1]] > 0 and forwards is not None)
+        if one_point:
+            # points round-off apart (an edge pass copied from a few points of an isoline that pass near
+            # a mesh vertex) spray nothing: the segment is its end point and its overruns, or nothing
+            if not (first or last):
+                continue
+            index, line = index[-1:], line[-1:]
+        before = [line[:1] + reach[index[0]] * backwards] if first else []
+        after = [line[-1:] + reach[index[-1]] * forwards] if last else []
         rows.append(np.concatenate([index[:1]] * first + [index] + [index[-1:]] * last))
         points.append(np.vstack(before + [line] + after))
     rows = np.concatenate(rows)
@@ -158,11 +176,29 @@ def _gap_to_same_level(path: SurfacePath, ends: np.ndarray, reach_mm: float) -> 
     return result
 
 
-def _unit(vector: np.ndarray) -> np.ndarray:
-    length = np.linalg.norm(vector)
-    if length == 0:
-        raise PathError("a path segment has two identical end points; cannot continue it past the boundary")
-    return vector / length
+def end_direction(line: np.ndarray, copied_from: np.ndarray, edge_mm: float) -> np.ndarray | None:
+    """The unit direction (3,) in which the polyline line (k, 3) leaves its last point, or None where it has
+    none (all its points, and those it was copied from, lie within ROUND_OFF_EDGES edges of the end).
+
+    copied_from (k, 3): the surface points the points of line were copied from (for a line on the surface,
+    its own points); edge_mm: the mesh's mean edge length. The direction is that of the step from the last
+    point more than ROUND_OFF_EDGES edges before the end to the end: marching triangles put two points of
+    an isoline round-off apart where it passes near a mesh vertex, and their step points anywhere. A line
+    shorter than SHORT_PASS_EDGES edges is an edge pass copied from a few such points
+    (`patterns.open_side_passes` moves each point along its own gradient direction, so the copy of two
+    points a tenth of a mm apart turns with the gradient: on a bowl seeded at a chord one such pass ran
+    its overrun 33 mm back over the part, +42 % inside); it leaves along the points it was copied from,
+    the isoline's own direction there, or along its own points where those give none.
+    """
+    length = np.linalg.norm(np.diff(line, axis=0), axis=1).sum()
+    candidates = (copied_from, line) if length < SHORT_PASS_EDGES * edge_mm else (line,)
+    for points in candidates:
+        steps = points[-1] - points[:-1]  # from every earlier point to the end
+        gaps = np.linalg.norm(steps, axis=1)
+        moved = np.flatnonzero(gaps > ROUND_OFF_EDGES * edge_mm)
+        if len(moved):
+            return steps[moved[-1]] / gaps[moved[-1]]
+    return None
 
 
 def constant_speed_path(path: SurfacePath, *, standoff_mm: float, speed_mm_s: float) -> SprayPath:
@@ -222,14 +258,19 @@ def velocity_adapted_path(path: SurfacePath, surface, vertex_guns: VertexGuns, c
     mesh location of the surface point they continue. With `cover` given (the CoverResult behind
     vertex_guns), they instead take the cover's guns around their own position, the guns on the
     virtual extension beyond the boundary included. Without it they copy that surface point's pose and
-    t_M, which at a corner is the same for a whole fan of pass points.
+    t_M, which at a corner is the same for a whole fan of pass points. A point flagged off the surface
+    that lies within ROUND_OFF_EDGES edges of its mesh location (the rim blend's copy of an isoline's end,
+    `rim_blend.separate_pieces`) takes the pose there, as the point it copies does: otherwise the gun
+    would jump between the two (up to 3.3 mm on the cell's CAD panel) in a move of no length and no time.
     """
     corners = surface.faces[path.face]  # (k, 3)
     bary = path.bary
     axis = np.einsum("kc,kcd->kd", bary, vertex_guns.axis[corners])
     distance = np.einsum("kc,kc->k", bary, vertex_guns.distance[corners])
     time_density = np.einsum("kc,kc->k", bary, vertex_guns.time_density[corners])
-    off = ~path.on_surface
+    located = np.einsum("kc,kcd->kd", bary, surface.vertices[corners])
+    away = np.linalg.norm(path.points - located, axis=1) > ROUND_OFF_EDGES * surface.mean_edge_length
+    off = ~path.on_surface & away
     if cover is not None and off.any():
         beside = cover_at_vertices(cover, path.points[off])
         axis[off], distance[off], time_density[off] = beside.axis, beside.distance, beside.time_density
