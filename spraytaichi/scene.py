@@ -251,10 +251,10 @@ class SprayPathTask(Strict):
     `speed_field`'s range and the robot's limits along the path, or, for paths without limits,
     [v_min / f, f v_max] over the path's own speeds v on the part, f = `rim_blend_speed_factor`
     (default 2; 1: beside the part only speeds the path runs on the part). `rim_blend: true` runs it for
-    every method, `false` for none; `auto` (the default) runs it for methods velocity and
-    error_controlled and for interval with `speed_limits_mm_s`, and leaves it off for method constant,
-    interval at one speed (both keep one gun speed) and any `speed_field` (beside a robot's limits it
-    makes the held coating worse). The report's path facts say which (`rim_blend`: "on", "off",
+    every method, `false` for none; `auto` (the default) runs it for every method without a `speed_field`
+    (constant and interval at one speed included: the blend sets the gun speed beside the part only, so
+    they keep their one speed over the part) and leaves it off with a `speed_field` (beside a robot's
+    limits it makes the held coating worse). The report's path facts say which (`rim_blend`: "on", "off",
     "auto: on", "auto: off").
     """
 

@@ -369,7 +369,9 @@ def test_saddle_cover_to_path_by_interval_adaptation_fig_3_15_c(tmp_path, taichi
     assert cover["metrics"]["rmse_percent"] <= 0.021  # Table 2.1, saddle row
     rmse, worst = interior(constant_speed["metrics"])
     assert rmse <= 0.25 and worst <= 1.45, (rmse, worst)
-    assert constant_speed["path"]["speed_min_mm_s"] == pytest.approx(constant_speed["path"]["speed_max_mm_s"])
+    # one speed over the part (the rim blend, auto: on, sets the speeds of the pieces beside it)
+    slowest, fastest = constant_speed["path"]["rim_blend_speed_on_part_mm_s"]
+    assert slowest == pytest.approx(fastest)
     rmse, worst = interior(limited["metrics"])
     assert limited["path"]["speed_min_mm_s"] >= 300 - 1e-6 and limited["path"]["speed_max_mm_s"] <= 380 + 1e-6
     assert rmse <= 0.25 and worst <= 1.3, (rmse, worst)

@@ -242,16 +242,18 @@ FIELD = {"workpiece_pose": {"xyz_m": [1.9, 0, 0.2]}, "speed_range_mm_s": [100, 2
     ({"method": "velocity", "rim_blend": "auto"}, (True, "auto: on")),
     ({"method": "error_controlled", "rim_blend": "auto"}, (True, "auto: on")),
     ({"method": "interval", "speed_limits_mm_s": [300, 380], "rim_blend": "auto"}, (True, "auto: on")),
-    ({"method": "constant", "rim_blend": "auto"}, (False, "auto: off")),
-    ({"method": "interval", "rim_blend": "auto"}, (False, "auto: off")),
-    ({"method": "interval", "speed_mm_s": 400, "rim_blend": "auto"}, (False, "auto: off")),
+    # constant and one-speed interval paths keep their one speed over the part (issue 12 part 4: off, they
+    # broke the whole-part bar on every untuned part, 26-64 %; on, 0.5-7.4 %, the inside the same)
+    ({"method": "constant", "rim_blend": "auto"}, (True, "auto: on")),
+    ({"method": "interval", "rim_blend": "auto"}, (True, "auto: on")),
+    ({"method": "interval", "speed_mm_s": 400, "rim_blend": "auto"}, (True, "auto: on")),
     ({"method": "interval", "speed_field": FIELD, "rim_blend": "auto"}, (False, "auto: off")),
     ({"method": "constant", "rim_blend": True}, (True, "on")),
     ({"method": "velocity", "rim_blend": False}, (False, "off")),
     ({"method": "interval", "speed_field": FIELD, "rim_blend": True},
      (True, "on")),
 ])
-def test_rim_blend_auto_runs_where_the_speed_already_varies_and_no_robot_field_applies(keys, choice):
+def test_rim_blend_auto_runs_for_every_method_without_a_robot_speed_field(keys, choice):
     from spraytaichi.scene import SprayPathTask
     from spraytaichi.tasks.spray_path import rim_blend_choice
 
@@ -272,7 +274,8 @@ def test_rim_blend_key_takes_true_false_and_auto_from_yaml_and_nothing_else():
 
 
 def test_rim_blend_auto_reports_whether_it_ran(tmp_path, taichi_cpu):
-    # a plate: error_controlled (one iteration) under auto runs the blend in every iteration, constant leaves it off
+    # a plate: error_controlled (one iteration) under auto runs the blend in every iteration; constant under
+    # auto runs it too and keeps its one speed over the part; rim_blend false leaves it off
     import json
 
     from scene_helpers import base_scene, run_cli, write_scene
@@ -280,15 +283,19 @@ def test_rim_blend_auto_reports_whether_it_ran(tmp_path, taichi_cpu):
     path = {"pattern": "direction_parallel", "seed_curve": "boundary_lower", "spacing_mm": 10, "standoff_mm": 100,
             "sample_mm": 2, "visibility": False, "rim_blend": "auto"}
     scene = base_scene(tasks=[{"spray_path": {**path, "method": "error_controlled", "error_control": {"iterations": 1}}},
-                              {"spray_path": {**path, "method": "constant"}}], output={"images": [], "csv": False})
+                              {"spray_path": {**path, "method": "constant", "speed_mm_s": 1500}},
+                              {"spray_path": {**path, "method": "constant", "speed_mm_s": 1500, "rim_blend": False}}],
+                       output={"images": [], "csv": False})
     out = tmp_path / "result"
     assert run_cli(["run", write_scene(tmp_path, scene), "--out", out]) == 0
-    controlled, constant = (task["path"] for task in json.loads((out / "report.json").read_text())["tasks"])
+    controlled, constant, off = (task["path"] for task in json.loads((out / "report.json").read_text())["tasks"])
     assert controlled["rim_blend"] == "auto: on"
     assert all(r["rim_blend"] == "auto: on" and r["rim_blend_pieces"] > 0 for r in controlled["iterations"])
     assert controlled["speed_min_mm_s"] < controlled["speed_max_mm_s"]  # the gun beside the part at its weights
-    assert constant["rim_blend"] == "auto: off" and "rim_blend_pieces" not in constant
-    assert constant["speed_min_mm_s"] == constant["speed_max_mm_s"]
+    assert constant["rim_blend"] == "auto: on" and constant["rim_blend_pieces"] > 0
+    assert constant["rim_blend_speed_on_part_mm_s"] == pytest.approx([1500.0, 1500.0], rel=1e-12)
+    assert off["rim_blend"] == "off" and "rim_blend_pieces" not in off
+    assert off["speed_min_mm_s"] == off["speed_max_mm_s"] == pytest.approx(1500.0, rel=1e-12)
 
 
 def test_velocity_path_gun_stands_still_over_the_blend_joins(plate, plate_path):

@@ -20,8 +20,11 @@ def test_spray_path_task_writes_path_and_meets_the_planned_height(tmp_path, taic
     # an endless path 10 mm apart at V_T / (h omega) lays h; away from the rim the coat is within 0.5 %
     assert task["metrics"]["interior"]["rmse_percent"] < 0.5
     assert task["metrics"]["interior"]["band_mm"] == pytest.approx(100 * np.tan(np.radians(18.33)), rel=1e-6)
-    assert task["path"]["speed_min_mm_s"] == pytest.approx(1500.0)
+    # one speed over the part; the rim blend (auto: on) sets the speeds of the pieces beside it
+    assert task["path"]["rim_blend"] == "auto: on"
+    assert task["path"]["rim_blend_speed_on_part_mm_s"] == pytest.approx([1500.0, 1500.0])
     table = np.genfromtxt(out / "01_spray_path" / "path.csv", delimiter=",", names=True)
+    np.testing.assert_allclose(table["speed_mm_s"][table["on_surface"] == 1], 1500.0, rtol=1e-8)  # CSV: 9 digits
     assert len(table) == task["path"]["points"]
     assert np.all(np.diff(table["time_s"]) >= 0)
     # the spray times per point add up to the time the gun spends on impact moves

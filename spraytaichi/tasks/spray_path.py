@@ -88,13 +88,14 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover, distances=None)
 
 def rim_blend_choice(spec: SprayPathTask) -> tuple[bool, str]:
     """Whether the rim blend runs for the task, and how that was chosen: "on" / "off" where spec.rim_blend
-    is true / false; for "auto", "auto: on" for methods velocity and error_controlled and for interval
-    with speed_limits_mm_s, "auto: off" for method constant, interval at one speed (paths that keep one
-    gun speed) and any speed_field (the blend beside the robot's limits makes the held coating worse)."""
+    is true / false; for "auto", "auto: on" for every method without a speed_field (velocity,
+    error_controlled, interval with or without speed limits, constant: the blend sets the speeds of the
+    overruns and edge passes beside the part only, so a constant or one-speed interval path keeps its one
+    speed over the part), "auto: off" with a speed_field (the blend beside the robot's limits makes the held
+    coating worse)."""
     if spec.rim_blend != "auto":
         return bool(spec.rim_blend), "on" if spec.rim_blend else "off"
-    on = spec.method in ("velocity", "error_controlled") or (
-        spec.method == "interval" and spec.speed_limits_mm_s is not None and spec.speed_field is None)
+    on = spec.speed_field is None
     return on, "auto: on" if on else "auto: off"
 
 
@@ -105,7 +106,8 @@ def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed
     Each weight keeps the gun speed beside the part in speed_range (low, high) mm/s: the path's speed
     limits; None: the range (v_min, v_max) of its own speeds on the part widened to (v_min / f, f v_max),
     f = spec.rim_blend_speed_factor; point_limit (path, spray) -> (k,) mm/s: a further upper bound at
-    each point (the robot's limit along the path)."""
+    each point (the robot's limit along the path). The facts give the gun speeds beside the part and over
+    it (rim_blend_speed_on_part_mm_s: [min, max], what the path runs on the part, untouched by the blend)."""
     on, choice = rim_blend_choice(spec)
     if not on:
         context.say(f"  rim blend: {choice}")
@@ -137,16 +139,18 @@ def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed
     blended_spray = make_spray(blended)
     beside = ~blended.on_surface & (np.r_[blended.impact_move, False] | np.r_[False, blended.impact_move])
     speeds = blended_spray.speed[beside]
+    on_part = rim_blend.on_part_speed_range(blended, blended_spray.speed)  # as before the blend
     facts = {"rim_blend": choice, "rim_blend_pieces": blend.n_pieces, "rim_blend_off": blend.n_off,
              "rim_blend_weight_min": float(used.min()) if len(used) else 0.0,
              "rim_blend_weight_max": float(used.max()) if len(used) else 0.0,
              "rim_blend_speed_range_mm_s": [float(speed_range[0]), float(speed_range[1])],
              "rim_blend_speed_beside_min_mm_s": float(speeds.min()) if len(speeds) else 0.0,
-             "rim_blend_speed_beside_max_mm_s": float(speeds.max()) if len(speeds) else 0.0}
+             "rim_blend_speed_beside_max_mm_s": float(speeds.max()) if len(speeds) else 0.0,
+             "rim_blend_speed_on_part_mm_s": [on_part[0], on_part[1]]}
     context.say(f"  rim blend ({choice}): {blend.n_pieces} pieces beside the part, {blend.n_off} switched off, weights "
                 f"{facts['rim_blend_weight_min']:.2f}..{facts['rim_blend_weight_max']:.2f}, speeds beside the part "
                 f"{facts['rim_blend_speed_beside_min_mm_s']:.0f}..{facts['rim_blend_speed_beside_max_mm_s']:.0f} mm/s "
-                f"(range {speed_range[0]:.0f}..{speed_range[1]:.0f})")
+                f"(range {speed_range[0]:.0f}..{speed_range[1]:.0f}), over the part {on_part[0]:.0f}..{on_part[1]:.0f} mm/s")
     return blended, blended_spray, facts
 
 
