@@ -225,7 +225,7 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
     """Passes beside the part wherever a line has no neighbour line on one side (k = 1..count).
 
     A point whose nearest line one level below (above) is more than (1 + NEIGHBOUR_TOLERANCE) gradient
-    intervals away is the last line on that side: the part ends there, or the line runs into an edge
+    intervals (plain, as the check in `path_intervals`) away is the last line on that side: the part ends there, or the line runs into an edge
     that the isolines meet at an angle (the far edge of a part whose distance varies along that edge).
     Such points are copied k * spacing against (along) the distance gradient, and of the copies only the
     points that leave the part are kept (a copy over the part would spray it twice; a point whose k-th
@@ -238,7 +238,7 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
     if count <= 0 or not lines:
         return []
     level, searches = level_searches(lines, spacing_mm)
-    estimates = gradient_intervals(surface, dist, lines, spacing_mm)
+    estimates = gradient_intervals(surface, dist, lines, spacing_mm, ridge_corrected=False)
     # the sides of the lines that have no neighbour there: (line, sign, points alone on that side, g)
     sides = []
     for line, key, estimate in zip(lines, level, estimates):
@@ -400,8 +400,7 @@ def contour_parallel(surface, spacing_mm: float, *, spiral: bool = False, first_
     for line in outside:
         passes_of.setdefault(id(line.source), []).append(line)
     loops = outside + lines
-    interval_of = dict(zip(map(id, loops), neighbour_intervals(loops, spacing_mm,
-                                                               gradient_intervals(surface, dist, loops, spacing_mm))))
+    interval_of = dict(zip(map(id, loops), path_intervals(surface, dist, loops, spacing_mm)))
     spirals, weights, intervals = [], [], []
     centre = _seed_point(surface, seed)
     lowest = min((line.value for line in lines), default=None)
@@ -546,15 +545,39 @@ def _values_at_parameter(loop: np.ndarray, values: np.ndarray, s: np.ndarray) ->
     return np.interp(s, knots, np.append(values, values[0]))
 
 
-def gradient_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float) -> list[np.ndarray]:
-    """spacing / |grad dist| on each point's face (ridge-corrected), (k_i,) mm per line: the fallback
-    path interval where a line has no neighbour line."""
-    norm = _ridge_corrected_norm(surface.faces,
-                                 np.linalg.norm(face_gradients(surface.vertices, surface.faces, dist), axis=1))
+def path_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float) -> list[np.ndarray]:
+    """The path interval (k_i,) mm of each point of each line (`neighbour_intervals`): the neighbour gaps
+    are checked against the plain gradient intervals, and the ridge-corrected ones stand in for the
+    innermost loops round a top of the field.
+
+    Why two estimates: the ridge correction (`_ridge_corrected_norm`, a maximum over neighbouring faces)
+    is right where the estimate becomes the interval of a whole line, i.e. on a loop round a top of the
+    distance (the centre of a contour-parallel path), all of whose faces straddle the medial axis and
+    under-read |grad d|. As a check on the neighbour gaps it is wrong: on the faces beside a ridge of a
+    distance from a curved seed (where the isolines of a zigzag meet in V corners), the fast geodesic
+    mode's distance overshoots unevenly and |grad d| reads up to 1.25, the maximum turns that noise into
+    a bias (the reference 8-17 % short), and the true gap to the neighbour line, one spacing, is
+    rejected; the gun then runs 8-17 % too fast along the ridge. The plain estimate is unbiased there,
+    and on the faces across the ridge, where the piecewise linear isolines cut the V corners, it reads
+    their real, wider spacing.
+    """
+    plain = gradient_intervals(surface, dist, lines, spacing_mm, ridge_corrected=False)
+    return neighbour_intervals(lines, spacing_mm, plain, top_fallback=gradient_intervals(surface, dist, lines, spacing_mm))
+
+
+def gradient_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float,
+                       ridge_corrected: bool = True) -> list[np.ndarray]:
+    """spacing / |grad dist| on each point's face, (k_i,) mm per line: an estimate of the path interval
+    (ridge_corrected: with the faces across a ridge of the field given their neighbours' norm, see
+    `_ridge_corrected_norm`)."""
+    norm = np.linalg.norm(face_gradients(surface.vertices, surface.faces, dist), axis=1)
+    if ridge_corrected:
+        norm = _ridge_corrected_norm(surface.faces, norm)
     return [spacing_mm / np.maximum(norm[line.face], 1e-12) for line in lines]
 
 
-def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[np.ndarray]) -> list[np.ndarray]:
+def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[np.ndarray],
+                        top_fallback: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """The path interval (k_i,) mm at each point of each line: the mean of its distances to the nearest
     line one iso-level below (value - spacing_mm) and one above (value + spacing_mm), i.e. the width of
     the strip between the midlines to its neighbours.
@@ -565,7 +588,9 @@ def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[
     corner of a square loop the nearest point of the next loop is its corner, sqrt(2) spacings away,
     while the loops are one spacing apart); with both sides left out the point keeps the reference.
     Parallel lines w apart give w, concentric circles w apart give w, a fan of lines through a point
-    gives r sin(angle step) to first order.
+    gives r sin(angle step) to first order. top_fallback (k_i,) per line (default: fallback): the
+    estimate used instead for a loop round a top of the field, a closed line none of whose points has
+    a neighbour one level up (see path_intervals).
     """
     if not np.isfinite(spacing_mm) or spacing_mm <= 0:
         raise PathError(f"the path spacing must be a positive number of mm, got {spacing_mm}")
@@ -573,17 +598,25 @@ def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[
         return []
     level, searches = level_searches(lines, spacing_mm)
     result = []
-    for line, key, estimate in zip(lines, level, fallback):
-        reference = running_median(line.points, estimate, line.closed, spacing_mm)
-        sides = []
-        for other in (key - 1, key + 1):
-            gap = searches[other].distance(line.points) if other in searches else np.full(len(line), np.inf)
-            sides.append(np.where(np.abs(gap - reference) <= NEIGHBOUR_TOLERANCE * reference, gap, np.nan))
-        sides = np.column_stack(sides)
-        found = np.isfinite(sides).sum(axis=1)
-        total = np.nansum(sides, axis=1)
-        result.append(np.where(found > 0, total / np.maximum(found, 1), reference))
+    for number, (line, key) in enumerate(zip(lines, level)):
+        gaps = [searches[other].distance(line.points) if other in searches else np.full(len(line), np.inf)
+                for other in (key - 1, key + 1)]
+        interval, above = _gap_interval(line, gaps, fallback[number], spacing_mm)
+        if line.closed and top_fallback is not None and not above.any():
+            interval, _ = _gap_interval(line, gaps, top_fallback[number], spacing_mm)
+        result.append(interval)
     return result
+
+
+def _gap_interval(line: Isoline, gaps: list[np.ndarray], estimate: np.ndarray, spacing_mm: float):
+    """The interval (k,) of one line from its gaps (below, above) (k,) each, checked against the
+    median-filtered estimate (k,) (see neighbour_intervals), and whether each point kept its gap above."""
+    reference = running_median(line.points, estimate, line.closed, spacing_mm)
+    sides = np.column_stack([np.where(np.abs(gap - reference) <= NEIGHBOUR_TOLERANCE * reference, gap, np.nan)
+                             for gap in gaps])
+    found = np.isfinite(sides).sum(axis=1)
+    total = np.nansum(sides, axis=1)
+    return np.where(found > 0, total / np.maximum(found, 1), reference), np.isfinite(sides[:, 1])
 
 
 def running_median(points: np.ndarray, values: np.ndarray, closed: bool, window_mm: float) -> np.ndarray:
@@ -645,14 +678,14 @@ def _join_segments(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: 
                    weights: list[np.ndarray] | None = None,
                    intervals: list[np.ndarray] | None = None) -> SurfacePath:
     """The lines in tour order as one SurfacePath; weights: the spray weight per point of each line (or
-    1); intervals: the path interval per point of each line (default: `neighbour_intervals`)."""
+    1); intervals: the path interval per point of each line (default: `path_intervals`)."""
     if not lines:
         raise PathError("the distance field has no isolines at the requested spacing")
     segments = [line.points for line in lines]
     closed = [line.closed for line in lines]
     steps = order_segments(segments, closed)
     if intervals is None:
-        intervals = neighbour_intervals(lines, spacing_mm, gradient_intervals(surface, dist, lines, spacing_mm))
+        intervals = path_intervals(surface, dist, lines, spacing_mm)
     parts = {key: [] for key in ("points", "face", "bary", "normals", "segment", "iso_value", "on_surface",
                                  "spray_weight", "interval")}
     for number, step in enumerate(steps):
