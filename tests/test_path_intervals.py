@@ -152,3 +152,74 @@ def test_isolines_meeting_the_far_edge_at_an_angle_get_passes_along_it(taichi_cp
     assert np.abs(error[away_from_seed]).max() < 0.01
     upper = xy[:, 1] > 99.9
     assert np.abs(error[upper]).max() < 0.01
+
+
+def square_loop(value: float, half: float, step: float) -> Isoline:
+    """The closed square of half-size `half` round the origin, sampled every `step` mm (corners included)."""
+    count = int(round(2 * half / step))
+    s = np.linspace(-half, half, count, endpoint=False)
+    xy = np.vstack([np.column_stack([s, np.full(count, -half)]), np.column_stack([np.full(count, half), s]),
+                    np.column_stack([-s, np.full(count, half)]), np.column_stack([np.full(count, -half), -s])])
+    return flat_line(value, xy, closed=True)
+
+
+def test_a_loop_round_the_top_of_the_field_is_checked_against_its_top_estimate():
+    """Nested squares one spacing apart, the distance to the outermost growing inwards: the interval is the
+    spacing on the sides of every loop and on the whole innermost one (whose corners see the next loop's
+    sides one spacing away). On the
+    innermost loop, round the top of the distance, the plain estimate reads 1.4 spacings (its faces all
+    straddle the medial axis); there the ridge-corrected top estimate checks the gaps, elsewhere the plain one."""
+    spacing = 8.0
+    lines = [square_loop(spacing * k, 4.0 + spacing * (4 - k), 0.5) for k in range(5)]  # k = 4: innermost
+    plain = [np.full(len(line), spacing * (1.4 if k == 4 else 1.0)) for k, line in enumerate(lines)]
+    top = [np.full(len(line), spacing) for line in lines]
+    result = neighbour_intervals(lines, spacing, plain, top_fallback=top)
+    np.testing.assert_allclose(result[4], spacing, rtol=1e-9)
+    for line, interval in zip(lines[:4], result[:4]):
+        # beside a corner the next loop's corner is within the tolerance and counts: only the sides
+        sides = np.abs(line.points[:, :2]).min(axis=1) < np.abs(line.points[:, :2]).max(axis=1) - spacing
+        np.testing.assert_allclose(interval[sides], spacing, rtol=1e-9)
+    # without the top estimate the innermost loop's gap is rejected and its interval is the plain estimate
+    np.testing.assert_allclose(neighbour_intervals(lines, spacing, plain)[4], 1.4 * spacing)
+
+
+def arc_seeded_bowl():
+    """U2's untuned bowl rebuilt (a paraboloid of apex radius 300 mm, rim radius 100 mm, Delaunay triangles
+    over a 3 mm grid) and a seed along 98 degrees of its rim: a Surface and the seed."""
+    from scipy.spatial import Delaunay
+
+    from spraytaichi.surface.mesh import Surface
+
+    rim = 100.0 * np.column_stack([np.cos(t := np.linspace(0, 2 * np.pi, 209, endpoint=False)), np.sin(t)])
+    grid = np.mgrid[-100:100:3.0, -100:100:3.0].reshape(2, -1).T + 0.3
+    xy = np.vstack([rim, grid[np.linalg.norm(grid, axis=1) < 98.5]])
+    faces = Delaunay(xy).simplices.astype(np.int64)
+    vertices = np.column_stack([xy, (xy ** 2).sum(axis=1) / 600.0])
+    p = vertices[faces]
+    down = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])[:, 2] < 0
+    faces[down] = faces[down][:, [0, 2, 1]]
+    angle = np.radians(np.linspace(-139.5, -41.5, 58))
+    seed = np.column_stack([100.0 * np.cos(angle), 100.0 * np.sin(angle), np.full(58, 100.0 ** 2 / 600.0)])
+    return Surface(vertices, faces, name="bowl"), {"polyline": seed.tolist()}
+
+
+def test_zigzag_interval_on_the_ridge_of_a_distance_is_the_spacing(taichi_cpu):
+    """Past the bowl's centre the fronts from the arc's two ends meet on a ridge (the isolines' V corners).
+    A geodesic distance has |grad d| = 1, so the path interval is the spacing there too (by the coarea
+    formula the strip between two levels has the area spacing x length). The fast geodesic mode's distance
+    overshoots beside the ridge (1.0 mm here) unevenly from vertex to vertex, and its face gradients there
+    read up to 1.25. Checked against the ridge-corrected estimate (a maximum over neighbouring faces) the
+    gaps to the neighbour lines were rejected: the ridge band's mean interval was 9.38 mm and its 5th
+    percentile 8.55 mm (measured 2026-12-18; the velocity path ran 6 % too fast along the ridge); with the
+    plain estimate 9.99 mm and 9.70 mm."""
+    from spraytaichi.paths.patterns import direction_parallel
+
+    surface, seed = arc_seeded_bowl()
+    path = direction_parallel(surface, seed, 10.0)
+    x, y = path.points[:, 0], path.points[:, 1]
+    ridge = path.on_surface & (np.abs(x) < 15.0) & (y > 10.0) & (y < 85.0)
+    assert ridge.sum() > 100
+    interval = path.interval[ridge]
+    assert abs(interval.mean() - 10.0) < 0.15 and np.percentile(interval, 5) > 9.5, (interval.mean(), np.percentile(interval, 5))
+    inside = path.on_surface & (np.hypot(x, y) < 85.0)
+    assert np.percentile(path.interval[inside], 1) > 9.5
