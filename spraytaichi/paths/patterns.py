@@ -14,7 +14,8 @@ jump. The path interval omega (used for spray speeds by Eq. 3.8) is the width of
 stands for: the mean of its distances to the nearest lines one iso-level below and one above
 (`neighbour_intervals`). Where a neighbour level is missing or far off (a line's end, the last line)
 the one side found is used, and with neither the iso-value spacing divided by the distance function's
-gradient norm on the point's face. That gradient estimate alone is too noisy for speeds: a piecewise
+gradient norm on the point's face (which also decides whether a neighbour is far off; on the loops round
+a top of the field it is ridge-corrected, see `path_intervals`). That gradient estimate alone is too noisy for speeds: a piecewise
 linear distance on an irregular mesh has |grad d| off by 2-4 % on many faces (up to 15 %) even where the
 exact distance has |grad d| = 1, and the gun speed would follow that noise.
 """
@@ -711,7 +712,9 @@ def _ridge_corrected_norm(faces: np.ndarray, values: np.ndarray) -> np.ndarray:
     corners) the linear gradient averages the two sides and is too short, which would stretch the path
     interval and slow the gun there. A face whose norm is below RIDGE_RATIO times the largest over its
     edge neighbours takes that largest value; other faces keep their own (taking the largest everywhere
-    would bias smooth fields upwards by their discretisation noise).
+    would bias smooth fields upwards by their discretisation noise; on a noisy field, such as the fast
+    geodesic mode's beside a ridge, it still does, which is why `path_intervals` uses it only where it
+    becomes the interval of a whole loop).
     """
     half_edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
     owner = np.tile(np.arange(len(faces)), 3)
