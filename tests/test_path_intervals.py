@@ -163,24 +163,33 @@ def square_loop(value: float, half: float, step: float) -> Isoline:
     return flat_line(value, xy, closed=True)
 
 
-def test_a_loop_round_the_top_of_the_field_is_checked_against_its_top_estimate():
+def test_gaps_count_between_the_two_estimates_and_a_loop_round_a_top_keeps_the_corrected_one():
     """Nested squares one spacing apart, the distance to the outermost growing inwards: the interval is the
     spacing on the sides of every loop and on the whole innermost one (whose corners see the next loop's
-    sides one spacing away). On the
-    innermost loop, round the top of the distance, the plain estimate reads 1.4 spacings (its faces all
-    straddle the medial axis); there the ridge-corrected top estimate checks the gaps, elsewhere the plain one."""
+    sides one spacing away). On the innermost loop, round the top of the distance, the plain estimate
+    reads 1.4 spacings (its faces all straddle the medial axis), the ridge-corrected one the spacing: the
+    gap counts, as it lies between them. Where the innermost loop has no neighbour within either estimate
+    (its neighbour two spacings away) it keeps the corrected estimate, not the plain one."""
     spacing = 8.0
+
+    def estimates(lines):
+        plain = [np.full(len(line), spacing * (1.4 if k == 4 else 1.0)) for k, line in enumerate(lines)]
+        return plain, [np.full(len(line), spacing) for line in lines]
+
     lines = [square_loop(spacing * k, 4.0 + spacing * (4 - k), 0.5) for k in range(5)]  # k = 4: innermost
-    plain = [np.full(len(line), spacing * (1.4 if k == 4 else 1.0)) for k, line in enumerate(lines)]
-    top = [np.full(len(line), spacing) for line in lines]
-    result = neighbour_intervals(lines, spacing, plain, top_fallback=top)
+    plain, corrected = estimates(lines)
+    result = neighbour_intervals(lines, spacing, plain, corrected=corrected)
     np.testing.assert_allclose(result[4], spacing, rtol=1e-9)
     for line, interval in zip(lines[:4], result[:4]):
         # beside a corner the next loop's corner is within the tolerance and counts: only the sides
         sides = np.abs(line.points[:, :2]).min(axis=1) < np.abs(line.points[:, :2]).max(axis=1) - spacing
         np.testing.assert_allclose(interval[sides], spacing, rtol=1e-9)
-    # without the top estimate the innermost loop's gap is rejected and its interval is the plain estimate
+    # checked against the plain estimate alone, the innermost loop's gap is rejected
     np.testing.assert_allclose(neighbour_intervals(lines, spacing, plain)[4], 1.4 * spacing)
+    far = [square_loop(spacing * k, 20.0 + spacing * (3 - k), 0.5) for k in range(4)] + [square_loop(4 * spacing, 4.0, 0.5)]
+    plain, corrected = estimates(far)
+    np.testing.assert_allclose(neighbour_intervals(far, spacing, plain, corrected=corrected)[4], spacing)
+    np.testing.assert_allclose(neighbour_intervals(far, spacing, plain)[4], 1.4 * spacing)
 
 
 def arc_seeded_bowl():
@@ -208,10 +217,10 @@ def test_zigzag_interval_on_the_ridge_of_a_distance_is_the_spacing(taichi_cpu):
     A geodesic distance has |grad d| = 1, so the path interval is the spacing there too (by the coarea
     formula the strip between two levels has the area spacing x length). The fast geodesic mode's distance
     overshoots beside the ridge (1.0 mm here) unevenly from vertex to vertex, and its face gradients there
-    read up to 1.25. Checked against the ridge-corrected estimate (a maximum over neighbouring faces) the
-    gaps to the neighbour lines were rejected: the ridge band's mean interval was 9.38 mm and its 5th
-    percentile 8.55 mm (measured 2026-12-18; the velocity path ran 6 % too fast along the ridge); with the
-    plain estimate 9.99 mm and 9.70 mm."""
+    read up to 1.25. Checked against the ridge-corrected estimate alone (a maximum over neighbouring faces)
+    the gaps to the neighbour lines were rejected: the ridge band's mean interval was 9.38 mm and its 5th
+    percentile 8.55 mm (measured 2026-12-18; the velocity path ran 6 % too fast along the ridge); checked
+    against the range between it and the plain estimate, 9.96 mm and 9.70 mm."""
     from spraytaichi.paths.patterns import direction_parallel
 
     surface, seed = arc_seeded_bowl()

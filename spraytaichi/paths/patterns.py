@@ -547,30 +547,31 @@ def _values_at_parameter(loop: np.ndarray, values: np.ndarray, s: np.ndarray) ->
 
 
 def path_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float) -> list[np.ndarray]:
-    """The path interval (k_i,) mm of each point of each line (`neighbour_intervals`): the neighbour gaps
-    are checked against the plain gradient intervals, and the ridge-corrected ones stand in for the
-    innermost loops round a top of the field.
+    """The path interval (k_i,) mm of each point of each line: `neighbour_intervals` with the plain and
+    the ridge-corrected gradient intervals as its two estimates.
 
-    Why two estimates: the ridge correction (`_ridge_corrected_norm`, a maximum over neighbouring faces)
-    is right where the estimate becomes the interval of a whole line, i.e. on a loop round a top of the
-    distance (the centre of a contour-parallel path), all of whose faces straddle the medial axis and
-    under-read |grad d|. As a check on the neighbour gaps it is wrong: on the faces beside a ridge of a
-    distance from a curved seed (where the isolines of a zigzag meet in V corners), the fast geodesic
-    mode's distance overshoots unevenly and |grad d| reads up to 1.25, the maximum turns that noise into
-    a bias (the reference 8-17 % short), and the true gap to the neighbour line, one spacing, is
-    rejected; the gun then runs 8-17 % too fast along the ridge. The plain estimate is unbiased there,
-    and on the faces across the ridge, where the piecewise linear isolines cut the V corners, it reads
-    their real, wider spacing.
+    Why both: the ridge correction (`_ridge_corrected_norm`, a maximum over neighbouring faces) lifts the
+    faces that under-read |grad d|: across a ridge of the field (the medial axis, where isolines have
+    corners) and along the seed and the rim of meshes with slivers. It is right where the estimate
+    becomes the interval of a whole line, a loop round a top of the distance (the centre of a
+    contour-parallel path), all of whose faces straddle the medial axis. But a maximum also turns noise
+    into a bias: beside a ridge of a distance from a curved seed (where the isolines of a zigzag meet in
+    V corners) the fast geodesic mode's distance overshoots unevenly and |grad d| reads up to 1.25 there,
+    the corrected reference came out 8-17 % short, the true gap to the neighbour line (one spacing) was
+    rejected, and the gun ran 8-17 % too fast along the ridge. So a gap counts wherever it is near
+    either estimate, and a point without one keeps the plain estimate, which is unbiased there (and on
+    the faces across the ridge, where the piecewise linear isolines cut the V corners, reads their
+    real, wider spacing).
     """
     plain = gradient_intervals(surface, dist, lines, spacing_mm, ridge_corrected=False)
-    return neighbour_intervals(lines, spacing_mm, plain, top_fallback=gradient_intervals(surface, dist, lines, spacing_mm))
+    return neighbour_intervals(lines, spacing_mm, plain, corrected=gradient_intervals(surface, dist, lines, spacing_mm))
 
 
 def gradient_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float,
                        ridge_corrected: bool = True) -> list[np.ndarray]:
     """spacing / |grad dist| on each point's face, (k_i,) mm per line: an estimate of the path interval
     (ridge_corrected: with the faces across a ridge of the field given their neighbours' norm, see
-    `_ridge_corrected_norm`)."""
+    `_ridge_corrected_norm`; never longer than the plain one)."""
     norm = np.linalg.norm(face_gradients(surface.vertices, surface.faces, dist), axis=1)
     if ridge_corrected:
         norm = _ridge_corrected_norm(surface.faces, norm)
@@ -578,7 +579,7 @@ def gradient_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_
 
 
 def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[np.ndarray],
-                        top_fallback: list[np.ndarray] | None = None) -> list[np.ndarray]:
+                        corrected: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """The path interval (k_i,) mm at each point of each line: the mean of its distances to the nearest
     line one iso-level below (value - spacing_mm) and one above (value + spacing_mm), i.e. the width of
     the strip between the midlines to its neighbours.
@@ -589,9 +590,13 @@ def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[
     corner of a square loop the nearest point of the next loop is its corner, sqrt(2) spacings away,
     while the loops are one spacing apart); with both sides left out the point keeps the reference.
     Parallel lines w apart give w, concentric circles w apart give w, a fan of lines through a point
-    gives r sin(angle step) to first order. top_fallback (k_i,) per line (default: fallback): the
-    estimate used instead for a loop round a top of the field, a closed line none of whose points has
-    a neighbour one level up (see path_intervals).
+    gives r sin(angle step) to first order.
+
+    corrected (k_i,) per line: a second estimate (the ridge-corrected one, see path_intervals). A side
+    then counts when it lies within the tolerance of the range between the two references, and a point
+    with neither side keeps the fallback's; except on a loop round a top of the field (a closed line
+    none of whose points has a neighbour one level up), which is checked against, and keeps, the
+    corrected reference alone.
     """
     if not np.isfinite(spacing_mm) or spacing_mm <= 0:
         raise PathError(f"the path spacing must be a positive number of mm, got {spacing_mm}")
@@ -602,19 +607,22 @@ def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[
     for number, (line, key) in enumerate(zip(lines, level)):
         gaps = [searches[other].distance(line.points) if other in searches else np.full(len(line), np.inf)
                 for other in (key - 1, key + 1)]
-        interval, above = _gap_interval(line, gaps, fallback[number], spacing_mm)
-        if line.closed and top_fallback is not None and not above.any():
-            interval, _ = _gap_interval(line, gaps, top_fallback[number], spacing_mm)
+        reference = running_median(line.points, fallback[number], line.closed, spacing_mm)
+        second = reference if corrected is None else running_median(line.points, corrected[number], line.closed,
+                                                                      spacing_mm)
+        interval, above = _gap_interval(gaps, np.minimum(reference, second), np.maximum(reference, second), reference)
+        if line.closed and corrected is not None and not above.any():
+            interval, _ = _gap_interval(gaps, second, second, second)
         result.append(interval)
     return result
 
 
-def _gap_interval(line: Isoline, gaps: list[np.ndarray], estimate: np.ndarray, spacing_mm: float):
-    """The interval (k,) of one line from its gaps (below, above) (k,) each, checked against the
-    median-filtered estimate (k,) (see neighbour_intervals), and whether each point kept its gap above."""
-    reference = running_median(line.points, estimate, line.closed, spacing_mm)
-    sides = np.column_stack([np.where(np.abs(gap - reference) <= NEIGHBOUR_TOLERANCE * reference, gap, np.nan)
-                             for gap in gaps])
+def _gap_interval(gaps: list[np.ndarray], low: np.ndarray, high: np.ndarray, reference: np.ndarray):
+    """The interval (k,) of one line from its gaps (below, above) (k,) each: the mean of those within
+    NEIGHBOUR_TOLERANCE of the range low..high (k,), else the reference (k,); and whether each point
+    kept its gap above."""
+    sides = np.column_stack([np.where((gap >= (1.0 - NEIGHBOUR_TOLERANCE) * low) & (gap <= (1.0 + NEIGHBOUR_TOLERANCE) * high),
+                                      gap, np.nan) for gap in gaps])
     found = np.isfinite(sides).sum(axis=1)
     total = np.nansum(sides, axis=1)
     return np.where(found > 0, total / np.maximum(found, 1), reference), np.isfinite(sides[:, 1])
