@@ -31,6 +31,13 @@ case share one code path (spraytaichi.compute.geodesic_windows: windows of virtu
 across edges, every value the length of a real path on the mesh, so never below the geodesic distance
 nor the straight chord).
 
+Without a metric, the default mode (exact=False) first halves every edge longer than LONG_EDGE_RATIO (3) times
+the median edge, longest edges first, until none is or the working mesh has MAX_GROWTH (4) times the input's
+vertices (GeodesicSolver's long_edge_ratio and max_growth; metric.split_long_edges). The new vertices lie on the
+input edges, so the surface and its exact distances are unchanged, but every half-edge keeps its own windows:
+the default's 3-window limit loses fewer paths across the long edges of CAD fans of thin faces. The new vertices
+are flat (no pseudo-sources unless on the boundary) and distances are returned for the input vertices.
+
 Requirements on the mesh: consistently oriented, edge-manifold and vertex-manifold (boundaries
 allowed); otherwise MeshError.
 """
@@ -38,6 +45,7 @@ allowed); otherwise MeshError.
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -54,6 +62,18 @@ def corner_angles(len_next: np.ndarray) -> np.ndarray:
     o = np.roll(len_next, -1, axis=1)  # opposite edge (v_i+1 -> v_i+2)
     cosine = (a * a + b * b - o * o) / (2.0 * a * b)
     return np.arccos(np.clip(cosine, -1.0, 1.0))
+
+
+def corner_angles_3d(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Interior angles (m, 3) rad of the faces (m, 3) from the 3-D corners (n, 3), as atan2(|cross|, dot): full
+    precision also at corners near 0 or pi, where the law of cosines keeps only half the digits."""
+    corner = vertices[faces]
+    angles = np.empty(faces.shape)
+    for i in range(3):
+        a = corner[:, (i + 1) % 3] - corner[:, i]
+        b = corner[:, (i + 2) % 3] - corner[:, i]
+        angles[:, i] = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b))
+    return angles
 
 
 def fan_coordinates(faces: np.ndarray, n_vertices: int, angles: np.ndarray):
@@ -142,6 +162,42 @@ def flat_face_message(faces: np.ndarray, len_next: np.ndarray) -> str:
             "round-off margin: merge the nearly coincident vertices or drop the face")
 
 
+# Intrinsic refinement of the default mode (metric None): every edge longer than LONG_EDGE_RATIO times the median
+# edge is halved (longest-edge bisection, metric.split_long_edges) until none is or the mesh has MAX_GROWTH times
+# the input's vertices. A halved edge lies in the input surface, so the exact distances stay the same, but each
+# half keeps its own 3 windows: on 20 of 27 CAD meshes of pybullet's data that failed issue 10's bar 1 it now holds
+# (docs/reproductions.md). No project shape has an edge beyond 2.5 times its median, so none is refined.
+LONG_EDGE_RATIO = 3.0
+MAX_GROWTH = 4.0
+
+
+def input_mean_edge(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Mean 3-D edge length (mm) of the mesh (each undirected edge once)."""
+    edges, _ = metric_module.unique_edges(faces)
+    return float(np.mean(np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)))
+
+
+def split_long_isotropic_edges(vertices: np.ndarray, faces: np.ndarray, long_edge_ratio: float | None,
+                               max_growth: float) -> metric_module.RefinedMesh:
+    """The working mesh of an isotropic solve: the input (vertices (n, 3), faces (m, 3)) with every edge longer
+    than long_edge_ratio times the median edge halved, up to max_growth * n vertices (metric.split_long_edges);
+    the input itself (as a RefinedMesh of 0 rounds) for long_edge_ratio None or where no edge is that long."""
+    def is_number(x):
+        return isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
+
+    if long_edge_ratio is not None and not (is_number(long_edge_ratio) and long_edge_ratio > 0):
+        raise GeodesicError(f"long_edge_ratio must be a positive number or None, got {long_edge_ratio!r}")
+    if not (is_number(max_growth) and max_growth >= 1.0):
+        raise GeodesicError(f"max_growth must be a number >= 1, got {max_growth!r}")
+    edges, _ = metric_module.unique_edges(faces)
+    lengths = np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
+    limit = np.inf if long_edge_ratio is None else float(long_edge_ratio) * float(np.median(lengths))
+    if not (lengths > limit).any():
+        return metric_module.RefinedMesh(vertices, faces, np.zeros((len(vertices), 0)), np.arange(len(faces)),
+                                         len(vertices), 0)
+    return metric_module.split_long_edges(vertices, faces, limit, max_vertices=int(max_growth * len(vertices)))
+
+
 class GeodesicSolver:
     """Geodesic distances on one mesh, set up once and solved for many source sets.
 
@@ -157,10 +213,16 @@ class GeodesicSolver:
     as needed): the exact polyhedral distance up to round-off, for 1.4-2.2x the time on noisy and CAD meshes
     and more (7-42x on a torus of 5,400-86,400 faces) where many vertices are nearly flat saddles (see
     spraytaichi.compute.geodesic_windows and docs/reproductions.md, issue 10).
+
+    long_edge_ratio, max_growth (default mode without a metric only; see the module docstring): edges longer
+    than long_edge_ratio times the median edge are halved until none is or the working mesh has max_growth
+    times the input's vertices; long_edge_ratio None keeps the input mesh. The exact mode never splits: its
+    distances are exact on the input already. split_rounds: the rounds of splitting done (metric or length).
     """
 
     def __init__(self, vertices, faces, metric=None, *, split_threshold: float = 0.25, max_split_rounds: int = 6,
-                 exact: bool = False):
+                 exact: bool = False, long_edge_ratio: float | None = LONG_EDGE_RATIO,
+                 max_growth: float = MAX_GROWTH):
         from ..compute.geodesic_windows import WindowMesh
 
         if not isinstance(exact, (bool, np.bool_)):
@@ -173,11 +235,14 @@ class GeodesicSolver:
         self.input_faces = faces
         self.input_vertices = vertices
         if metric is None:
-            work_vertices, work_faces = vertices, faces
-            self.parent_face = np.arange(len(faces))
-            edges, face_edges = metric_module.unique_edges(faces)
-            lengths = np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
-            self.split_rounds = 0
+            ratio = None if self.exact else long_edge_ratio
+            refined = split_long_isotropic_edges(vertices, faces, ratio, max_growth)
+            work_vertices, work_faces, self.parent_face = refined.vertices, refined.faces, refined.parent_face
+            self.split_rounds = refined.rounds
+            flat = np.arange(len(work_vertices)) >= len(vertices)  # added inside input edges: flat by construction
+            edges, face_edges = metric_module.unique_edges(work_faces)
+            lengths = np.linalg.norm(work_vertices[edges[:, 1]] - work_vertices[edges[:, 0]], axis=1)
+            mean_edge_3d = input_mean_edge(vertices, faces)
         else:
             tensors = metric_module.check_metric(metric, len(vertices))
             refined = metric_module.split_edges(vertices, faces, tensors, threshold=split_threshold,
@@ -185,7 +250,10 @@ class GeodesicSolver:
             work_vertices, work_faces, self.parent_face = refined.vertices, refined.faces, refined.parent_face
             edges, face_edges = metric_module.unique_edges(work_faces)
             lengths = metric_module.scaled_edge_lengths(work_vertices, edges, refined.tensors)
+            mean_edge_3d = float(np.mean(np.linalg.norm(work_vertices[edges[:, 1]] - work_vertices[edges[:, 0]],
+                                                        axis=1)))
             self.split_rounds = refined.rounds
+            flat = np.zeros(len(work_vertices), dtype=bool)  # a split vertex's angle sum follows the metric
         if (lengths <= 0).any():
             e = edges[np.flatnonzero(lengths <= 0)[0]]
             raise MeshError(f"edge ({int(e[0])}, {int(e[1])}) has zero length")
@@ -195,18 +263,22 @@ class GeodesicSolver:
         except GeodesicError:
             if metric is not None:
                 raise
-            raise MeshError(flat_face_message(faces, lengths[face_edges])) from None
+            raise MeshError(flat_face_message(work_faces, lengths[face_edges])) from None
         self.vertices = work_vertices
         self.faces = work_faces
         self.len_next = lengths[face_edges]  # (M, 3) metric length of edge v_i -> v_i+1
-        self.angles = corner_angles(self.len_next)
+        # split faces: corners near pi (a thin face's long edge halved), where only the 3-D angles are exact enough
+        # (with the law of cosines paths fell up to 5e-9 relative below the chord on laikago's chassis)
+        refined_isotropic = metric is None and len(work_faces) > len(faces)
+        self.angles = corner_angles_3d(work_vertices, work_faces) if refined_isotropic else corner_angles(self.len_next)
         _, _, theta_sum, boundary = fan_coordinates(work_faces, len(work_vertices), self.angles)
         self.layout = face_layouts(self.len_next, self.angles)
-        self.mean_edge_3d = float(np.mean(np.linalg.norm(
-            work_vertices[edges[:, 1]] - work_vertices[edges[:, 0]], axis=1)))
-        # shortest paths bend only at saddle and boundary vertices: those start windows of their own
-        bends = boundary | (theta_sum > 2.0 * np.pi * (1.0 + 1e-9))
-        self.saddle_fraction = float(np.mean(theta_sum[~boundary] > 2.0 * np.pi)) if (~boundary).any() else 0.0
+        self.mean_edge_3d = mean_edge_3d
+        # shortest paths bend only at saddle and boundary vertices: those start windows of their own (a vertex
+        # added inside an input edge is flat, though its angle sum may round above 2 pi next to a sliver face)
+        bends = boundary | ((theta_sum > 2.0 * np.pi * (1.0 + 1e-9)) & ~flat)
+        counted = ~boundary & ~flat
+        self.saddle_fraction = float(np.mean(theta_sum[counted] > 2.0 * np.pi)) if counted.any() else 0.0
         self._mesh = WindowMesh(self.layout, self.len_next, work_faces, len(work_vertices), pseudo_sources=bends,
                                 exact=self.exact)
         self._seed_mesh = SeedMesh(work_vertices, work_faces, self.layout, self.len_next, self._mesh.twin,

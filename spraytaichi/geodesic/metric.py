@@ -18,6 +18,9 @@ t at v is t^T D_v t.
   edges of a face is shortened to that bound (repeated, since an edge belongs to two faces); if a
   triangle still fails, GeodesicError.
 
+- Splitting long edges (the isotropic case, `split_long_edges`): longest-edge bisection at the 3-D midpoint of
+  every edge above a length, so the refined mesh is the same polyhedral surface.
+
 Plain numpy; written here because no library does edge scaling of per-vertex tensors.
 """
 
@@ -167,12 +170,47 @@ def _independent_edges(candidates: np.ndarray, face_edges: np.ndarray, n_edges: 
     return np.asarray(chosen, dtype=np.int64)
 
 
+def split_long_edges(vertices: np.ndarray, faces: np.ndarray, max_length: float, max_vertices: int
+                     ) -> RefinedMesh:
+    """Longest-edge bisection of every edge longer than max_length mm (the isotropic case's refinement).
+
+    vertices (n, 3), faces (m, 3) consistently oriented. An edge is split at its 3-D midpoint (a point of
+    the input surface, so the polyhedral surface and its exact distances are unchanged) when it is longer
+    than max_length and the longest edge of each of its faces (ties broken by edge index), so no two edges
+    split in one round share a face and no face is cut across a shorter edge. Rounds repeat until no edge is
+    longer than max_length or the next round would take the mesh beyond max_vertices (then the longest are
+    split first and the rest stay). Returns a RefinedMesh whose tensors are an (N, 0) placeholder.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    n_original = len(vertices)
+    parent = np.arange(len(faces))
+    rounds = 0
+    while len(vertices) < max_vertices:
+        edges, face_edges = unique_edges(faces)
+        length = np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
+        if not (length > max_length).any():
+            break
+        # rank of every edge by (length, index): an edge is split where it holds the top rank of all its faces
+        rank = np.empty(len(edges), dtype=np.int64)
+        rank[np.lexsort((np.arange(len(edges)), length))] = np.arange(len(edges))
+        top = face_edges[np.arange(len(faces)), np.argmax(rank[face_edges], axis=1)]
+        is_top_everywhere = np.ones(len(edges), dtype=bool)
+        np.logical_and.at(is_top_everywhere, face_edges.ravel(), np.repeat(top, 3) == face_edges.ravel())
+        chosen = np.flatnonzero(is_top_everywhere & (length > max_length))
+        chosen = chosen[np.argsort(-length[chosen], kind="stable")][: max_vertices - len(vertices)]
+        vertices, faces, _, parent = _split_chosen(vertices, faces, None, parent, edges, face_edges, chosen)
+        rounds += 1
+    return RefinedMesh(vertices, faces, np.zeros((len(vertices), 0)), parent, n_original, rounds)
+
+
 def _split_chosen(vertices, faces, tensors, parent, edges, face_edges, chosen):
-    """Split the chosen edges at their midpoints; each face holds at most one chosen edge."""
+    """Split the chosen edges at their midpoints; each face holds at most one chosen edge. tensors: (n, 3, 3)
+    interpolated to the new vertices, or None (returned as None)."""
     new_index = np.full(len(edges), -1, dtype=np.int64)
     new_index[chosen] = len(vertices) + np.arange(len(chosen))
     mid = 0.5 * (vertices[edges[chosen, 0]] + vertices[edges[chosen, 1]])
-    mid_tensor = 0.5 * (tensors[edges[chosen, 0]] + tensors[edges[chosen, 1]])
+    mid_tensor = None if tensors is None else 0.5 * (tensors[edges[chosen, 0]] + tensors[edges[chosen, 1]])
     split_at = new_index[face_edges]  # (m, 3): new vertex on edge (v_i, v_i+1) or -1
     has = (split_at >= 0).any(axis=1)
     corner = np.argmax(split_at >= 0, axis=1)
@@ -185,4 +223,5 @@ def _split_chosen(vertices, faces, tensors, parent, edges, face_edges, chosen):
     kept = faces[~has]
     new_faces = np.concatenate([kept, np.column_stack([a, x, c]), np.column_stack([x, b, c])])
     new_parent = np.concatenate([parent[~has], parent[rows], parent[rows]])
-    return (np.concatenate([vertices, mid]), new_faces, np.concatenate([tensors, mid_tensor]), new_parent)
+    new_tensors = None if tensors is None else np.concatenate([tensors, mid_tensor])
+    return np.concatenate([vertices, mid]), new_faces, new_tensors, new_parent
