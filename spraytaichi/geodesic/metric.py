@@ -187,19 +187,26 @@ def split_long_edges(vertices: np.ndarray, faces: np.ndarray, max_length: float,
     parent = np.arange(len(faces))
     rounds = 0
     while len(vertices) < max_vertices:
-        edges, face_edges = unique_edges(faces)
-        length = np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
-        if not (length > max_length).any():
+        corner = vertices[faces]
+        face_long = (np.linalg.norm(np.roll(corner, -1, axis=1) - corner, axis=2) > max_length).any(axis=1)
+        if not face_long.any():
             break
+        # only the faces with a long edge take part: every face of a long edge is one of them
+        sub = faces[face_long]
+        edges, face_edges = unique_edges(sub)
+        length = np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
         # rank of every edge by (length, index): an edge is split where it holds the top rank of all its faces
         rank = np.empty(len(edges), dtype=np.int64)
-        rank[np.lexsort((np.arange(len(edges)), length))] = np.arange(len(edges))
-        top = face_edges[np.arange(len(faces)), np.argmax(rank[face_edges], axis=1)]
-        is_top_everywhere = np.ones(len(edges), dtype=bool)
-        np.logical_and.at(is_top_everywhere, face_edges.ravel(), np.repeat(top, 3) == face_edges.ravel())
+        rank[np.argsort(length, kind="stable")] = np.arange(len(edges))
+        top = face_edges[np.arange(len(sub)), np.argmax(rank[face_edges], axis=1)]
+        is_top_everywhere = (np.bincount(top, minlength=len(edges))
+                             == np.bincount(face_edges.ravel(), minlength=len(edges)))
         chosen = np.flatnonzero(is_top_everywhere & (length > max_length))
         chosen = chosen[np.argsort(-length[chosen], kind="stable")][: max_vertices - len(vertices)]
-        vertices, faces, _, parent = _split_chosen(vertices, faces, None, parent, edges, face_edges, chosen)
+        vertices, split_faces, _, split_parent = _split_chosen(vertices, sub, None, parent[face_long], edges,
+                                                               face_edges, chosen)
+        faces = np.concatenate([faces[~face_long], split_faces])
+        parent = np.concatenate([parent[~face_long], split_parent])
         rounds += 1
     return RefinedMesh(vertices, faces, np.zeros((len(vertices), 0)), parent, n_original, rounds)
 
