@@ -165,8 +165,11 @@ def flat_face_message(faces: np.ndarray, len_next: np.ndarray) -> str:
 # Intrinsic refinement of the default mode (metric None): every edge longer than LONG_EDGE_RATIO times the median
 # edge is halved (longest-edge bisection, metric.split_long_edges) until none is or the mesh has MAX_GROWTH times
 # the input's vertices. A halved edge lies in the input surface, so the exact distances stay the same, but each
-# half keeps its own 3 windows: on 20 of 27 CAD meshes of pybullet's data that failed issue 10's bar 1 it now holds
-# (docs/reproductions.md). No project shape has an edge beyond 2.5 times its median, so none is refined.
+# half keeps its own 3 windows. Of the 179 unseen meshes of issue 10's survey (pybullet's data, trimesh primitives)
+# 170 meet bar 1 so (151 before; one got worse: the differential's motor cover, faces with angles of 1e-6
+# degrees), for a median 1.4x the CPU time per solve on the 158 that are refined (up to 6.7x; the exact mode is
+# not refined: it is exact already, and splitting made it no faster). No project shape has an edge beyond 2.5
+# times its median, so none is refined.
 LONG_EDGE_RATIO = 3.0
 MAX_GROWTH = 4.0
 

@@ -202,6 +202,8 @@ def split_long_edges(vertices: np.ndarray, faces: np.ndarray, max_length: float,
         is_top_everywhere = (np.bincount(top, minlength=len(edges))
                              == np.bincount(face_edges.ravel(), minlength=len(edges)))
         chosen = np.flatnonzero(is_top_everywhere & (length > max_length))
+        if not len(chosen):  # cannot happen (the longest edge tops its faces); a guard against looping forever
+            break
         chosen = chosen[np.argsort(-length[chosen], kind="stable")][: max_vertices - len(vertices)]
         vertices, split_faces, _, split_parent = _split_chosen(vertices, sub, None, parent[face_long], edges,
                                                                face_edges, chosen)
