@@ -15,7 +15,7 @@ import pytest
 import trimesh
 
 from spraytaichi.errors import GeodesicError
-from spraytaichi.geodesic.distance import LONG_EDGE_RATIO, GeodesicSolver
+from spraytaichi.geodesic.distance import LONG_EDGE_RATIO, SPLIT_VERTICES_EMIT, GeodesicSolver
 from spraytaichi.geodesic.metric import split_long_edges, unique_edges
 from spraytaichi.surface.mesh import load_surface
 from spraytaichi.surface.panels import cad_panel, wavy_panel
@@ -115,7 +115,9 @@ def test_project_shapes_are_not_refined():
         assert lengths.max() <= 2.5 * np.median(lengths) < LONG_EDGE_RATIO * np.median(lengths)
 
 
-def test_new_vertices_are_flat_and_not_pseudo_sources(taichi_cpu):
+def test_new_vertices_are_flat_and_start_windows(taichi_cpu):
+    """The vertices added lie inside input edges of a closed mesh: angle sum 2 pi. They start windows of their
+    own (SPLIT_VERTICES_EMIT), the input vertices as before (saddle and boundary vertices)."""
     vertices, faces = pybullet_mesh("quadruped/microtaur/channel_4inch.stl")
     solver = GeodesicSolver(vertices, faces)
     n = len(vertices)
@@ -124,7 +126,9 @@ def test_new_vertices_are_flat_and_not_pseudo_sources(taichi_cpu):
     # the angle sum of every new interior vertex is 2 pi (it lies inside an input edge of a closed mesh)
     theta = np.bincount(solver.faces.ravel(), weights=solver.angles.ravel(), minlength=len(solver.vertices))
     assert np.abs(theta[n:] - 2.0 * np.pi).max() < 1e-9
-    assert not solver._mesh.pseudo_sources[n:].any()
+    assert SPLIT_VERTICES_EMIT and solver._mesh.pseudo_sources[n:].all()
+    plain = GeodesicSolver(vertices, faces, long_edge_ratio=None)
+    assert np.array_equal(solver._mesh.pseudo_sources[:n], plain._mesh.pseudo_sources)
     assert GeodesicSolver(vertices, faces, long_edge_ratio=None).split_rounds == 0
     assert GeodesicSolver(vertices, faces, exact=True).split_rounds == 0
 
