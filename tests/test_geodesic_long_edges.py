@@ -115,9 +115,10 @@ def test_project_shapes_are_not_refined():
         assert lengths.max() <= 2.5 * np.median(lengths) < LONG_EDGE_RATIO * np.median(lengths)
 
 
-def test_new_vertices_are_flat_and_start_windows(taichi_cpu):
+def test_new_vertices_are_flat_and_start_windows_only_when_asked(taichi_cpu):
     """The vertices added lie inside input edges of a closed mesh: angle sum 2 pi. They start windows of their
-    own (SPLIT_VERTICES_EMIT), the input vertices as before (saddle and boundary vertices)."""
+    own exactly where SPLIT_VERTICES_EMIT (whatever their angle sum rounds to), the input vertices as before
+    (saddle and boundary vertices)."""
     vertices, faces = pybullet_mesh("quadruped/microtaur/channel_4inch.stl")
     solver = GeodesicSolver(vertices, faces)
     n = len(vertices)
@@ -126,7 +127,7 @@ def test_new_vertices_are_flat_and_start_windows(taichi_cpu):
     # the angle sum of every new interior vertex is 2 pi (it lies inside an input edge of a closed mesh)
     theta = np.bincount(solver.faces.ravel(), weights=solver.angles.ravel(), minlength=len(solver.vertices))
     assert np.abs(theta[n:] - 2.0 * np.pi).max() < 1e-9
-    assert SPLIT_VERTICES_EMIT and solver._mesh.pseudo_sources[n:].all()
+    assert (solver._mesh.pseudo_sources[n:] == int(SPLIT_VERTICES_EMIT)).all()
     plain = GeodesicSolver(vertices, faces, long_edge_ratio=None)
     assert np.array_equal(solver._mesh.pseudo_sources[:n], plain._mesh.pseudo_sources)
     assert GeodesicSolver(vertices, faces, long_edge_ratio=None).split_rounds == 0

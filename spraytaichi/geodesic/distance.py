@@ -36,7 +36,7 @@ the median edge, longest edges first, until none is or the working mesh has MAX_
 vertices (GeodesicSolver's long_edge_ratio and max_growth; metric.split_long_edges). The new vertices lie on the
 input edges, so the surface and its exact distances are unchanged, but every half-edge keeps its own windows:
 the default's 3-window limit loses fewer paths across the long edges of CAD fans of thin faces. The new vertices
-are flat but start windows of their own (SPLIT_VERTICES_EMIT); distances are returned for the input vertices.
+are flat and start no windows of their own (SPLIT_VERTICES_EMIT); distances are returned for the input vertices.
 
 Requirements on the mesh: consistently oriented, edge-manifold and vertex-manifold (boundaries
 allowed); otherwise MeshError.
@@ -166,16 +166,18 @@ def flat_face_message(faces: np.ndarray, len_next: np.ndarray) -> str:
 # edge is halved (longest-edge bisection, metric.split_long_edges) until none is or the mesh has MAX_GROWTH times
 # the input's vertices. A halved edge lies in the input surface, so the exact distances stay the same, but each
 # half keeps its own 3 windows. Of the 179 unseen meshes of issue 10's survey (pybullet's data, trimesh primitives)
-# 173 meet bar 1 so (151 before), for a median 1.8x the CPU time per solve on the 158 that are refined (up to 11x:
-# the microtaur channel, 92 -> 1,051 ms, where the exact mode takes 254 ms). The exact mode is not refined: it is
-# exact already, and splitting made it slower (differential ring 47 -> 86 s). No project shape has an edge beyond
-# 2.5 times its median, so none is refined.
+# 170 meet bar 1 so (151 before), for a median 1.4x the CPU time per solve on the 158 that are refined (up to 6.7x:
+# the microtaur channel, 92 -> 529 ms, where the exact mode takes 254 ms). Two got worse: the differential's spider
+# (0.65 -> 1.61 % mean) and motor cover (0.29 -> 2.15 %, now failing). The exact mode is not refined: it is exact
+# already, and splitting made it slower (differential ring 47 -> 86 s). No project shape has an edge beyond 2.5
+# times its median, so none is refined.
 LONG_EDGE_RATIO = 3.0
 MAX_GROWTH = 4.0
-# The vertices added start windows of their own (as saddle vertices do): 173 instead of 170 of the 179 meshes meet
-# bar 1, and none that met it before fails (with flat new vertices that start none, the differential's spider got
-# worse, 0.65 -> 1.61 % mean, and its motor cover failed), for a median 1.8x instead of 1.4x the CPU time.
-SPLIT_VERTICES_EMIT = True
+# Whether the vertices added start windows of their own (as saddle vertices do). True: 173 of the 179 meshes meet
+# bar 1 and none gets worse (spider 0.28 %, motor cover 0.22 %), for a median 1.8x the CPU time (up to 11x: the
+# channel 1,051 ms), and the bicycle wheel processes 1.604 windows per half-edge, above the 1.6 of
+# tests/test_geodesic_saddle_meshes.py. Off (they are flat: no path needs to bend there) until that is decided.
+SPLIT_VERTICES_EMIT = False
 
 
 def input_mean_edge(vertices: np.ndarray, faces: np.ndarray) -> float:
@@ -281,12 +283,11 @@ class GeodesicSolver:
         _, _, theta_sum, boundary = fan_coordinates(work_faces, len(work_vertices), self.angles)
         self.layout = face_layouts(self.len_next, self.angles)
         self.mean_edge_3d = mean_edge_3d
-        # shortest paths bend only at saddle and boundary vertices: those start windows of their own. So do the
-        # vertices added inside input edges (flat, so no path needs them): their windows are real paths and
-        # recover some of those the 3-window limit loses (SPLIT_VERTICES_EMIT)
-        bends = boundary | (theta_sum > 2.0 * np.pi * (1.0 + 1e-9))
-        if SPLIT_VERTICES_EMIT:
-            bends = bends | flat
+        # shortest paths bend only at saddle and boundary vertices: those start windows of their own. A vertex
+        # added inside an input edge is flat, though its angle sum may round above 2 pi next to a sliver face: it
+        # starts windows only where SPLIT_VERTICES_EMIT (they are real paths that recover some of those lost)
+        saddle = theta_sum > 2.0 * np.pi * (1.0 + 1e-9)
+        bends = boundary | saddle | flat if SPLIT_VERTICES_EMIT else boundary | (saddle & ~flat)
         counted = ~boundary & ~flat
         self.saddle_fraction = float(np.mean(theta_sum[counted] > 2.0 * np.pi)) if counted.any() else 0.0
         self._mesh = WindowMesh(self.layout, self.len_next, work_faces, len(work_vertices), pseudo_sources=bends,
