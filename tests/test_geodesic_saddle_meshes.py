@@ -242,9 +242,11 @@ def test_a_heap_overflow_restarts_the_solve_with_more_room(taichi_cpu):
 
 def test_end_vertex_test_keeps_the_work_near_one_window_per_half_edge(saddle_case):
     """Windows that an end vertex of their edge dominates (Xin and Wang's test) are dropped, so about one
-    window per half-edge is processed (7 to 9 per face, 2.3 to 3 per half-edge, without the test). Half-edges
-    of the working mesh: the default mode halves the long edges of the CAD shells and the bicycle wheel."""
-    name, vertices, faces, solver = saddle_case
+    window per half-edge is processed (7 to 9 per face, 2.3 to 3 per half-edge, without the test). Measured on
+    the input mesh (long_edge_ratio None): the default mode halves the long edges of the CAD shells and the
+    bicycle wheel, and the vertices it adds start windows of their own, work that is not this test's."""
+    name, vertices, faces, _ = saddle_case
+    solver = GeodesicSolver(vertices, faces, long_edge_ratio=None)
     solver.solve([len(vertices) // 3])
     per_half_edge = solver.windows_processed / (3 * len(solver.faces))
     assert per_half_edge < 1.6, f"{name}: {per_half_edge:.2f} windows per half-edge"

@@ -36,7 +36,8 @@ the median edge, longest edges first, until none is or the working mesh has MAX_
 vertices (GeodesicSolver's long_edge_ratio and max_growth; metric.split_long_edges). The new vertices lie on the
 input edges, so the surface and its exact distances are unchanged, but every half-edge keeps its own windows:
 the default's 3-window limit loses fewer paths across the long edges of CAD fans of thin faces. The new vertices
-are flat and start no windows of their own (SPLIT_VERTICES_EMIT); distances are returned for the input vertices.
+are flat but start windows of their own, as saddle vertices do (SPLIT_VERTICES_EMIT); distances are returned for
+the input vertices.
 
 Requirements on the mesh: consistently oriented, edge-manifold and vertex-manifold (boundaries
 allowed); otherwise MeshError.
@@ -165,19 +166,17 @@ def flat_face_message(faces: np.ndarray, len_next: np.ndarray) -> str:
 # Intrinsic refinement of the default mode (metric None): every edge longer than LONG_EDGE_RATIO times the median
 # edge is halved (longest-edge bisection, metric.split_long_edges) until none is or the mesh has MAX_GROWTH times
 # the input's vertices. A halved edge lies in the input surface, so the exact distances stay the same, but each
-# half keeps its own 3 windows. Of the 179 unseen meshes of issue 10's survey (pybullet's data, trimesh primitives)
-# 170 meet bar 1 so (151 before), for a median 1.4x the CPU time per solve on the 158 that are refined (up to 6.7x:
-# the microtaur channel, 92 -> 529 ms, where the exact mode takes 254 ms). Two got worse: the differential's spider
-# (0.65 -> 1.61 % mean) and motor cover (0.29 -> 2.15 %, now failing). The exact mode is not refined: it is exact
-# already, and splitting made it slower (differential ring 47 -> 86 s). No project shape has an edge beyond 2.5
-# times its median, so none is refined.
+# half keeps its own 3 windows, and the vertex added starts windows of its own (SPLIT_VERTICES_EMIT), as a saddle
+# vertex does: the end-vertex test drops windows that such a vertex dominates, so without its own windows the
+# paths through it would be lost (the differential's motor cover went 0.29 -> 2.15 % mean so). Of the 179 unseen
+# meshes of issue 10's survey (pybullet's data, trimesh primitives) 173 meet bar 1 so (151 unrefined) and none
+# gets worse, for a median 1.8x the CPU time per solve on the 158 that are refined (up to 11x: the microtaur
+# channel, 92 -> 1,051 ms, where the exact mode takes 254 ms). The exact mode is not refined: it is exact already,
+# and splitting made it slower (differential ring 47 -> 86 s). No project shape has an edge beyond 2.5 times its
+# median, so none is refined.
 LONG_EDGE_RATIO = 3.0
 MAX_GROWTH = 4.0
-# Whether the vertices added start windows of their own (as saddle vertices do). True: 173 of the 179 meshes meet
-# bar 1 and none gets worse (spider 0.28 %, motor cover 0.22 %), for a median 1.8x the CPU time (up to 11x: the
-# channel 1,051 ms), and the bicycle wheel processes 1.604 windows per half-edge, above the 1.6 of
-# tests/test_geodesic_saddle_meshes.py. Off (they are flat: no path needs to bend there) until that is decided.
-SPLIT_VERTICES_EMIT = False
+SPLIT_VERTICES_EMIT = True
 
 
 def input_mean_edge(vertices: np.ndarray, faces: np.ndarray) -> float:
@@ -284,8 +283,8 @@ class GeodesicSolver:
         self.layout = face_layouts(self.len_next, self.angles)
         self.mean_edge_3d = mean_edge_3d
         # shortest paths bend only at saddle and boundary vertices: those start windows of their own. A vertex
-        # added inside an input edge is flat, though its angle sum may round above 2 pi next to a sliver face: it
-        # starts windows only where SPLIT_VERTICES_EMIT (they are real paths that recover some of those lost)
+        # added inside an input edge is flat (its angle sum may round above 2 pi next to a sliver face), but starts
+        # windows where SPLIT_VERTICES_EMIT: the end-vertex test drops what it dominates
         saddle = theta_sum > 2.0 * np.pi * (1.0 + 1e-9)
         bends = boundary | saddle | flat if SPLIT_VERTICES_EMIT else boundary | (saddle & ~flat)
         counted = ~boundary & ~flat
