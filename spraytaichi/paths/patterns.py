@@ -14,7 +14,8 @@ jump. The path interval omega (used for spray speeds by Eq. 3.8) is the width of
 stands for: the mean of its distances to the nearest lines one iso-level below and one above
 (`neighbour_intervals`). Where a neighbour level is missing or far off (a line's end, the last line)
 the one side found is used, and with neither the iso-value spacing divided by the distance function's
-gradient norm on the point's face. That gradient estimate alone is too noisy for speeds: a piecewise
+gradient norm on the point's face (which also decides whether a neighbour is far off; on the loops round
+a top of the field it is ridge-corrected, see `path_intervals`). That gradient estimate alone is too noisy for speeds: a piecewise
 linear distance on an irregular mesh has |grad d| off by 2-4 % on many faces (up to 15 %) even where the
 exact distance has |grad d| = 1, and the gun speed would follow that noise.
 """
@@ -225,7 +226,7 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
     """Passes beside the part wherever a line has no neighbour line on one side (k = 1..count).
 
     A point whose nearest line one level below (above) is more than (1 + NEIGHBOUR_TOLERANCE) gradient
-    intervals away is the last line on that side: the part ends there, or the line runs into an edge
+    intervals (plain, as the check in `path_intervals`) away is the last line on that side: the part ends there, or the line runs into an edge
     that the isolines meet at an angle (the far edge of a part whose distance varies along that edge).
     Such points are copied k * spacing against (along) the distance gradient, and of the copies only the
     points that leave the part are kept (a copy over the part would spray it twice; a point whose k-th
@@ -238,7 +239,7 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
     if count <= 0 or not lines:
         return []
     level, searches = level_searches(lines, spacing_mm)
-    estimates = gradient_intervals(surface, dist, lines, spacing_mm)
+    estimates = gradient_intervals(surface, dist, lines, spacing_mm, ridge_corrected=False)
     # the sides of the lines that have no neighbour there: (line, sign, points alone on that side, g)
     sides = []
     for line, key, estimate in zip(lines, level, estimates):
@@ -400,8 +401,7 @@ def contour_parallel(surface, spacing_mm: float, *, spiral: bool = False, first_
     for line in outside:
         passes_of.setdefault(id(line.source), []).append(line)
     loops = outside + lines
-    interval_of = dict(zip(map(id, loops), neighbour_intervals(loops, spacing_mm,
-                                                               gradient_intervals(surface, dist, loops, spacing_mm))))
+    interval_of = dict(zip(map(id, loops), path_intervals(surface, dist, loops, spacing_mm)))
     spirals, weights, intervals = [], [], []
     centre = _seed_point(surface, seed)
     lowest = min((line.value for line in lines), default=None)
@@ -546,15 +546,40 @@ def _values_at_parameter(loop: np.ndarray, values: np.ndarray, s: np.ndarray) ->
     return np.interp(s, knots, np.append(values, values[0]))
 
 
-def gradient_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float) -> list[np.ndarray]:
-    """spacing / |grad dist| on each point's face (ridge-corrected), (k_i,) mm per line: the fallback
-    path interval where a line has no neighbour line."""
-    norm = _ridge_corrected_norm(surface.faces,
-                                 np.linalg.norm(face_gradients(surface.vertices, surface.faces, dist), axis=1))
+def path_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float) -> list[np.ndarray]:
+    """The path interval (k_i,) mm of each point of each line: `neighbour_intervals` with the plain and
+    the ridge-corrected gradient intervals as its two estimates.
+
+    Why both: the ridge correction (`_ridge_corrected_norm`, a maximum over neighbouring faces) lifts the
+    faces that under-read |grad d|: across a ridge of the field (the medial axis, where isolines have
+    corners) and along the seed and the rim of meshes with slivers. It is right where the estimate
+    becomes the interval of a whole line, a loop round a top of the distance (the centre of a
+    contour-parallel path), all of whose faces straddle the medial axis. But a maximum also turns noise
+    into a bias: beside a ridge of a distance from a curved seed (where the isolines of a zigzag meet in
+    V corners) the fast geodesic mode's distance overshoots unevenly and |grad d| reads up to 1.25 there,
+    the corrected reference came out 8-17 % short, the true gap to the neighbour line (one spacing) was
+    rejected, and the gun ran 8-17 % too fast along the ridge. So a gap counts wherever it is near
+    either estimate, and a point without one keeps the plain estimate, which is unbiased there (and on
+    the faces across the ridge, where the piecewise linear isolines cut the V corners, reads their
+    real, wider spacing).
+    """
+    plain = gradient_intervals(surface, dist, lines, spacing_mm, ridge_corrected=False)
+    return neighbour_intervals(lines, spacing_mm, plain, corrected=gradient_intervals(surface, dist, lines, spacing_mm))
+
+
+def gradient_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float,
+                       ridge_corrected: bool = True) -> list[np.ndarray]:
+    """spacing / |grad dist| on each point's face, (k_i,) mm per line: an estimate of the path interval
+    (ridge_corrected: with the faces across a ridge of the field given their neighbours' norm, see
+    `_ridge_corrected_norm`; never longer than the plain one)."""
+    norm = np.linalg.norm(face_gradients(surface.vertices, surface.faces, dist), axis=1)
+    if ridge_corrected:
+        norm = _ridge_corrected_norm(surface.faces, norm)
     return [spacing_mm / np.maximum(norm[line.face], 1e-12) for line in lines]
 
 
-def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[np.ndarray]) -> list[np.ndarray]:
+def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[np.ndarray],
+                        corrected: list[np.ndarray] | None = None) -> list[np.ndarray]:
     """The path interval (k_i,) mm at each point of each line: the mean of its distances to the nearest
     line one iso-level below (value - spacing_mm) and one above (value + spacing_mm), i.e. the width of
     the strip between the midlines to its neighbours.
@@ -566,6 +591,12 @@ def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[
     while the loops are one spacing apart); with both sides left out the point keeps the reference.
     Parallel lines w apart give w, concentric circles w apart give w, a fan of lines through a point
     gives r sin(angle step) to first order.
+
+    corrected (k_i,) per line: a second estimate (the ridge-corrected one, see path_intervals). A side
+    then counts when it lies within the tolerance of the range between the two references, and a point
+    with neither side keeps the fallback's; except on a loop round a top of the field (a closed line
+    none of whose points has a neighbour one level up), which is checked against, and keeps, the
+    corrected reference alone.
     """
     if not np.isfinite(spacing_mm) or spacing_mm <= 0:
         raise PathError(f"the path spacing must be a positive number of mm, got {spacing_mm}")
@@ -573,17 +604,28 @@ def neighbour_intervals(lines: list[Isoline], spacing_mm: float, fallback: list[
         return []
     level, searches = level_searches(lines, spacing_mm)
     result = []
-    for line, key, estimate in zip(lines, level, fallback):
-        reference = running_median(line.points, estimate, line.closed, spacing_mm)
-        sides = []
-        for other in (key - 1, key + 1):
-            gap = searches[other].distance(line.points) if other in searches else np.full(len(line), np.inf)
-            sides.append(np.where(np.abs(gap - reference) <= NEIGHBOUR_TOLERANCE * reference, gap, np.nan))
-        sides = np.column_stack(sides)
-        found = np.isfinite(sides).sum(axis=1)
-        total = np.nansum(sides, axis=1)
-        result.append(np.where(found > 0, total / np.maximum(found, 1), reference))
+    for number, (line, key) in enumerate(zip(lines, level)):
+        gaps = [searches[other].distance(line.points) if other in searches else np.full(len(line), np.inf)
+                for other in (key - 1, key + 1)]
+        reference = running_median(line.points, fallback[number], line.closed, spacing_mm)
+        second = reference if corrected is None else running_median(line.points, corrected[number], line.closed,
+                                                                      spacing_mm)
+        interval, above = _gap_interval(gaps, np.minimum(reference, second), np.maximum(reference, second), reference)
+        if line.closed and corrected is not None and not above.any():
+            interval, _ = _gap_interval(gaps, second, second, second)
+        result.append(interval)
     return result
+
+
+def _gap_interval(gaps: list[np.ndarray], low: np.ndarray, high: np.ndarray, reference: np.ndarray):
+    """The interval (k,) of one line from its gaps (below, above) (k,) each: the mean of those within
+    NEIGHBOUR_TOLERANCE of the range low..high (k,), else the reference (k,); and whether each point
+    kept its gap above."""
+    sides = np.column_stack([np.where((gap >= (1.0 - NEIGHBOUR_TOLERANCE) * low) & (gap <= (1.0 + NEIGHBOUR_TOLERANCE) * high),
+                                      gap, np.nan) for gap in gaps])
+    found = np.isfinite(sides).sum(axis=1)
+    total = np.nansum(sides, axis=1)
+    return np.where(found > 0, total / np.maximum(found, 1), reference), np.isfinite(sides[:, 1])
 
 
 def running_median(points: np.ndarray, values: np.ndarray, closed: bool, window_mm: float) -> np.ndarray:
@@ -645,14 +687,14 @@ def _join_segments(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: 
                    weights: list[np.ndarray] | None = None,
                    intervals: list[np.ndarray] | None = None) -> SurfacePath:
     """The lines in tour order as one SurfacePath; weights: the spray weight per point of each line (or
-    1); intervals: the path interval per point of each line (default: `neighbour_intervals`)."""
+    1); intervals: the path interval per point of each line (default: `path_intervals`)."""
     if not lines:
         raise PathError("the distance field has no isolines at the requested spacing")
     segments = [line.points for line in lines]
     closed = [line.closed for line in lines]
     steps = order_segments(segments, closed)
     if intervals is None:
-        intervals = neighbour_intervals(lines, spacing_mm, gradient_intervals(surface, dist, lines, spacing_mm))
+        intervals = path_intervals(surface, dist, lines, spacing_mm)
     parts = {key: [] for key in ("points", "face", "bary", "normals", "segment", "iso_value", "on_surface",
                                  "spray_weight", "interval")}
     for number, step in enumerate(steps):
@@ -678,7 +720,9 @@ def _ridge_corrected_norm(faces: np.ndarray, values: np.ndarray) -> np.ndarray:
     corners) the linear gradient averages the two sides and is too short, which would stretch the path
     interval and slow the gun there. A face whose norm is below RIDGE_RATIO times the largest over its
     edge neighbours takes that largest value; other faces keep their own (taking the largest everywhere
-    would bias smooth fields upwards by their discretisation noise).
+    would bias smooth fields upwards by their discretisation noise; on a noisy field, such as the fast
+    geodesic mode's beside a ridge, it still does, which is why `path_intervals` uses it only where it
+    becomes the interval of a whole loop).
     """
     half_edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
     owner = np.tile(np.arange(len(faces)), 3)
