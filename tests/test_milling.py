@@ -167,7 +167,8 @@ def test_seam_passes_close_the_holes_at_the_corners_of_square_loops(taichi_cpu):
     assert plan.n_seam_passes == 4
     assert plan.seam_length_mm == pytest.approx(4 * np.sqrt(2) * (28.5 - 1.5), rel=0.02)
     assert report["ridge_min_over_h0"] >= 0.7 and report["ridge_max_over_h0"] <= 1.1
-    assert plan.path.impact_length == pytest.approx(reports[False][0].path.impact_length + plan.seam_length_mm)
+    assert plan.path.impact_length == pytest.approx(reports[False][0].path.impact_length + plan.seam_length_mm
+                                                    + plan.corner_length_mm)
 
 
 def test_parallel_isolines_get_no_seam_pass():
