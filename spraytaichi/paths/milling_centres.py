@@ -55,6 +55,9 @@ FACE_LEVEL = 4  # the hole check samples the faces on this barycentric grid (as 
 MAX_ROUNDS = 2  # holes are looked for again once after the first centre passes
 BRIDGE = 2.0  # passes whose ends are this many path intervals apart are joined, where the chord is clear
 BRIDGE_CLEARANCE = 0.5  # ... and its points are at least this many path intervals from the path
+# a join from a seam's inner end (a corner of a loop) runs into the loop: its distance to the path grows
+# at least this fast along it (sin 15 deg: the bisector of a corner that turns by up to 150 deg)
+JOIN_OPENING = 0.25
 
 
 def mesh_edges(faces: np.ndarray) -> np.ndarray:
@@ -292,24 +295,63 @@ def bridge_passes(polylines: list[np.ndarray], reach_mm: float, clearance_mm: fl
     return lines
 
 
+def seam_joins(seam_ends: np.ndarray, polylines: list[np.ndarray], reach_mm: float, clearance_mm: float,
+               depth_of: Callable) -> list[np.ndarray]:
+    """Passes (2, 3) from each seam's inner end (k, 3) to the nearest point of a centre pass (polylines
+    (k_i, 3)) at most reach_mm away. A seam ends at a corner of the last loop it crosses, where the
+    medial axis of the island inside that loop begins; the centre pass follows that axis but stops
+    where the simulated cusp falls below the hole's extent, so between the loop's corner and the centre
+    pass's end the axis is up to (w / 2) / cos(phi) from every pass. The join runs along it: it is kept
+    where its points' distance to the path (depth_of, the path before the centre passes) grows from the
+    corner at least JOIN_OPENING times the distance along it, up to clearance_mm (it runs into the
+    island, it does not cross a pass)."""
+    joins = []
+    fraction = np.linspace(0.0, 1.0, 9)[1:]
+    for end in seam_ends:
+        best = None
+        for line in polylines:
+            gaps = np.linalg.norm(line - end, axis=1)
+            k = int(np.argmin(gaps))
+            if gaps[k] <= reach_mm and (best is None or gaps[k] < best[0]):
+                best = (float(gaps[k]), line[k])
+        if best is None or best[0] < 1e-9:
+            continue
+        gap, target = best
+        depth = depth_of(end + fraction[:, None] * (target - end))[0]
+        if np.all(depth >= np.minimum(clearance_mm, JOIN_OPENING * gap * fraction)):
+            joins.append(np.vstack([end, target]))
+    return joins
+
+
 def add_centre_passes(surface, path: patterns.SurfacePath, distances: np.ndarray, intervals: np.ndarray,
                       cusp_of: Callable[[np.ndarray, np.ndarray, patterns.SurfacePath], np.ndarray],
-                      inside: np.ndarray, cusp_height_mm: float, near_mm: np.ndarray) -> tuple[patterns.SurfacePath, int]:
+                      inside: np.ndarray, cusp_height_mm: float, near_mm: np.ndarray,
+                      seam_ends: np.ndarray | None = None) -> tuple[patterns.SurfacePath, int, int, float]:
     """The path with its centre passes appended (visited in a short tour from the path's end; holes are
-    looked for again after them, MAX_ROUNDS rounds in all), and their number. distances (n,): the field
-    whose isolines the path follows; intervals (n,) mm: the local path interval per vertex; cusp_of,
-    inside, cusp_height_mm and near_mm as in centre_passes."""
-    count = 0
+    looked for again after them, MAX_ROUNDS rounds in all), their number, and the number and length
+    (mm) of the joins from the seams' inner ends seam_ends (k, 3) to them (`seam_joins`; each round's
+    joins are visited just before its centre passes). distances (n,): the field whose isolines the path
+    follows; intervals (n,) mm: the local path interval per vertex; cusp_of, inside, cusp_height_mm and
+    near_mm as in centre_passes."""
+    count, n_joins, join_length = 0, 0, 0.0
     step_mm = STEP_FRACTION * float(np.median(path.interval))
+    interval = float(np.median(path.interval))
     for _ in range(MAX_ROUNDS):
         polylines, _ = centre_passes(surface, path, intervals, cusp_of, inside, cusp_height_mm, near_mm)
         if not polylines:
             break
+        if seam_ends is not None and len(seam_ends):
+            depth_of = path_depth(path, 0.5 * surface.mean_edge_length)
+            joins = seam_joins(seam_ends, polylines, BRIDGE * interval, BRIDGE_CLEARANCE * interval, depth_of)
+            if joins:
+                length = path.impact_length
+                path = join_passes(surface, path, joins, step_mm, distances, intervals)
+                n_joins, join_length = n_joins + len(joins), join_length + path.impact_length - length
         path = join_passes(surface, path, polylines, step_mm, distances, intervals)
         count += len(polylines)
-    return path, count
+    return path, count, n_joins, join_length
 
 
 __all__ = ["hole_regions", "hole_skeleton", "path_depth", "tree_branches", "smooth_polyline", "centre_passes",
-           "add_centre_passes", "far_cusps", "bridge_passes", "mesh_edges", "face_samples", "vertex_cusp_maxima", "CENTRE_CUSP_LIMIT", "HOLE_EXTENT",
+           "add_centre_passes", "seam_joins", "far_cusps", "bridge_passes", "mesh_edges", "face_samples", "vertex_cusp_maxima", "CENTRE_CUSP_LIMIT", "HOLE_EXTENT",
            "RIDGE_SPREAD", "MIN_BRANCH"]

@@ -463,17 +463,18 @@ def surface_pass(surface, polyline: np.ndarray, step_mm: float, distances: np.nd
 
 
 def add_seam_passes(surface, path: patterns.SurfacePath, distances: np.ndarray, spacing: float,
-                    intervals: np.ndarray) -> tuple[patterns.SurfacePath, int, float]:
+                    intervals: np.ndarray) -> tuple[patterns.SurfacePath, int, float, np.ndarray]:
     """The path with the corners on its seams made sharp (`sharpen_corners`) and its seam passes
-    appended through those corners (visited in a short tour from the path's end), their number and
-    the length (mm) the sharp corners added to the path's segments. distances (n,): the field whose
+    appended through those corners (visited in a short tour from the path's end), their number, the
+    length (mm) the sharp corners added to the path's segments and the seams' inner ends (k, 3) (their
+    corners farthest from the seed, on the last isoline the seam crosses). distances (n,): the field whose
     isolines the path follows, spacing its increment; intervals (n,) mm: the local path interval per
     vertex (for the passes' interval column)."""
     rows, turns = corner_rows(path)
     tips = corner_tips(surface, path, distances, rows, turns)
     chains = seam_chains(surface, path, tips, distances, spacing)
     if not chains:
-        return path, 0, 0.0
+        return path, 0, 0.0, np.empty((0, 3))
     on_seams = np.concatenate(chains)
     length = path.impact_length
     path, corners = sharpen_corners(surface, path, rows[on_seams], intervals)
@@ -482,7 +483,8 @@ def add_seam_passes(surface, path: patterns.SurfacePath, distances: np.ndarray, 
     points[on_seams] = corners
     step_mm = STEP_FRACTION * float(np.median(path.interval))
     passes = [points[chain] for chain in chains]
-    return join_passes(surface, path, passes, step_mm, distances, intervals), len(chains), corner_length
+    path = join_passes(surface, path, passes, step_mm, distances, intervals)
+    return path, len(chains), corner_length, np.array([line[-1] for line in passes])
 
 
 def join_passes(surface, path: patterns.SurfacePath, polylines: list[np.ndarray], step_mm: float,

@@ -75,7 +75,8 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
     metrics = {**stats, "path_length_mm": path.impact_length, "non_impact_length_mm": path.travel_length,
                "n_segments": path.n_segments, "n_seam_passes": plan.n_seam_passes,
                "seam_length_mm": plan.seam_length_mm, "corner_length_mm": plan.corner_length_mm,
-               "n_centre_passes": plan.n_centre_passes,
+               "n_centre_passes": plan.n_centre_passes, "n_seam_joins": plan.n_seam_joins,
+               "seam_join_length_mm": plan.seam_join_length_mm,
                "centre_pass_length_mm": plan.centre_pass_length_mm}
     facts = {"pattern": spec.pattern, "spiral": spec.spiral, "metric": spec.metric, "tool_radius_mm": spec.tool_radius_mm,
              "cusp_height_mm": h0, "spacing_mm": plan.spacing if plan.metric == "isotropic" else None,
