@@ -16,7 +16,8 @@ the path and its distance field:
 2. Chains (`chain_tips`): each tip is linked to the nearest tip one increment farther from the seed
    (its distance value 0.5-1.5 increments higher) within LINK_FACTOR local intervals.
 3. Holes (`link_gaps`): for each link the largest distance from a point of the chord between its
-   tips, put on the surface, to every pass, in half local intervals.
+   tips or beside it (up to a quarter interval), put on the surface, to every pass, in half local
+   intervals.
 4. Passes (`seam_passes`): a chain of linked tips is a seam where the median of its links' ratios
    exceeds SEAM_GAP_RATIO (a cusp more than SEAM_GAP_RATIO^2 times the regular one); it becomes one
    pass through its tips, put on the surface and visited after the path (`add_seam_passes`). Corners
@@ -47,6 +48,7 @@ TIP_SEPARATION = 0.75
 LINK_FACTOR = 2.5  # consecutive corners lie w / cos(phi) apart: up to 2.5 w for fronts meeting at 132 deg
 SEAM_GAP_RATIO = 1.05  # a hole this many half intervals from every pass raises the cusp by 10 %
 LINK_SAMPLES = 9  # points tested on each link's chord
+LINK_OFFSETS = (-0.5, -0.25, 0.0, 0.25, 0.5)  # ... and beside it, in half intervals
 STEP_FRACTION = 0.25  # seam passes are sampled at this fraction of the local interval
 # marching triangles cut a seam corner off inside the faces that straddle the seam: along each arm up to
 # about this many edge lengths (a band of faces one to two edges wide, crossed at 45 deg)
@@ -172,19 +174,27 @@ def chain_tips(tips: CornerTips, spacing: float) -> np.ndarray:
 
 
 def link_gaps(surface, path: patterns.SurfacePath, tips: CornerTips, following: np.ndarray) -> np.ndarray:
-    """For each link a -> following[a], the largest distance (mm) from a point of its chord (put on the
-    surface) to the path's passes, in half local intervals (the mean of the two tips'); NaN for no link."""
+    """For each link a -> following[a], the largest distance (mm) from a point of its chord or of the
+    chord shifted sideways (in the tangent plane) by LINK_OFFSETS half intervals, put on the surface,
+    to the path's passes, in half local intervals (the mean of the two tips'); NaN for no link. The
+    tips sit at one end of a chamfered corner, off the seam, so the hole's deepest point (on the seam
+    between the corners) may lie beside the chord."""
     ratio = np.full(len(tips), np.nan)
     linked = np.flatnonzero(following >= 0)
     if not len(linked):
         return ratio
     fraction = np.linspace(0.0, 1.0, LINK_SAMPLES + 2)[1:-1]
     a, b = tips.points[linked], tips.points[following[linked]]
-    chord = (a[:, None] + fraction[None, :, None] * (b - a)[:, None]).reshape(-1, 3)
-    face, bary, _ = patterns.locate_points(surface, chord)
-    on_surface = np.einsum("kc,kcd->kd", bary, surface.vertices[surface.faces[face]])
-    gap = pass_distances(path, on_surface).reshape(len(linked), LINK_SAMPLES).max(axis=1)
     half = 0.5 * 0.5 * (tips.interval[linked] + tips.interval[following[linked]])
+    normal = tips.normals[linked] + tips.normals[following[linked]]
+    side = np.cross(normal, b - a)
+    side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-300)
+    chord = a[:, None] + fraction[None, :, None] * (b - a)[:, None]  # (l, s, 3)
+    offsets = np.asarray(LINK_OFFSETS)[None, :, None] * half[:, None, None] * side[:, None, :]  # (l, o, 3)
+    shifted = (chord[:, :, None, :] + offsets[:, None, :, :]).reshape(-1, 3)
+    face, bary, _ = patterns.locate_points(surface, shifted)
+    on_surface = np.einsum("kc,kcd->kd", bary, surface.vertices[surface.faces[face]])
+    gap = pass_distances(path, on_surface).reshape(len(linked), -1).max(axis=1)
     ratio[linked] = gap / half
     return ratio
 
