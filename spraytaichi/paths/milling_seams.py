@@ -23,8 +23,15 @@ the path and its distance field:
    pass through its tips, put on the surface and visited after the path (`add_seam_passes`). Corners
    of a smooth bend (concentric arcs round a point) leave no hole and get no pass.
 
+5. Sharp corners (`sharpen_corners`): marching triangles interpolate the distance linearly inside the
+   faces that straddle the seam and so cut every corner on it off; each corner on a seam is rebuilt
+   where its arms' tangent lines meet (`centred_tip`, `corner_point`), and the seam pass runs through
+   those corners, on the seam itself.
+
 Points on the seam then lie on a pass, and the region between the seam and the arms of the corners is
 split by the midlines of the arms as elsewhere, so the maxima between segments keep the regular cusp.
+(With the chamfers left, the point where a seam pass and two arms meet lay 1.6 mm from all three at w
+= 3 mm: 1.10 h_0 on square loops, 1.13 h_0 on the die part, with the exact statistic.)
 
 Planner layer: the SurfacePath and plain arrays in, a SurfacePath out.
 """
