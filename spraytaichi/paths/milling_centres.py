@@ -27,6 +27,11 @@ rule here only uses the path and the milling simulation (the caller's `cusp_of`)
    ends stays BRIDGE_CLEARANCE intervals from the path. The holes are looked for again after the
    passes (MAX_ROUNDS rounds in all).
 
+4. Seam joins (`seam_joins`): a seam ends at a corner of the last loop it crosses, where the medial
+   axis of the island inside begins; the centre pass stops where the simulated cusp falls under the
+   hole's extent, short of that corner. A pass from the seam's end to the nearest point of the centre
+   pass (within BRIDGE intervals, running into the island) covers the axis between them.
+
 With the skeleton as a pass, every point of the hole lies between the passes round it and the new
 one, at most g / 2 from one of them (g the gap between them, at most w): the cusp is at most
 r - sqrt(r^2 - g^2 / 4) over a flat part, the cusp of two passes g apart.
