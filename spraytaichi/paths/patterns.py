@@ -47,6 +47,12 @@ OFF_PART_FRACTION = 0.05
 # pass placed before it: where the isolines meet an edge in a V, the passes of the two arms would cross.
 PASS_CLEARANCE = 0.75
 CROSSING_COS = 0.866  # passes whose offset directions differ by more than 30 degrees cross
+# A pass point is kept only where its step from the pass's previous point runs forwards (the way its source
+# line runs) and is at least this fraction of the step between their source points (see advancing_points):
+# copies moved along their own gradient directions converge where the line bends towards them and fold past
+# its centre of curvature, and there the gun, which takes its pose from the source points, would turn through
+# their whole spread in a fraction of their distance.
+PASS_CONTRACTION_MIN = 0.25
 
 
 @dataclass
@@ -276,17 +282,43 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
                 crossing = np.einsum("kd,kd->k", sign * g[candidates[near]], directions[nearest[near]]) < CROSSING_COS
                 keep[candidates[near][crossing]] = False
             side[2] = keep
-            runs = [run for run in _runs(keep, line.closed and keep.all()) if len(run) >= 2]
+            whole = line.closed and keep.all()
+            runs = [run[advancing_points(moved[run], line.points[run])] for run in _runs(keep, whole)]
+            runs = [run for run in runs if len(run) >= 2]
             if runs:
                 kept = np.concatenate(runs)
                 placed.append((cKDTree(moved[kept]), sign * g[kept]))
             for run in runs:
                 copy = Isoline(value=line.value + sign * k * spacing_mm, points=moved[run], face=line.face[run],
                                bary=line.bary[run], normals=line.normals[run],
-                               closed=line.closed and len(run) == len(line), on_surface=np.zeros(len(run), dtype=bool))
+                               closed=whole and len(run) == len(line), on_surface=np.zeros(len(run), dtype=bool))
                 copy.source = line
                 passes.append(copy)
     return passes
+
+
+def advancing_points(moved: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """(k,) bool: which of the copied points moved (k, 3), in the order of their source points source (k, 3),
+    a pass keeps. The first is kept; a later one where its step from the last kept point d_m and the step
+    between their sources d_s satisfy d_m . d_s >= PASS_CONTRACTION_MIN |d_s|^2 and |d_m| > 0: it runs forwards and
+    the copy has not shrunk the source's step by more than that. A copy of a line offset towards its
+    centre of curvature (radius r) by D shrinks steps by (r - D) / r, meets in a point at D = r and runs
+    backwards past it; so the pass ends where the copies converge (the kept points are those before, and
+    any that come forward again), and a jittered offset (copies of a line whose gradient directions vary
+    from point to point, amplified by the offset) loses the points that step back.
+    """
+    keep = np.zeros(len(moved), dtype=bool)
+    if not len(moved):
+        return keep
+    keep[0] = True
+    last = 0
+    for index in range(1, len(moved)):
+        step, source_step = moved[index] - moved[last], source[index] - source[last]
+        forward = float(step @ source_step)
+        if forward >= PASS_CONTRACTION_MIN * float(source_step @ source_step) and float(step @ step) > 0.0:
+            keep[index] = True
+            last = index
+    return keep
 
 
 def off_part_where(surface, points: list[np.ndarray], masks: list[np.ndarray], spacing_mm: float) -> list[np.ndarray]:
