@@ -10,7 +10,15 @@ from spraytaichi.compute.bvh import TriangleBVH
 from spraytaichi.deposition.coating import coating_heights, influence_pairs, sample_points_at_vertices
 from spraytaichi.deposition.gun import GunModel
 from spraytaichi.errors import PathError
-from spraytaichi.paths.patterns import CLOSING_WEIGHT_MIN, contour_parallel, direction_parallel, seed_sources
+from spraytaichi.paths.patterns import (
+    CLOSING_WEIGHT_MIN,
+    PASS_CONTRACTION_MIN,
+    SurfacePath,
+    advancing_points,
+    contour_parallel,
+    direction_parallel,
+    seed_sources,
+)
 from spraytaichi.paths.spray_path import (
     add_overruns,
     constant_speed_path,
@@ -262,3 +270,52 @@ def test_a_segment_of_round_off_points_leaves_as_its_end_and_overrun_or_not_at_a
     # every segment that leaves has distinct consecutive points
     step = np.linalg.norm(np.diff(longer.points, axis=0), axis=1)
     assert step[longer.impact_move].min() > 0
+
+
+def test_edge_passes_end_where_copies_moved_along_their_gradients_converge(plate):
+    # Isolines round a point 5 mm below the lower side are arcs; their passes beside the part are the arcs
+    # moved towards that centre, which shrink their steps by (r - D) / r, meet in the centre at D = r and
+    # run backwards past it. Before, such passes kept every point: consecutive pass points a few hundredths
+    # of a mm apart with sources (and so gun poses) far apart, and steps that ran back (on the CAD panel of
+    # cell_cad_panel_fast a constant path's gun turned 0.3-2.7 mm in such moves: joint-speed ratio 254).
+    centre = np.array([0.0, -105.0, 0.0])
+    path = direction_parallel(plate, None, 10.0, edge_passes=3,
+                              distances=np.linalg.norm(plate.vertices - centre, axis=1))
+    source = np.einsum("kc,kcd->kd", path.bary, plate.vertices[plate.faces[path.face]])
+    passes = path.impact_move & ~path.on_surface[:-1] & ~path.on_surface[1:]
+    assert passes.sum() > 500
+    step, source_step = np.diff(path.points, axis=0)[passes], np.diff(source, axis=0)[passes]
+    moved = np.einsum("kd,kd->k", source_step, source_step) > 1e-12
+    forward = np.einsum("kd,kd->k", step, source_step)[moved] / np.einsum("kd,kd->k", source_step, source_step)[moved]
+    assert forward.min() >= PASS_CONTRACTION_MIN
+
+
+def test_advancing_points_keep_an_arc_moved_towards_its_centre_until_it_shrinks_by_the_bound():
+    # an arc of radius 20 mm round the origin moved D towards it shrinks every step by (20 - D) / 20
+    angle = np.linspace(0.0, 1.0, 30)
+    arc = 20.0 * np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
+    for offset, kept in ((10.0, 30), (14.0, 30), (16.0, 1), (20.0, 1), (30.0, 1)):
+        moved = arc * (20.0 - offset) / 20.0  # past the centre (D > 20) the copy runs backwards
+        assert advancing_points(moved, arc).sum() == kept, offset
+    # a jittered copy loses exactly the points that step back
+    moved = arc.copy()
+    moved[[5, 17]] = arc[[3, 15]]
+    keep = advancing_points(moved, arc)
+    assert np.flatnonzero(~keep).tolist() == [5, 17]
+
+
+def test_a_jump_between_two_segments_at_one_surface_point_takes_the_time_the_gun_needs():
+    # An edge pass's overrun that runs on only up to the next pass of its level ends on that pass's first
+    # point, and the two were copied from points a spacing apart, so the gun turns between them; timed by
+    # the surface length, it jumped 2.7 mm in no time (planned joint-speed ratio 254 on the CAD panel).
+    points = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 0.0, 0.0], [20.0, 0.0, 0.0]])
+    normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.0, 0.027, 1.0], [0.0, 0.027, 1.0]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    path = SurfacePath(points=points, face=np.zeros(4, dtype=np.int64), bary=np.full((4, 3), 1.0 / 3.0),
+                       normals=normals, segment=np.array([0, 0, 1, 1]), interval=np.full(4, 8.0), iso_value=np.zeros(4))
+    spray = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=750.0)
+    gun_jump = np.linalg.norm(spray.gun_position[2] - spray.gun_position[1])
+    assert gun_jump == pytest.approx(100.0 * 0.027, rel=1e-3)
+    np.testing.assert_allclose(spray.move_times, [10.0 / 750.0, gun_jump / 750.0, 10.0 / 750.0], rtol=1e-12)
+    # the spray itself still follows the surface: the gun sprays 10 mm at 750 mm/s on each segment
+    np.testing.assert_allclose(spray.point_spray_times, [5.0 / 750.0, 5.0 / 750.0, 5.0 / 750.0, 5.0 / 750.0])

@@ -69,8 +69,15 @@ class SprayPath:
 
     @property
     def move_times(self) -> np.ndarray:
-        """(k - 1,) s for each move: surface length over the mean of the two end speeds' time density."""
+        """(k - 1,) s for each move: surface length over the mean of the two end speeds' time density; a
+        non-impact move (the gun off) by the longer of that length and the gun's own travel. Two segments
+        can meet at one surface point with different gun poses (an edge pass's overrun runs on only up to the
+        next pass of its level, `add_overruns`, and the two were copied from points a spacing apart): timed by
+        its surface length, the gun would jump (2.7 mm and 1.5 degrees on the CAD panel of
+        cell_cad_panel_fast) in no time, a planned joint-speed ratio of 254."""
         length = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        gun = np.linalg.norm(np.diff(self.gun_position, axis=0), axis=1)
+        length = np.where(self.impact_move, length, np.maximum(length, gun))
         return length * 0.5 * (1.0 / self.speed[:-1] + 1.0 / self.speed[1:])
 
     @property
