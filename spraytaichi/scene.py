@@ -249,7 +249,8 @@ class SprayPathTask(Strict):
     gets (least squares against the target over the whole part; see spraytaichi.paths.rim_blend), each
     weight keeping the gun speed beside the part inside the path's speed range: `speed_limits_mm_s`, the
     `speed_field`'s range and the robot's limits along the path, or, for paths without limits,
-    [v_min / f, f v_max] over the path's own speeds v on the part, f = `rim_blend_speed_factor`
+    [v_min / f, f v_max] over the path's own speeds v on the part at full spray (the closing loop of a
+    spiral, which speeds up to lay less, counts at its unweighted speed), f = `rim_blend_speed_factor`
     (default 2; 1: beside the part only speeds the path runs on the part). `rim_blend: true` runs it for
     every method, `false` for none; `auto` (the default) runs it for every method without a `speed_field`
     (constant and interval at one speed included: the blend sets the gun speed beside the part only, so

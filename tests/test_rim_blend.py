@@ -321,3 +321,27 @@ def test_velocity_path_gun_stands_still_over_the_blend_joins(plate, plate_path):
     # points beside the part still take the cover's guns around their own position
     far = ~path.on_surface & (np.abs(path.points[:, 0]) > 50.0)
     np.testing.assert_allclose(spray.distance[far], cover_at_vertices(cover, path.points[far]).distance, rtol=1e-12)
+
+
+def test_spiral_blend_keeps_the_speeds_beside_the_part_within_the_factor_of_the_full_spray_speed(tmp_path, taichi_cpu):
+    # The closing loop of a spiral speeds up to 1 / CLOSING_WEIGHT_MIN = 2x the path's speed to lay less
+    # (patterns._spiral); before, the blend's range was widened from that speed, so the gun ran beside the
+    # part at 4x (the sphere spiral of scenes/spray_path_spiral.yaml: 6,000 mm/s for a 1,500 mm/s path).
+    import json
+
+    from scene_helpers import base_scene, run_cli, write_scene
+
+    from spraytaichi.paths.patterns import CLOSING_WEIGHT_MIN
+
+    scene = base_scene(tasks=[{"spray_path": {"pattern": "contour_parallel", "spiral": True, "spacing_mm": 10,
+                                              "method": "constant", "standoff_mm": 100}}],
+                       output={"images": [], "csv": False})
+    out = tmp_path / "spiral"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    path = json.loads((out / "report.json").read_text())["tasks"][0]["path"]
+    speed = 300.0 / (0.02 * 10.0)  # V_T zeta / (h omega), sticking 1
+    assert path["rim_blend"] == "auto: on" and path["rim_blend_pieces"] > 0
+    slowest, fastest = path["rim_blend_speed_on_part_mm_s"]
+    assert slowest == pytest.approx(speed, rel=1e-9) and 1.5 * speed < fastest <= speed / CLOSING_WEIGHT_MIN * (1 + 1e-9)
+    assert path["rim_blend_speed_range_mm_s"] == pytest.approx([speed / 2.0, 2.0 * speed], rel=1e-9)
+    assert path["rim_blend_speed_beside_max_mm_s"] <= 2.0 * speed * (1 + 1e-9)

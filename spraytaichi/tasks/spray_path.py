@@ -105,7 +105,8 @@ def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed
     SprayPath) and facts; otherwise the path, make_spray(path) and {"rim_blend": "off" or "auto: off"}.
     Each weight keeps the gun speed beside the part in speed_range (low, high) mm/s: the path's speed
     limits; None: the range (v_min, v_max) of its own speeds on the part widened to (v_min / f, f v_max),
-    f = spec.rim_blend_speed_factor; point_limit (path, spray) -> (k,) mm/s: a further upper bound at
+    f = spec.rim_blend_speed_factor (the speeds at full spray: times the spray weight, which is
+    below 1 on a spiral's closing loop only); point_limit (path, spray) -> (k,) mm/s: a further upper bound at
     each point (the robot's limit along the path). The facts give the gun speeds beside the part and over
     it (rim_blend_speed_on_part_mm_s: [min, max], what the path runs on the part, untouched by the blend)."""
     on, choice = rim_blend_choice(spec)
@@ -118,7 +119,9 @@ def blend_rim(spec: SprayPathTask, context: TaskContext, path, make_spray, speed
         context.say(f"  rim blend: {choice}, nothing beside the part")
         return path, spray, {"rim_blend": choice, "rim_blend_pieces": 0, "rim_blend_off": 0}
     if speed_range is None:
-        slowest, fastest = rim_blend.on_part_speed_range(path, spray.speed)
+        # at full spray: the closing loop of a spiral speeds up by 1 / spray weight (to 2x, CLOSING_WEIGHT_MIN)
+        # to lay less, and widening that speed again would run the gun beside the part at 4x the path's speed
+        slowest, fastest = rim_blend.on_part_speed_range(path, spray.speed * path.spray_weight)
         speed_range = (slowest / spec.rim_blend_speed_factor, fastest * spec.rim_blend_speed_factor)
     low, high = speed_range
     if point_limit is not None:
