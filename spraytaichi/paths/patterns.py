@@ -240,7 +240,9 @@ def open_side_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm
     points a line of its own at iso-value value -+ k * spacing. For isolines parallel to the part's
     edges this gives the copies of the first and the last line of `outer_passes`. A copy keeps only its
     points at least PASS_CLEARANCE spacings from every isoline and every pass placed before it, so that
-    the passes of two lines that meet an edge in a V do not cross beside it.
+    the passes of two lines that meet an edge in a V do not cross beside it, and of each run only the
+    points that advance along it (`advancing_points`): where the copies converge or fold, the gun, which
+    keeps the poses of the source points, would turn through their spread in a fraction of their distance.
     """
     if count <= 0 or not lines:
         return []
