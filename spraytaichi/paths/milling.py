@@ -196,10 +196,11 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
     else:
         dist = patterns.distance_field(surface, patterns.seed_sources(surface, seed), metric=tensors)
     if pattern == "direction_parallel":
-        path = patterns.direction_parallel(surface, seed, spacing, first_offset=first_offset, distances=dist)
+        path = patterns.direction_parallel(surface, seed, spacing, first_offset=first_offset, distances=dist,
+                                           interval_rule="corrected")
     else:
         path = patterns.contour_parallel(surface, spacing, spiral=spiral, first_offset=first_offset, seed=seed,
-                                         distances=dist, closing_weight_min=0.0)
+                                         distances=dist, closing_weight_min=0.0, interval_rule="corrected")
     levels = patterns.iso_levels(dist, spacing, first_offset)
     interval = vertex_intervals(surface, dist, spacing)
     n_seams, seam_length = 0, 0.0

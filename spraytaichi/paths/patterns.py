@@ -197,7 +197,7 @@ def iso_levels(values: np.ndarray, spacing_mm: float, first_offset: float) -> np
 
 def direction_parallel(surface, seed, spacing_mm: float, *, first_offset: float = 0.5, edge_passes: int = 0,
                        metric=None, smoothing_radius_mm: float | None = None,
-                       distances: np.ndarray | None = None) -> SurfacePath:
+                       distances: np.ndarray | None = None, interval_rule: str = "both") -> SurfacePath:
     """A zigzag of isolines of the distance to the seed (see module docstring).
 
     edge_passes: extra lines beside the part wherever a line has no neighbour on one side (before the
@@ -205,14 +205,15 @@ def direction_parallel(surface, seed, spacing_mm: float, *, first_offset: float 
     lines moved by multiples of the spacing along the distance gradient and kept where they leave the
     part (off the surface; they take the poses of the points they were moved from), so the rim gets the
     overlap of neighbouring passes like the inside (`open_side_passes`). distances: the distance field (n,) already computed from this
-    seed (then seed, metric and smoothing_radius_mm are not used).
+    seed (then seed, metric and smoothing_radius_mm are not used). interval_rule: how the path's point
+    intervals are found (`path_intervals`).
     """
     dist = distances if distances is not None else distance_field(
         surface, seed_sources(surface, seed), metric=metric, smoothing_radius_mm=smoothing_radius_mm)
     lines = isolines(surface.vertices, surface.faces, dist, iso_levels(dist, spacing_mm, first_offset),
                      vertex_normals=surface.vertex_normals)
     lines += open_side_passes(surface, dist, lines, spacing_mm, edge_passes)
-    return _join_segments(surface, dist, lines, spacing_mm)
+    return _join_segments(surface, dist, lines, spacing_mm, interval_rule=interval_rule)
 
 
 def level_searches(lines: list[Isoline], spacing_mm: float) -> tuple[list[int], dict]:
@@ -410,7 +411,7 @@ def outer_passes(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: fl
 def contour_parallel(surface, spacing_mm: float, *, spiral: bool = False, first_offset: float = 0.5,
                      edge_passes: int = 0, metric=None, smoothing_radius_mm: float | None = None,
                      seed="boundary", distances: np.ndarray | None = None,
-                     closing_weight_min: float = CLOSING_WEIGHT_MIN) -> SurfacePath:
+                     closing_weight_min: float = CLOSING_WEIGHT_MIN, interval_rule: str = "both") -> SurfacePath:
     """Loops parallel to the boundary, concentric or as spirals (see module docstring).
 
     edge_passes: extra loops outside the part, copies of the outermost loops moved outwards by multiples
@@ -419,7 +420,8 @@ def contour_parallel(surface, spacing_mm: float, *, spiral: bool = False, first_
     Fig. 3.10; the spiral then starts at the point itself, with a first turn from the point out to the
     innermost loop). distances: the distance field (n,) already computed from this seed (then seed,
     metric and smoothing_radius_mm are not used). closing_weight_min: where the spiral's closing loop
-    stops (see _spiral; 0 runs it in full, as a milling tool must).
+    stops (see _spiral; 0 runs it in full, as a milling tool must). interval_rule: how the path's point
+    intervals are found (`path_intervals`).
     """
     dist = distances if distances is not None else distance_field(
         surface, seed_sources(surface, seed), metric=metric, smoothing_radius_mm=smoothing_radius_mm)
@@ -428,14 +430,14 @@ def contour_parallel(surface, spacing_mm: float, *, spiral: bool = False, first_
     lines = [line for line in lines if len(line) >= 3]
     outside = outer_passes(surface, dist, lines, spacing_mm, edge_passes, inner_side=False)
     if not spiral:
-        return _join_segments(surface, dist, outside + lines, spacing_mm)
+        return _join_segments(surface, dist, outside + lines, spacing_mm, interval_rule=interval_rule)
     # The passes outside the part lead into the spiral of the loops they copy (outermost first), so the
     # spiral's outermost turn, which is wider than the spacing, lies beside the part.
     passes_of = {}
     for line in outside:
         passes_of.setdefault(id(line.source), []).append(line)
     loops = outside + lines
-    interval_of = dict(zip(map(id, loops), path_intervals(surface, dist, loops, spacing_mm)))
+    interval_of = dict(zip(map(id, loops), path_intervals(surface, dist, loops, spacing_mm, interval_rule)))
     spirals, weights, intervals = [], [], []
     centre = _seed_point(surface, seed)
     lowest = min((line.value for line in lines), default=None)
@@ -580,9 +582,16 @@ def _values_at_parameter(loop: np.ndarray, values: np.ndarray, s: np.ndarray) ->
     return np.interp(s, knots, np.append(values, values[0]))
 
 
-def path_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float) -> list[np.ndarray]:
+INTERVAL_RULES = ("both", "corrected")
+
+
+def path_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float,
+                   rule: str = "both") -> list[np.ndarray]:
     """The path interval (k_i,) mm of each point of each line: `neighbour_intervals` with the plain and
-    the ridge-corrected gradient intervals as its two estimates.
+    the ridge-corrected gradient intervals as its two estimates (rule "both", for spray speeds); rule
+    "corrected": with the ridge-corrected estimate alone, the rule the milling planner's seam and
+    centre-pass tests were built on (they measure gaps in local intervals, and the spray rule's wider
+    intervals beside ridges let the die part's seams go unfound: 1.28 h_0 between segments).
 
     Why both: the ridge correction (`_ridge_corrected_norm`, a maximum over neighbouring faces) lifts the
     faces that under-read |grad d|: across a ridge of the field (the medial axis, where isolines have
@@ -597,8 +606,13 @@ def path_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: 
     the faces across the ridge, where the piecewise linear isolines cut the V corners, reads their
     real, wider spacing).
     """
+    if rule not in INTERVAL_RULES:
+        raise PathError(f"the interval rule must be one of {INTERVAL_RULES}, got {rule!r}")
+    corrected = gradient_intervals(surface, dist, lines, spacing_mm)
+    if rule == "corrected":
+        return neighbour_intervals(lines, spacing_mm, corrected)
     plain = gradient_intervals(surface, dist, lines, spacing_mm, ridge_corrected=False)
-    return neighbour_intervals(lines, spacing_mm, plain, corrected=gradient_intervals(surface, dist, lines, spacing_mm))
+    return neighbour_intervals(lines, spacing_mm, plain, corrected=corrected)
 
 
 def gradient_intervals(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float,
@@ -719,16 +733,16 @@ class PolylineDistance:
 
 def _join_segments(surface, dist: np.ndarray, lines: list[Isoline], spacing_mm: float,
                    weights: list[np.ndarray] | None = None,
-                   intervals: list[np.ndarray] | None = None) -> SurfacePath:
+                   intervals: list[np.ndarray] | None = None, interval_rule: str = "both") -> SurfacePath:
     """The lines in tour order as one SurfacePath; weights: the spray weight per point of each line (or
-    1); intervals: the path interval per point of each line (default: `path_intervals`)."""
+    1); intervals: the path interval per point of each line (default: `path_intervals` by interval_rule)."""
     if not lines:
         raise PathError("the distance field has no isolines at the requested spacing")
     segments = [line.points for line in lines]
     closed = [line.closed for line in lines]
     steps = order_segments(segments, closed)
     if intervals is None:
-        intervals = path_intervals(surface, dist, lines, spacing_mm)
+        intervals = path_intervals(surface, dist, lines, spacing_mm, interval_rule)
     parts = {key: [] for key in ("points", "face", "bary", "normals", "segment", "iso_value", "on_surface",
                                  "spray_weight", "interval")}
     for number, step in enumerate(steps):
