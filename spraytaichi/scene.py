@@ -328,7 +328,10 @@ class MillingTask(Strict):
     an angle and their corners leave holes wider than one interval), after the isolines. `centre_passes`
     (default true): a pass along the middle of every hole the milling simulation finds inside the last
     loops (the distance maximum inside the last loop round a boundary, where the cusp exceeds 1.1 h_0),
-    after the seam passes; a path without such a hole is unchanged.
+    after the seam passes; a path without such a hole is unchanged. `exact_statistic` (default false): the
+    maxima between segments (ridge_*) from the exact ridge heights (a ball swept along the path, the apexes
+    of the ridges found by bisection) instead of face samples a quarter interval apart, which read the
+    sharp ridges up to 44 % low; it costs 3-5x the statistic's time.
     """
 
     tool_radius_mm: PositiveFloat
@@ -343,6 +346,7 @@ class MillingTask(Strict):
     cap_mm: PositiveFloat | None = None
     seam_passes: bool = True
     centre_passes: bool = True
+    exact_statistic: bool = False
 
     @model_validator(mode="after")
     def _spacing_for_isotropic(self):

@@ -69,7 +69,7 @@ def test_exact_maxima_over_a_plane_at_any_sampling(taichi_cpu):
                                      seed="boundary_lower")
     cusp = milling.cusp_heights(surface, plan.path, r, 0.5, 1.0, plan.curvature)
     for samples in (4, 8, 16):
-        report, ridge = milling.cusp_report(surface, plan, cusp, r, h, 0.5, 1.0, samples_per_interval=samples)
+        report, ridge = milling.cusp_report(surface, plan, cusp, r, h, 0.5, 1.0, exact=True, samples_per_interval=samples)
         assert report["ridge_min_over_h0"] > 0.995 and report["ridge_max_over_h0"] < 1.005, (samples, report)
         assert report["n_ridge_apexes"] > 0
     sampled, _ = milling.cusp_report(surface, plan, cusp, r, h, 0.5, 1.0, level=1, exact=False, samples_per_interval=4)
@@ -112,5 +112,5 @@ def test_exact_maxima_along_cylinders(name, R, convex, taichi_cpu):
     plan = dataclasses.replace(plan, path=passes_along_a_cylinder(R, convex, w, 10, 20.0))
     cusp = milling.cusp_heights(surface, plan.path, r, 0.5, 1.0, plan.curvature)
     for samples in (4, 16):
-        report, _ = milling.cusp_report(surface, plan, cusp, r, h, 0.5, 1.0, samples_per_interval=samples)
+        report, _ = milling.cusp_report(surface, plan, cusp, r, h, 0.5, 1.0, exact=True, samples_per_interval=samples)
         assert report["ridge_min_over_h0"] > 0.995 and report["ridge_max_over_h0"] < 1.005, (samples, report)

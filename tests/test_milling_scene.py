@@ -38,6 +38,22 @@ def test_milling_task_over_a_plane_leaves_the_exact_cusp(tmp_path, taichi_cpu):
     assert np.isfinite(cusp["ridge_max_mm"][inside]).all() and np.isnan(cusp["ridge_max_mm"][~inside]).all()
 
 
+def test_milling_task_with_the_exact_statistic_reads_the_closed_form_ridge(tmp_path, taichi_cpu):
+    """exact_statistic: true gives the maxima between segments as the two-ball closed form over a plane (the
+    default face samples read them up to a few % low), and the report says which statistic it used."""
+    scene = base_scene(workpiece={"shape": "plane", "size_mm": [40, 40], "edge_mm": 1.0, "jitter": 0.3},
+                       tasks=[{"milling": {**MILLING, "exact_statistic": True}}])
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    task = json.loads((out / "report.json").read_text())["tasks"][0]
+    r, w = 10.0, 4.0
+    exact = r - np.sqrt(r * r - w * w / 4)
+    assert task["metrics"]["ridge_min_mm"] == pytest.approx(exact, rel=0.005)
+    assert task["metrics"]["ridge_max_mm"] == pytest.approx(exact, rel=0.005)
+    assert task["metrics"]["n_ridge_apexes"] > 0
+    assert task["path"]["ridge_statistic"] == "exact"
+
+
 @pytest.mark.parametrize("change, pattern", [
     ({"cusp_mm": 0.1}, r"tasks\.0\.milling\.cusp_mm: unknown key; allowed keys here: .*cusp_height_mm"),
     ({"metric": "cusp_adapted"}, r"spacing_mm applies to metric 'isotropic' only"),

@@ -712,7 +712,7 @@ def statistic_samples(surface, interval: np.ndarray, level: int,
 
 
 def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: float, cusp_height_mm: float,
-                sample_mm: float, cap_mm: float, level: int | None = None, exact: bool = True,
+                sample_mm: float, cap_mm: float, level: int | None = None, exact: bool = False,
                 samples_per_interval: int = SAMPLES_PER_INTERVAL) -> tuple[dict, np.ndarray]:
     """Cusp statistics over the interior (away from a boundary band of one path interval: the spacing
     of an isotropic path, the largest Eq. 3.3 interval over the part for a cusp-adapted one).
@@ -720,11 +720,12 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
     cusp (n,): the material left at the vertices. cusp_max/p95/mean_mm: over the interior vertices.
     ridge_*: the cusp maxima between neighbouring segments: `local_maxima` takes, for every vertex at
     least two intervals inside, the largest cusp of the interior samples within one local path interval
-    (capped at the band); in mm and as fractions of h_0. exact (default): the samples of
-    `exact_ridge_samples` (the ball swept continuously along the path, the face grid and the apexes of
-    the ridges on its edges), so the maxima are the ridges' heights whatever the sampling; exact False:
-    the ball samples' simulation at `statistic_samples` and the vertices (cusp), which reads the sharp
-    ridges up to 44 % low with samples a quarter interval apart. Both sample the faces level times finer
+    (capped at the band); in mm and as fractions of h_0. exact: the samples of `exact_ridge_samples` (the
+    ball swept continuously along the path, the face grid and the apexes of the ridges on its edges), so
+    the maxima are the ridges' heights whatever the sampling (3-5x the time of the default); exact False
+    (default): the ball samples' simulation at `statistic_samples` and the vertices (cusp), which reads the
+    sharp ridges up to 44 % low with samples a quarter interval apart (the reproductions' bars were
+    checked with it; the exact statistic shows them broken, see the README). Both sample the faces level times finer
     than the mesh (default: 1 exact, the mesh itself; 4 sampled), finer where the faces are long against
     the interval (samples_per_interval samples per interval).
     strip_max_*: the range of the per-strip maxima (vertices between consecutive isolines).

@@ -65,7 +65,7 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
         with timer.stage("milling", f"ball r = {spec.tool_radius_mm:g} mm, samples every {spec.sample_mm:g} mm"):
             cusp = milling.cusp_heights(surface, path, spec.tool_radius_mm, spec.sample_mm, cap, curvature)
             stats, ridge = milling.cusp_report(surface, plan, cusp, spec.tool_radius_mm, spec.cusp_height_mm,
-                                               spec.sample_mm, cap)
+                                               spec.sample_mm, cap, exact=spec.exact_statistic)
     except (PathError, GeodesicError, MeshError) as error:
         raise SceneError(f"tasks.{context.index}.milling: {error}") from None
     h0 = spec.cusp_height_mm
@@ -77,6 +77,7 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
                "seam_length_mm": plan.seam_length_mm, "n_centre_passes": plan.n_centre_passes,
                "centre_pass_length_mm": plan.centre_pass_length_mm}
     facts = {"pattern": spec.pattern, "spiral": spec.spiral, "metric": spec.metric, "tool_radius_mm": spec.tool_radius_mm,
+             "ridge_statistic": "exact" if spec.exact_statistic else "sampled",
              "cusp_height_mm": h0, "spacing_mm": plan.spacing if plan.metric == "isotropic" else None,
              "interval_min_mm": float(np.min(path.interval)), "interval_max_mm": float(np.max(path.interval)),
              "curvature_k1_max": float(curvature.k1.max()), "curvature_k2_min": float(curvature.k2.min()),
