@@ -8,23 +8,17 @@ the exact mode. Bars as in tests/test_geodesic_saddle_meshes.py (beyond 2 mean e
 relative error <= 0.3 %, 99th percentile <= 1.5 %, no vertex below the chord).
 """
 
-import igl
 import numpy as np
-import pybullet_data
 import pytest
 import trimesh
+from geodesic_helpers import MEAN_BAR, P99_BAR, error_figures, exact_distance, loaded_mesh, mean_edge
 
 from spraytaichi.errors import GeodesicError
 from spraytaichi.geodesic.distance import LONG_EDGE_RATIO, SPLIT_VERTICES_EMIT, GeodesicSolver
 from spraytaichi.geodesic.metric import split_long_edges, unique_edges
-from spraytaichi.surface.mesh import load_surface
 from spraytaichi.surface.panels import cad_panel, wavy_panel
 from spraytaichi.surface.saddle_rich import noisy_plate, noisy_sphere, torus
 from spraytaichi.surface.shapes import SHAPE_NAMES, make_shape
-
-MEAN_BAR = 0.003
-P99_BAR = 0.015
-CHORD_ROUND_OFF = 1e-9
 
 
 def fan_cylinder():
@@ -35,38 +29,11 @@ def fan_cylinder():
     return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
 
 
-def pybullet_mesh(relative_path: str):
-    """A mesh of pybullet's data package loaded as a scene's `workpiece: {mesh: ...}` is (mm, with repair)."""
-    surface = load_surface(f"{pybullet_data.getDataPath()}/{relative_path}", units="m")
-    return surface.vertices, surface.faces
-
-
 def edge_lengths(vertices, faces):
     edges, _ = unique_edges(faces)
     return np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
 
 
-def mean_edge(vertices, faces) -> float:
-    return float(np.linalg.norm(vertices[faces] - vertices[np.roll(faces, 1, axis=1)], axis=2).mean())
-
-
-def libigl_distance(vertices, faces, source: int) -> np.ndarray:
-    none = np.array([], dtype=np.int64)
-    return igl.exact_geodesic(np.ascontiguousarray(vertices, dtype=np.float64),
-                              np.ascontiguousarray(faces, dtype=np.int64), np.array([source]), none,
-                              np.arange(len(vertices)), none)
-
-
-def error_figures(d, exact, vertices, faces, source_point):
-    """(mean, p99, max) relative error beyond 2 mean edges, and the vertices below the chord."""
-    far = exact > 2.0 * mean_edge(vertices, faces)
-    rel = np.abs(d[far] - exact[far]) / exact[far]
-    chord = np.linalg.norm(vertices - source_point, axis=1)
-    below = d < chord * (1.0 - CHORD_ROUND_OFF)
-    return float(rel.mean()), float(np.percentile(rel, 99)), float(rel.max()), int(below.sum())
-
-
-# ------------------------------------------------------------------------------------------------------------
 def test_split_long_edges_keeps_the_surface():
     """Every working face lies in its parent face (barycentric coordinates >= 0, on its plane), the children
     of a face tile it (areas sum to its area, same orientation), the input vertices come first, and no edge
@@ -119,7 +86,7 @@ def test_new_vertices_are_flat_and_start_windows_only_when_asked(taichi_cpu):
     """The vertices added lie inside input edges of a closed mesh: angle sum 2 pi. They start windows of their
     own exactly where SPLIT_VERTICES_EMIT (whatever their angle sum rounds to), the input vertices as before
     (saddle and boundary vertices)."""
-    vertices, faces = pybullet_mesh("quadruped/microtaur/channel_4inch.stl")
+    vertices, faces = loaded_mesh("quadruped/microtaur/channel_4inch.stl")
     solver = GeodesicSolver(vertices, faces)
     n = len(vertices)
     assert solver.split_rounds > 0 and len(solver.vertices) > 1.5 * n
@@ -151,12 +118,12 @@ UNSEEN_CAD = ["quadruped/microtaur/channel_4inch.stl", "lego/lego.obj"]
 
 @pytest.mark.parametrize("relative_path", UNSEEN_CAD)
 def test_default_mode_meets_the_bars_on_cad_fans(relative_path, taichi_cpu):
-    vertices, faces = pybullet_mesh(relative_path)
+    vertices, faces = loaded_mesh(relative_path)
     solver = GeodesicSolver(vertices, faces)
     assert solver.split_rounds > 0
     for source in (len(vertices) // 3, (2 * len(vertices)) // 3):
         d, _ = solver.solve([source])
-        mean, p99, worst, below = error_figures(d, libigl_distance(vertices, faces, source), vertices, faces,
+        mean, p99, worst, below = error_figures(d, exact_distance(vertices, faces, source), vertices, faces,
                                                 vertices[source])
         assert mean <= MEAN_BAR and p99 <= P99_BAR and below == 0, (relative_path, source, mean, p99, worst, below)
 
@@ -170,7 +137,7 @@ def test_fan_cylinder_meets_the_bars_refined_to_the_median(taichi_cpu):
     assert 5 * len(vertices) < len(solver.vertices) < 6 * len(vertices)
     for source in (len(vertices) // 3, (2 * len(vertices)) // 3):
         d, _ = solver.solve([source])
-        mean, p99, worst, below = error_figures(d, libigl_distance(vertices, faces, source), vertices, faces,
+        mean, p99, worst, below = error_figures(d, exact_distance(vertices, faces, source), vertices, faces,
                                                 vertices[source])
         assert mean <= MEAN_BAR and p99 <= P99_BAR and below == 0, (source, mean, p99, worst, below)
 
@@ -179,7 +146,7 @@ def test_fan_cylinder_meets_the_bars_refined_to_the_median(taichi_cpu):
 @pytest.fixture(scope="module")
 def refined_channel(taichi_cpu):
     """The 4-inch channel, with the default (refined) and the exact-mode solver."""
-    vertices, faces = pybullet_mesh("quadruped/microtaur/channel_4inch.stl")
+    vertices, faces = loaded_mesh("quadruped/microtaur/channel_4inch.stl")
     return vertices, faces, GeodesicSolver(vertices, faces), GeodesicSolver(vertices, faces, exact=True)
 
 
@@ -219,7 +186,7 @@ def test_weights_and_max_distance_on_a_refined_mesh(refined_channel):
     vertices, faces, solver, exact_solver = refined_channel
     sources, weights = [len(vertices) // 3, (2 * len(vertices)) // 3], np.array([3.0, -2.0])
     d, sid = solver.solve(sources, weights=weights)
-    each = np.column_stack([libigl_distance(vertices, faces, s) for s in sources]) - weights
+    each = np.column_stack([exact_distance(vertices, faces, s) for s in sources]) - weights
     exact = each.min(axis=1)
     rel = relative_errors(d, exact, vertices, faces)
     assert np.abs(rel).mean() <= MEAN_BAR and np.percentile(np.abs(rel), 99) <= P99_BAR

@@ -14,47 +14,17 @@ import numpy as np
 import pybullet_data
 import pytest
 import trimesh
+from geodesic_helpers import MEAN_BAR, P99_BAR, error_figures, exact_distance, loaded_mesh, mean_edge
 
 from spraytaichi.geodesic.distance import GeodesicSolver
-from spraytaichi.surface.mesh import load_surface
 from spraytaichi.surface.saddle_rich import noisy_plate, noisy_sphere, torus
 from spraytaichi.surface.shapes import make_shape
-
-MEAN_BAR = 0.003
-P99_BAR = 0.015
-CHORD_ROUND_OFF = 1e-9  # relative to the chord
 
 
 def cad_mesh(relative_path: str):
     """A CAD mesh shipped by pybullet's data package, in mm, duplicate STL vertices merged."""
     mesh = trimesh.load(f"{pybullet_data.getDataPath()}/{relative_path}", force="mesh", process=True)
     return np.asarray(mesh.vertices, dtype=np.float64) * 1000.0, np.asarray(mesh.faces)
-
-
-def loaded_mesh(relative_path: str):
-    """A mesh of pybullet's data package loaded as the command line loads a `workpiece: {mesh: ...}` (with repair)."""
-    surface = load_surface(f"{pybullet_data.getDataPath()}/{relative_path}", units="m")
-    return surface.vertices, surface.faces
-
-
-def exact_distance(vertices, faces, source: int) -> np.ndarray:
-    none = np.array([], dtype=np.int64)
-    return igl.exact_geodesic(np.ascontiguousarray(vertices, dtype=np.float64),
-                              np.ascontiguousarray(faces, dtype=np.int64), np.array([source]), none,
-                              np.arange(len(vertices)), none)
-
-
-def mean_edge(vertices, faces) -> float:
-    return float(np.linalg.norm(vertices[faces] - vertices[np.roll(faces, 1, axis=1)], axis=2).mean())
-
-
-def error_figures(d, exact, vertices, faces, source_point):
-    """(mean, p99, max) relative error beyond 2 mean edges, and the vertices below the chord."""
-    far = exact > 2.0 * mean_edge(vertices, faces)
-    rel = np.abs(d[far] - exact[far]) / exact[far]
-    chord = np.linalg.norm(vertices - source_point, axis=1)
-    below = d < chord * (1.0 - CHORD_ROUND_OFF)
-    return float(rel.mean()), float(np.percentile(rel, 99)), float(rel.max()), int(below.sum())
 
 
 SADDLE_MESHES = {
