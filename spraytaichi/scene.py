@@ -249,7 +249,8 @@ class SprayPathTask(Strict):
     gets (least squares against the target over the whole part; see spraytaichi.paths.rim_blend), each
     weight keeping the gun speed beside the part inside the path's speed range: `speed_limits_mm_s`, the
     `speed_field`'s range and the robot's limits along the path, or, for paths without limits,
-    [v_min / f, f v_max] over the path's own speeds v on the part, f = `rim_blend_speed_factor`
+    [v_min / f, f v_max] over the path's own speeds v on the part at full spray (the closing loop of a
+    spiral, which speeds up to lay less, counts at its unweighted speed), f = `rim_blend_speed_factor`
     (default 2; 1: beside the part only speeds the path runs on the part). `rim_blend: true` runs it for
     every method, `false` for none; `auto` (the default) runs it for every method without a `speed_field`
     (constant and interval at one speed included: the blend sets the gun speed beside the part only, so
@@ -327,7 +328,10 @@ class MillingTask(Strict):
     an angle and their corners leave holes wider than one interval), after the isolines. `centre_passes`
     (default true): a pass along the middle of every hole the milling simulation finds inside the last
     loops (the distance maximum inside the last loop round a boundary, where the cusp exceeds 1.1 h_0),
-    after the seam passes; a path without such a hole is unchanged.
+    after the seam passes; a path without such a hole is unchanged. `exact_statistic` (default false): the
+    maxima between segments (ridge_*) from the exact ridge heights (a ball swept along the path, the apexes
+    of the ridges found by bisection) instead of face samples a quarter interval apart, which read the
+    sharp ridges up to 44 % low; it costs 3-5x the statistic's time.
     """
 
     tool_radius_mm: PositiveFloat
@@ -342,6 +346,7 @@ class MillingTask(Strict):
     cap_mm: PositiveFloat | None = None
     seam_passes: bool = True
     centre_passes: bool = True
+    exact_statistic: bool = False
 
     @model_validator(mode="after")
     def _spacing_for_isotropic(self):
