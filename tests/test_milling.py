@@ -167,8 +167,7 @@ def test_seam_passes_close_the_holes_at_the_corners_of_square_loops(taichi_cpu):
     assert plan.n_seam_passes == 4
     assert plan.seam_length_mm == pytest.approx(4 * np.sqrt(2) * (28.5 - 1.5), rel=0.02)
     assert report["ridge_min_over_h0"] >= 0.7 and report["ridge_max_over_h0"] <= 1.1
-    assert plan.path.impact_length == pytest.approx(reports[False][0].path.impact_length + plan.seam_length_mm
-                                                    + plan.corner_length_mm)
+    assert plan.path.impact_length == pytest.approx(reports[False][0].path.impact_length + plan.seam_length_mm)
 
 
 def test_parallel_isolines_get_no_seam_pass():
@@ -204,27 +203,3 @@ def test_turning_angles_in_closed_form():
     cylinder = 30.0 * np.column_stack([np.sin(angle / 4), np.zeros_like(angle), np.cos(angle / 4)])
     radial = cylinder / 30.0
     assert np.nanmax(turning_angles(cylinder, radial, np.full(2000, L))) < 1e-3
-
-
-def test_a_chamfered_corner_is_rebuilt_where_its_arms_meet():
-    """An L whose corner (0, 0) is cut by a chamfer from (-0.8, 0) to (0, 0.8), as marching triangles cut
-    it inside the faces that straddle a seam: the tip (the largest turning) sits at one end of the
-    chamfer, the centred tip at its middle, and the arms' tangent lines meet at the true corner."""
-    from spraytaichi.paths.milling_seams import arc_lengths, centred_tip, corner_point
-
-    arm = np.linspace(-10.0, -0.8, 47)
-    chamfer = np.linspace(0.0, 1.0, 5)[1:-1]
-    points = np.vstack([np.column_stack([arm, np.zeros_like(arm)]),
-                        np.column_stack([-0.8 + 0.8 * chamfer, 0.8 * chamfer]),
-                        np.column_stack([np.zeros_like(arm), -arm[::-1]])])
-    points = np.column_stack([points, np.zeros(len(points))])
-    s = arc_lengths(points)
-    normal = np.array([0.0, 0.0, 1.0])
-    at = centred_tip(points, s, s[-1], False, s[46], 1.5, 1.5, normal)
-    assert at == pytest.approx(s[46] + 0.4 * np.sqrt(2), abs=0.05)  # the chamfer's middle
-    corner, a, b = corner_point(points, s, s[-1], False, at, (1.5, 3.0), (1.5, 3.0), normal)
-    np.testing.assert_allclose(corner, [0.0, 0.0, 0.0], atol=1e-9)
-    assert a[1] == pytest.approx(0.0) and b[0] == pytest.approx(0.0, abs=1e-12)
-    # arms that do not meet ahead of the near points (a straight line) give no corner
-    line = np.column_stack([np.linspace(0.0, 20.0, 81), np.zeros(81), np.zeros(81)])
-    assert corner_point(line, arc_lengths(line), 20.0, False, 10.0, (1.5, 3.0), (1.5, 3.0), normal) is None

@@ -10,7 +10,7 @@ from scipy.sparse import coo_matrix
 from scipy.spatial import Delaunay
 
 from spraytaichi.paths import milling
-from spraytaichi.paths.milling_centres import hole_regions, seam_joins, segment_distances, smooth_polyline, tree_branches
+from spraytaichi.paths.milling_centres import hole_regions, smooth_polyline, tree_branches
 from spraytaichi.surface.mesh import Surface
 from spraytaichi.surface.shapes import make_shape
 
@@ -153,40 +153,3 @@ def strip_mesh(count):
     for i in range(count - 1):
         faces += [(count + i, count + i + 1, i + 1), (count + i, i + 1, i)]
     return vertices, np.asarray(faces)
-
-
-def test_segment_distances_to_a_polyline():
-    """Point-to-segment distances in closed form: beside a segment, past its end, to a single point."""
-    line = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 2.0, 0.0]])
-    points = np.array([[1.0, -1.0, 0.0], [3.0, 1.0, 0.0], [-3.0, 4.0, 0.0], [2.0, 5.0, 0.0]])
-    assert np.allclose(segment_distances(points, line), [1.0, 1.0, 5.0, 3.0])
-    assert np.allclose(segment_distances(points, line[:1]), np.linalg.norm(points, axis=1))
-
-
-def far_from_everything(points):
-    """depth_of for joins inside an island much wider than the test's passes."""
-    return np.full(len(points), 100.0), points
-
-
-def test_seam_joins_continue_centre_passes_from_their_ends_only():
-    """Three seam ends round a 4 mm centre pass along x: the two beyond its ends are joined to those ends,
-    one join each; the third, beside the pass's middle, finds both ends taken and gets no join (a join
-    to the middle would run beside the pass and the other joins within an interval)."""
-    centre = np.column_stack([np.linspace(0.0, 4.0, 9), np.zeros(9), np.zeros(9)])
-    ends = np.array([[-3.0, 0.5, 0.0], [7.0, -0.5, 0.0], [2.0, 3.0, 0.0]])
-    joins = seam_joins(ends, [centre], reach_mm=8.0, clearance_mm=2.0, depth_of=far_from_everything,
-                       interval_mm=4.0)
-    assert len(joins) == 2
-    assert np.allclose(joins[0], [ends[0], centre[0]]) and np.allclose(joins[1], [ends[1], centre[-1]])
-
-
-def test_a_seam_join_beside_another_centre_pass_is_not_laid():
-    """A join from (-3, 0.5) to the centre pass's end (0, 0) runs 1.0-1.5 mm from a second centre pass
-    along y = 1.5 (x in [-15, 12], its ends out of reach), far less than the 4 mm interval: it is not
-    laid; without that pass it is."""
-    centre = np.column_stack([np.linspace(0.0, 4.0, 9), np.zeros(9), np.zeros(9)])
-    beside = np.column_stack([np.linspace(-15.0, 12.0, 28), np.full(28, 1.5), np.zeros(28)])
-    end = np.array([[-3.0, 0.5, 0.0]])
-    kwargs = {"reach_mm": 8.0, "clearance_mm": 2.0, "depth_of": far_from_everything, "interval_mm": 4.0}
-    assert seam_joins(end, [centre, beside], **kwargs) == []
-    assert len(seam_joins(end, [centre], **kwargs)) == 1

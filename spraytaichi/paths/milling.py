@@ -135,10 +135,8 @@ class MillingPlan:
     'cusp_adapted'; interval (n,) mm: the local path interval at each vertex, spacing / |grad d|;
     curvature: the CurvatureTensors used; n_seam_passes, seam_length_mm: the passes along the
     distance field's seams at the end of the path and their length (0 without seam passes);
-    corner_length_mm: the length the sharpened corners on the seams added to the isolines' segments;
     n_centre_passes, centre_pass_length_mm: the passes along the skeletons of the islands inside the
-    last loops that leave a hole (spraytaichi.paths.milling_centres), after the seam passes;
-    n_seam_joins, seam_join_length_mm: the passes from the seams' inner ends to the centre passes.
+    last loops that leave a hole (spraytaichi.paths.milling_centres), after the seam passes.
     """
 
     path: patterns.SurfacePath
@@ -150,11 +148,8 @@ class MillingPlan:
     curvature: CurvatureTensors
     n_seam_passes: int = 0
     seam_length_mm: float = 0.0
-    corner_length_mm: float = 0.0
     n_centre_passes: int = 0
     centre_pass_length_mm: float = 0.0
-    n_seam_joins: int = 0
-    seam_join_length_mm: float = 0.0
 
 
 def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, metric: str = "cusp_adapted",
@@ -177,8 +172,7 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
     optimised contour-parallel depth, 0 on the boundary); metric isotropic and pattern contour_parallel
     only. Where its gradient exceeds 1 the loops lie closer than spacing_mm, so the cusp bound still holds.
     seam_passes: append a pass along every seam of the distance field where the corners of the
-    isolines leave holes (spraytaichi.paths.milling_seams; the path is unchanged where there is none),
-    with the isolines' corners on those seams made sharp (marching triangles chamfer them).
+    isolines leave holes (spraytaichi.paths.milling_seams; the path is unchanged where there is none).
     centre_passes: append a pass along the skeleton of every island inside a last loop where the
     milling simulation (ball positions every sample_mm) leaves more than
     milling_centres.CENTRE_CUSP_LIMIT h_0 (the path is unchanged where there is none).
@@ -218,12 +212,12 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
                                          distances=dist, closing_weight_min=0.0, interval_rule="corrected")
     levels = patterns.iso_levels(dist, spacing, first_offset)
     interval = vertex_intervals(surface, dist, spacing)
-    n_seams, seam_length, corner_length, seam_ends = 0, 0.0, 0.0, np.empty((0, 3))
+    n_seams, seam_length = 0, 0.0
     if seam_passes:
         length = path.impact_length
-        path, n_seams, corner_length, seam_ends = milling_seams.add_seam_passes(surface, path, dist, spacing, interval)
-        seam_length = path.impact_length - length - corner_length
-    n_centres, centre_length, n_joins, join_length = 0, 0.0, 0, 0.0
+        path, n_seams = milling_seams.add_seam_passes(surface, path, dist, spacing, interval)
+        seam_length = path.impact_length - length
+    n_centres, centre_length = 0, 0.0
     if centre_passes:
         length = path.impact_length
         cap = min(0.2 * tool_radius_mm, 10.0 * cusp_height_mm)
@@ -238,14 +232,12 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
         # a point nearer a pass than 0.45 Eq. 3.3 intervals for the largest curvature has a cusp below
         # 0.45^2 * 4 = 0.81 h_0 (to leading order), far from the limit: it is not simulated
         near = 0.45 * cusp_interval(cusp_height_mm, tool_radius_mm, np.maximum(curvature.k1, curvature.k2))
-        path, n_centres, n_joins, join_length = milling_centres.add_centre_passes(surface, path, dist, interval, cusp_of, inside,
-                                                            cusp_height_mm, near, seam_ends)
-        centre_length = path.impact_length - length - join_length
+        path, n_centres = milling_centres.add_centre_passes(surface, path, dist, interval, cusp_of, inside,
+                                                            cusp_height_mm, near)
+        centre_length = path.impact_length - length
     return MillingPlan(path=path, distances=dist, levels=levels, spacing=spacing, metric=metric, interval=interval,
                        curvature=curvature, n_seam_passes=n_seams, seam_length_mm=seam_length,
-                       corner_length_mm=corner_length,
-                       n_centre_passes=n_centres, centre_pass_length_mm=centre_length, n_seam_joins=n_joins,
-                       seam_join_length_mm=join_length)
+                       n_centre_passes=n_centres, centre_pass_length_mm=centre_length)
 
 
 def vertex_intervals(surface, distances: np.ndarray, spacing: float) -> np.ndarray:

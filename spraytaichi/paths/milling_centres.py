@@ -27,11 +27,6 @@ rule here only uses the path and the milling simulation (the caller's `cusp_of`)
    ends stays BRIDGE_CLEARANCE intervals from the path. The holes are looked for again after the
    passes (MAX_ROUNDS rounds in all).
 
-4. Seam joins (`seam_joins`): a seam ends at a corner of the last loop it crosses, where the medial
-   axis of the island inside begins; the centre pass stops where the simulated cusp falls under the
-   hole's extent, short of that corner. A pass from the seam's end to the nearest point of the centre
-   pass (within BRIDGE intervals, running into the island) covers the axis between them.
-
 With the skeleton as a pass, every point of the hole lies between the passes round it and the new
 one, at most g / 2 from one of them (g the gap between them, at most w): the cusp is at most
 r - sqrt(r^2 - g^2 / 4) over a flat part, the cusp of two passes g apart.
@@ -60,13 +55,6 @@ FACE_LEVEL = 4  # the hole check samples the faces on this barycentric grid (as 
 MAX_ROUNDS = 2  # holes are looked for again once after the first centre passes
 BRIDGE = 2.0  # passes whose ends are this many path intervals apart are joined, where the chord is clear
 BRIDGE_CLEARANCE = 0.5  # ... and its points are at least this many path intervals from the path
-# a join from a seam's inner end (a corner of a loop) runs into the loop: its distance to the path grows
-# at least this fast along it (sin 15 deg: the bisector of a corner that turns by up to 150 deg)
-JOIN_OPENING = 0.25
-# ... and it keeps one path interval from the other centre passes and joins, except near its end on its
-# centre pass, where that distance may shrink towards the end by at most this much per mm along the join
-# (sin 45 deg: it meets the centre pass at 45 deg or more); nearer, their ridges fall below 0.7 h_0
-JOIN_APPROACH = 0.7
 
 
 def mesh_edges(faces: np.ndarray) -> np.ndarray:
@@ -304,81 +292,24 @@ def bridge_passes(polylines: list[np.ndarray], reach_mm: float, clearance_mm: fl
     return lines
 
 
-def segment_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """Distance (k,) mm from each of points (k, 3) to the polyline line (m, 3) (its segments; one point
-    if m = 1)."""
-    if len(line) == 1:
-        return np.linalg.norm(points - line[0], axis=1)
-    a, b = line[:-1], line[1:]
-    ab = b - a
-    t = np.einsum("kmi,mi->km", points[:, None] - a[None], ab) / np.maximum(np.einsum("mi,mi->m", ab, ab), 1e-18)
-    nearest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
-    return np.min(np.linalg.norm(points[:, None] - nearest, axis=2), axis=1)
-
-
-def seam_joins(seam_ends: np.ndarray, polylines: list[np.ndarray], reach_mm: float, clearance_mm: float,
-               depth_of: Callable, interval_mm: float) -> list[np.ndarray]:
-    """Passes (2, 3) from each seam's inner end (k, 3) to the nearest end of a centre pass (polylines
-    (k_i, 3)) at most reach_mm away, one join per end (the join continues that pass). A seam ends at a corner of the last loop it crosses, where the
-    medial axis of the island inside that loop begins; the centre pass follows that axis but stops
-    where the simulated cusp falls below the hole's extent, so between the loop's corner and the centre
-    pass's end the axis is up to (w / 2) / cos(phi) from every pass. The join runs along it: it is kept
-    where its points' distance to the path (depth_of, the path before the centre passes) grows from the
-    corner at least JOIN_OPENING times the distance along it, up to clearance_mm (it runs into the
-    island, it does not cross a pass), and where it keeps interval_mm from the centre passes and the
-    joins kept before it, but near its end, where that may shrink by JOIN_APPROACH per mm towards the
-    end (a small island whose several corners all reach one centre pass gets one or two joins, not
-    passes side by side)."""
-    joins, taken = [], set()
-    fraction = np.linspace(0.0, 1.0, 17)[1:]
-    ends = np.array([line[k] for line in polylines for k in (0, -1)])
-    for end in seam_ends:
-        gaps = np.linalg.norm(ends - end, axis=1)
-        k = int(np.argmin(gaps))
-        if gaps[k] > reach_mm or gaps[k] < 1e-9 or k in taken:
-            continue
-        gap, target = float(gaps[k]), ends[k]
-        points = end + fraction[:, None] * (target - end)
-        depth = depth_of(points)[0]
-        if not np.all(depth >= np.minimum(clearance_mm, JOIN_OPENING * gap * fraction)):
-            continue
-        others = np.min([segment_distances(points, line) for line in polylines + joins], axis=0)
-        if np.all(others >= np.minimum(interval_mm, JOIN_APPROACH * gap * (1.0 - fraction)) - 1e-9):
-            joins.append(np.vstack([end, target]))
-            taken.add(k)
-    return joins
-
-
 def add_centre_passes(surface, path: patterns.SurfacePath, distances: np.ndarray, intervals: np.ndarray,
                       cusp_of: Callable[[np.ndarray, np.ndarray, patterns.SurfacePath], np.ndarray],
-                      inside: np.ndarray, cusp_height_mm: float, near_mm: np.ndarray,
-                      seam_ends: np.ndarray | None = None) -> tuple[patterns.SurfacePath, int, int, float]:
+                      inside: np.ndarray, cusp_height_mm: float, near_mm: np.ndarray) -> tuple[patterns.SurfacePath, int]:
     """The path with its centre passes appended (visited in a short tour from the path's end; holes are
-    looked for again after them, MAX_ROUNDS rounds in all), their number, and the number and length
-    (mm) of the joins from the seams' inner ends seam_ends (k, 3) to them (`seam_joins`; each round's
-    joins are visited just before its centre passes). distances (n,): the field whose isolines the path
-    follows; intervals (n,) mm: the local path interval per vertex; cusp_of, inside, cusp_height_mm and
-    near_mm as in centre_passes."""
-    count, n_joins, join_length = 0, 0, 0.0
+    looked for again after them, MAX_ROUNDS rounds in all), and their number. distances (n,): the field
+    whose isolines the path follows; intervals (n,) mm: the local path interval per vertex; cusp_of,
+    inside, cusp_height_mm and near_mm as in centre_passes."""
+    count = 0
     step_mm = STEP_FRACTION * float(np.median(path.interval))
-    interval = float(np.median(path.interval))
     for _ in range(MAX_ROUNDS):
         polylines, _ = centre_passes(surface, path, intervals, cusp_of, inside, cusp_height_mm, near_mm)
         if not polylines:
             break
-        if seam_ends is not None and len(seam_ends):
-            depth_of = path_depth(path, 0.5 * surface.mean_edge_length)
-            joins = seam_joins(seam_ends, polylines, BRIDGE * interval, BRIDGE_CLEARANCE * interval, depth_of,
-                               interval)
-            if joins:
-                length = path.impact_length
-                path = join_passes(surface, path, joins, step_mm, distances, intervals)
-                n_joins, join_length = n_joins + len(joins), join_length + path.impact_length - length
         path = join_passes(surface, path, polylines, step_mm, distances, intervals)
         count += len(polylines)
-    return path, count, n_joins, join_length
+    return path, count
 
 
 __all__ = ["hole_regions", "hole_skeleton", "path_depth", "tree_branches", "smooth_polyline", "centre_passes",
-           "add_centre_passes", "seam_joins", "segment_distances", "far_cusps", "bridge_passes", "mesh_edges", "face_samples", "vertex_cusp_maxima", "CENTRE_CUSP_LIMIT", "HOLE_EXTENT",
+           "add_centre_passes", "far_cusps", "bridge_passes", "mesh_edges", "face_samples", "vertex_cusp_maxima", "CENTRE_CUSP_LIMIT", "HOLE_EXTENT",
            "RIDGE_SPREAD", "MIN_BRANCH"]

@@ -74,9 +74,7 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
               f"{stats['ridge_max_mm'] / h0:.2f} h_0 (p5..p95 {stats['ridge_p5_mm'] / h0:.2f}..{stats['ridge_p95_mm'] / h0:.2f})")
     metrics = {**stats, "path_length_mm": path.impact_length, "non_impact_length_mm": path.travel_length,
                "n_segments": path.n_segments, "n_seam_passes": plan.n_seam_passes,
-               "seam_length_mm": plan.seam_length_mm, "corner_length_mm": plan.corner_length_mm,
-               "n_centre_passes": plan.n_centre_passes, "n_seam_joins": plan.n_seam_joins,
-               "seam_join_length_mm": plan.seam_join_length_mm,
+               "seam_length_mm": plan.seam_length_mm, "n_centre_passes": plan.n_centre_passes,
                "centre_pass_length_mm": plan.centre_pass_length_mm}
     facts = {"pattern": spec.pattern, "spiral": spec.spiral, "metric": spec.metric, "tool_radius_mm": spec.tool_radius_mm,
              "ridge_statistic": "exact" if spec.exact_statistic else "sampled",
