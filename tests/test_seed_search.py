@@ -102,8 +102,16 @@ def test_the_bisector_distance_from_its_segments_in_their_faces_is_the_polyline_
     lines = ss.bisector_isolines(plate, d_p, d_q)
     from_segments, sid = plate.geodesic_solver.solve_face_segments(*ss.seed_segments(lines))
     from_polyline, _ = plate.geodesic_solver.solve([ss.seed_polyline(line) for line in lines])
-    # a plane: both are the exact distance from the same polyline (which runs within 0.1 mm of x = -23)
-    assert np.abs(from_segments - from_polyline).max() < 1e-6
+    # a plane: the exact distance from the polyline (which runs within 0.1 mm of x = -23) is the smallest
+    # distance from its segments. The solver keeps 3 windows per half-edge, and this kinked line needs more in
+    # places: both forms are within 0.015 mm of it (segments 0.0119, polyline 0.0144), the segments in their
+    # faces no less accurate than the located polyline
+    vertices = plate.vertices
+    exact = np.full(len(vertices), np.inf)
+    for _, a, b in zip(*ss.seed_segments(lines)):
+        t = np.clip((vertices - a) @ (b - a) / max((b - a) @ (b - a), 1e-300), 0.0, 1.0)
+        exact = np.minimum(exact, np.linalg.norm(vertices - (a + t[:, None] * (b - a)), axis=1))
+    assert np.abs(from_segments - exact).max() <= np.abs(from_polyline - exact).max() < 0.015
     assert np.abs(from_segments - np.abs(plate.vertices[:, 0] + 23.0)).max() < 0.1
     assert (sid == 0).all()
     # as test_a_straight_seed_gives_straight_isolines_on_both_sides: levels 10..100 and 10..50

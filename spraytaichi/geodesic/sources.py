@@ -23,6 +23,7 @@ from ..errors import GeodesicError
 
 BARYCENTRIC_TOLERANCE = 1e-6
 POLYLINE_SPACING = 0.5  # polyline sample spacing in mean edge lengths
+CORNER_TOLERANCE = 1e-6  # a segment end this many mean edges from a corner of its face lies at that corner
 
 
 @dataclass(eq=False)
@@ -438,7 +439,8 @@ def face_segment_seeds(mesh: SeedMesh, faces, start, end):
     """Seeds (as `seeds` returns them: vertex seeds, window seeds, on_source) of one source made of segments
     start -> end (k, 3) mm that each lie in a known input face faces (k,), as the pieces of an isoline do
     (the piece from point j to j + 1 lies in the face of point j): the polyline form without locating
-    its points. Each segment is laid into the working faces of its input face and clipped to them.
+    its points. Each segment is laid into the working faces of its input face and clipped to them (where it
+    ends at a corner of its face, into the faces round that face as well: segment_faces).
     GeodesicError for a face outside the mesh or mismatched shapes."""
     faces = np.atleast_1d(np.asarray(faces))
     start = np.asarray(start, dtype=np.float64)
@@ -464,14 +466,14 @@ def face_segment_seeds(mesh: SeedMesh, faces, start, end):
     start_of, direction_of = np.take(start, segment, axis=0), np.take(direction, segment, axis=0)
     part_start = start_of + t0 * direction_of
     part_end = start_of + t1 * direction_of
-    # each part in the working faces of its input face and the faces across their edges (a part ending on
-    # an edge seeds the face beyond it too, as a located polyline does)
+    # each part in the working faces of its input face; a segment with an end at a corner of its face also in
+    # the faces round them (segment_faces)
     order, first = mesh.children
     counts = first[faces[segment] + 1] - first[faces[segment]]
     piece = np.repeat(np.arange(len(segment)), counts)
     inner = np.arange(len(piece)) - np.repeat(np.cumsum(counts) - counts, counts)
     own = order[np.repeat(first[faces[segment]], counts) + inner]
-    near, candidate = _faces_near_pieces(mesh, own, own)
+    near, candidate = segment_faces(mesh, own, corner_ends(mesh, faces, start, end)[segment][piece])
     piece = piece[near]
     zero = np.zeros(len(piece))
     vertex_seeds, window_seeds = _segment_seeds(mesh, candidate, np.take(part_start, piece, axis=0),
@@ -479,3 +481,38 @@ def face_segment_seeds(mesh: SeedMesh, faces, start, end):
                                                 np.zeros(len(piece), dtype=np.int64))
     on_source = vertex_seeds[0][vertex_seeds[1] <= 1e-9 * mesh.mean_edge_3d]
     return vertex_seeds, window_seeds, on_source
+
+
+
+def corner_ends(mesh: SeedMesh, faces: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """(k,) bool: segments start -> end (k, 3) whose start or end lies at a corner of its input face faces (k,)
+    (within CORNER_TOLERANCE mean edges): an isoline through a mesh vertex."""
+    corners = mesh.input_vertices[mesh.input_faces[faces]]  # (k, 3, 3)
+    limit = (CORNER_TOLERANCE * mesh.mean_edge_3d) ** 2
+    near = np.zeros(len(faces), dtype=bool)
+    for point in (start, end):
+        gap = corners - point[:, None, :]
+        near |= ((gap * gap).sum(axis=2) <= limit).any(axis=1)
+    return near
+
+
+def segment_faces(mesh: SeedMesh, own: np.ndarray, at_corner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(row (r,), face (r,)): the working faces to lay each part into, for parts in the working faces own (P,):
+    its own face, and where at_corner (P,) also every face that shares a vertex with it.
+
+    A part of an isoline's segment lies in its own face. The part ending on an edge touches the face beyond in
+    one point only, and that face holds the isoline's next segment: a point source there (all that clipping
+    leaves of the part) only competes with that segment's windows (on a plane it made a straight isoline's
+    solve process 2.4 times the windows of the same straight line as one polyline piece, whose collinear parts
+    merge). At a mesh vertex the vertex lies on the source and starts no windows of its own, so there the faces
+    round it get the point windows of the part's end, as the polyline form seeds them.
+    """
+    rows = np.flatnonzero(~at_corner)
+    if len(rows) == len(own):
+        return rows, own
+    corner_rows = np.flatnonzero(at_corner)
+    piece, face = _faces_near_pieces(mesh, own[corner_rows], own[corner_rows])
+    row = np.concatenate([rows, corner_rows[piece]])
+    face = np.concatenate([own[rows], face])
+    order = np.argsort(row, kind="stable")  # rows in part order (each part's faces in increasing order)
+    return row[order], face[order]
