@@ -483,7 +483,6 @@ def face_segment_seeds(mesh: SeedMesh, faces, start, end):
     return vertex_seeds, window_seeds, on_source
 
 
-
 def corner_ends(mesh: SeedMesh, faces: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """(k,) bool: segments start -> end (k, 3) whose start or end lies at a corner of its input face faces (k,)
     (within CORNER_TOLERANCE mean edges): an isoline through a mesh vertex."""
@@ -503,7 +502,7 @@ def segment_faces(mesh: SeedMesh, own: np.ndarray, at_corner: np.ndarray) -> tup
     A part of an isoline's segment lies in its own face. The part ending on an edge touches the face beyond in
     one point only, and that face holds the isoline's next segment: a point source there (all that clipping
     leaves of the part) only competes with that segment's windows (on a plane it made a straight isoline's
-    solve process 2.4 times the windows of the same straight line as one polyline piece, whose collinear parts
+    solve process about 2.5 times the windows of the same straight line as one polyline piece, whose collinear parts
     merge). At a mesh vertex the vertex lies on the source and starts no windows of its own, so there the faces
     round it get the point windows of the part's end, as the polyline form seeds them.
     """
