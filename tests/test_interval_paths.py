@@ -390,3 +390,38 @@ def test_speed_limit_keys_are_checked(keys, pattern):
     with pytest.raises(ValidationError, match=pattern):
         SprayPathTask(**keys)
     assert SprayPathTask(method="error_controlled").error_control.iterations == 2  # the defaults
+
+
+def laid_length_density(path, probes: np.ndarray, sigma_mm: float = 8.0) -> np.ndarray:
+    """The path length (k,) per mm^2 the impact moves over the part lay around the probes (k, 3) of a plate
+    z = 0: the moves cut into 0.5 mm pieces, each weighted by a planar Gaussian of sigma_mm (about the
+    footprint's core), as the coating of a one-speed gun sees them."""
+    on = path.impact_move & path.on_surface[:-1] & path.on_surface[1:]
+    start, end = path.points[:-1][on], path.points[1:][on]
+    pieces = np.maximum(np.ceil(np.linalg.norm(end - start, axis=1) / 0.5).astype(np.int64), 1)
+    move = np.repeat(np.arange(len(start)), pieces)
+    s = (np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces) + 0.5) / pieces[move]
+    middle = start[move] + s[:, None] * (end - start)[move]
+    length = (np.linalg.norm(end - start, axis=1) / pieces)[move]
+    gap2 = ((probes[:, None, :2] - middle[None, :, :2]) ** 2).sum(axis=2)
+    return (length[None] * np.exp(-gap2 / (2.0 * sigma_mm**2))).sum(axis=1) / (2.0 * np.pi * sigma_mm**2)
+
+
+def test_interval_path_lays_the_asked_path_length_across_a_ridge_of_the_distance(plate):
+    """An L-shaped seed (the plate's left and lower sides) gives L-shaped isolines whose V corners lie on the
+    diagonal, a ridge of the distance. Straight through the faces across it, the piecewise linear isolines
+    cut the corners: at one interval of 10 mm they lay 2.7 % less path per area there (smoothed over 8 mm),
+    1/omega exactly beside it. The coarea correction (density_radius_mm: the intervals times the laid over
+    the asked length per area, |grad d_f| omega / s, smoothed, two rounds) brings the ridge to within 0.6 %
+    on the mean and 1.2 % everywhere and leaves the lines beside it as they were (1 within 1e-3)."""
+    seed = {"polyline": [[-100.0, 100.0, 0.0], [-100.0, -100.0, 0.0], [100.0, -100.0, 0.0]]}
+    omega = np.full(plate.n_vertices, 10.0)
+    along = np.linspace(-50.0, 50.0, 21) / np.sqrt(2.0)
+    ridge = np.column_stack([along + 10.0, along + 10.0, np.zeros(len(along))])
+    beside = np.vstack([ridge + [25.0, -25.0, 0.0], ridge + [-25.0, 25.0, 0.0]])
+    plain = planner.interval_path(plate, omega, 10.0, seed=seed)
+    corrected = planner.interval_path(plate, omega, 10.0, seed=seed, density_radius_mm=8.3)
+    before, after = (10.0 * laid_length_density(path, ridge) for path in (plain, corrected))
+    assert before.mean() < 0.98
+    assert abs(after.mean() - 1.0) < 0.006 and np.abs(after - 1.0).max() < 0.012
+    np.testing.assert_allclose(10.0 * laid_length_density(corrected, beside), 1.0, atol=1e-3)

@@ -23,7 +23,10 @@ from spraytaichi.paths.spray_path import (
     add_overruns,
     constant_speed_path,
     cover_at_vertices,
+    cover_guns_for_path,
+    footprint_spread,
     path_guns,
+    plane_footprint_integral,
     speed_for_height,
     velocity_adapted_path,
 )
@@ -196,6 +199,53 @@ def test_velocity_adaptation_follows_eq_3_8(plate):
     np.testing.assert_allclose(spray.time_density, expected_t, rtol=1e-9)
     np.testing.assert_allclose(spray.speed * spray.interval * spray.time_density, 1.0, rtol=1e-12)  # Eq. 3.8
     np.testing.assert_allclose(spray.gun_position, path.points + [0, 0, 100.0], atol=1e-9)
+
+
+def grid_cover(spacing_mm: float, half_width_mm: float, spray_time, area):
+    """A cover on the plane z = 0: guns on a square grid (g,) over [-w, w]^2 along +z at 100 mm, spray times
+    spray_time(base) (g,) s and areas area(base) (g,) mm^2 (t_M = t / A)."""
+    ticks = np.arange(-half_width_mm, half_width_mm + 1e-9, spacing_mm)
+    x, y = np.meshgrid(ticks, ticks)
+    base = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    times, areas = spray_time(base), area(base)
+    return SimpleNamespace(base=base, axis=np.tile([0.0, 0.0, 1.0], (len(base), 1)), distance=np.full(len(base), 100.0),
+                           time_density=times / areas, area=areas)
+
+
+def test_plane_footprint_integral_is_the_sticking_share_of_the_spray():
+    """Constant sticking zeta0: the flux integrates to zeta0 over a normal plane (the profile is normalised
+    over the cone); cos^k sticking: zeta0 times the profile's mean of cos^k, here checked on a 0.05 mm grid."""
+    assert plane_footprint_integral(GunModel()) == pytest.approx(1.0, abs=1e-6)
+    gun = GunModel(sticking="cos_power", sticking_exponent=2.0, sticking_fraction=0.8)
+    ticks = np.arange(-34.0, 34.0, 0.05)
+    x, y = np.meshgrid(ticks, ticks)
+    points = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    flux = gun.flux(np.array([0.0, 0.0, 100.0]), np.array([0.0, 0.0, -1.0]), points, np.array([0.0, 0.0, 1.0]))
+    assert plane_footprint_integral(gun) == pytest.approx(flux.sum() * 0.05**2, rel=1e-4)
+
+
+def test_path_time_density_takes_out_the_error_of_the_cover_gun_areas_and_keeps_its_shape(plate):
+    """Guns 6 mm apart with spray time 36 t0 each lay t0 per mm^2; if their areas read 1 % high and low in a
+    wave of 200 mm (as irregular gun sites' Voronoi cells do over a footprint), t_M = t / A carries that
+    wave, and isolines would lay it. cover_guns_for_path multiplies t_M by the area measure spread by the
+    footprints, 1 + 1 % sin(.) G, G = exp(-(2 pi sigma / 200)^2 / 2) = 0.97 for the footprint's sigma of about
+    8 mm, so the wave drops to 1 % (1 - G) = 0.03 %. A t_M that varies for real (10 % per 100 mm in x, areas
+    exact) is kept (a footprint of a linear field is exact; the areas then spread to one)."""
+    gun = GunModel()
+    t0 = 1e-4
+    wave = grid_cover(6.0, 136.0, lambda b: np.full(len(b), 36.0 * t0),
+                      lambda b: 36.0 * (1.0 + 0.01 * np.sin(2.0 * np.pi * b[:, 0] / 200.0)))
+    inside = np.all(np.abs(plate.vertices[:, :2]) <= 90.0, axis=1)
+    old = cover_at_vertices(wave, plate.vertices).time_density[inside] / t0 - 1.0
+    new = cover_guns_for_path(wave, gun, plate).time_density[inside] / t0 - 1.0
+    assert np.abs(old).max() > 0.009  # the areas' wave, as t_M carries it
+    assert np.abs(new).max() < 0.001
+    linear = grid_cover(6.0, 136.0, lambda b: 36.0 * t0 * (1.0 + 0.1 * b[:, 0] / 100.0), lambda b: np.full(len(b), 36.0))
+    spread = footprint_spread(linear, gun, plate.vertices, plate.vertex_normals, linear.area)
+    np.testing.assert_allclose(spread, 1.0, atol=3e-4)
+    expected = t0 * (1.0 + 0.1 * plate.vertices[:, 0] / 100.0)
+    got = cover_guns_for_path(linear, gun, plate).time_density
+    np.testing.assert_allclose(got[inside], expected[inside], rtol=2e-3)
 
 
 def test_path_guns_rejects_a_path_without_impact(plate):

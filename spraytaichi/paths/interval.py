@@ -33,8 +33,8 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from ..errors import PathError
-from ..geodesic.fields import GaussianSmoother
-from .patterns import SurfacePath, contour_parallel, direction_parallel, distance_field, seed_sources
+from ..geodesic.fields import GaussianSmoother, face_gradients
+from .patterns import SurfacePath, contour_parallel, direction_parallel, distance_field, iso_levels, seed_sources
 from .spray_path import SprayPath, VertexGuns, velocity_adapted_path
 
 # Path points used for the inverse-distance weighting of a speed field onto a vertex.
@@ -217,19 +217,87 @@ def rim_interval(surface, interval_mm: np.ndarray) -> float:
     return float(interval_mm[rim].mean() if rim.any() else interval_mm.mean())
 
 
+# Rounds of the coarea correction of interval_path (see laid_density_ratio, interval_distance): on the bowl
+# seeded at its lower arc one round takes the inside rmse from 0.63 to 0.25 %, two to 0.15 %, three to 0.12 %.
+DENSITY_ROUNDS = 2
+
+
+def laid_density_ratio(surface, dist: np.ndarray, interval_mm: np.ndarray, reference_mm: float,
+                       radius_mm: float, levels: np.ndarray | None = None) -> np.ndarray:
+    """(n,) the path length per area that isolines of dist (n,) at increment reference_mm lay, over the
+    length per area the intervals interval_mm (n,) ask (1 / omega), smoothed by the geodesic Gaussian of
+    radius_mm (`GaussianSmoother`, sigma = radius / 2).
+
+    By the coarea formula the isolines of a piecewise linear field at increment s have, averaged over
+    where the levels fall, the length |grad d_f| / s per area of face f. Where the field has a ridge (the
+    fronts from two parts of the seed meet and the isolines have V corners) the face across it averages
+    the two sides' gradients, |grad d_f| is short, and its isolines, straight through the face, cut the
+    corners: that face gets less path than its interval asks. On the bowl seeded at its lower arc the
+    smoothed ratio of the plain isolines correlates 0.91 with the constant path's coating error inside
+    (slope 0.93), -2 % along the ridge. Per face the ratio is |grad d_f| omega_f / s (omega_f the mean of
+    its corners'), carried to the vertices as the area-weighted mean over their faces.
+
+    levels (q,): the iso-values of the path. A face wholly below the first or above the last gets ratio 1:
+    no level falls there (the seed's own faces, where a seed inside the part folds the distance into a
+    valley and |grad d_f| reads near 0, lie between the first lines on its two sides, which cover them)."""
+    vertices, faces = surface.vertices, surface.faces
+    norm = np.linalg.norm(face_gradients(vertices, faces, dist), axis=1)
+    omega = np.asarray(interval_mm, dtype=np.float64)[faces].mean(axis=1)
+    ratio = norm * omega / float(reference_mm)
+    if levels is not None and len(levels):
+        values = dist[faces]
+        ratio = np.where((values.max(axis=1) < levels[0]) | (values.min(axis=1) > levels[-1]), 1.0, ratio)
+    area = 0.5 * np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                                         vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
+    total = np.zeros(len(vertices))
+    weight = np.zeros(len(vertices))
+    for corner in range(3):
+        np.add.at(total, faces[:, corner], area * ratio)
+        np.add.at(weight, faces[:, corner], area)
+    per_vertex = total / np.maximum(weight, 1e-300)
+    return GaussianSmoother(vertices, faces, radius_mm, surface.vertex_areas).apply(per_vertex)
+
+
+def interval_distance(surface, interval_mm: np.ndarray, reference_mm: float, *, pattern: str, seed,
+                      first_offset: float = 0.5, smoothing_radius_mm: float | None = None,
+                      density_radius_mm: float | None = None):
+    """The distance (n,) whose isolines at increment reference_mm follow interval_mm (n,) and the intervals
+    (n,) it was solved with: interval_mm itself, or with density_radius_mm given, interval_mm times the
+    laid density ratio of the isolines (`laid_density_ratio`, smoothed over density_radius_mm) for
+    DENSITY_ROUNDS rounds: where the isolines lay less path than asked (a ridge of the distance), the
+    interval shrinks by that share and the lines come closer; where they lay more, it grows."""
+    sources = seed_sources(surface, "boundary" if pattern == "contour_parallel" else seed)
+    interval = np.asarray(interval_mm, dtype=np.float64)
+    dist = distance_field(surface, sources, metric=interval_metric(interval, reference_mm),
+                          smoothing_radius_mm=smoothing_radius_mm)
+    if density_radius_mm is None:
+        return dist, interval
+    asked = interval
+    for _ in range(DENSITY_ROUNDS):
+        # the lines laid by the last field against those first asked for: a ratio of one is a fixed point
+        levels = iso_levels(dist, reference_mm, first_offset)
+        interval = interval * laid_density_ratio(surface, dist, asked, reference_mm, density_radius_mm, levels)
+        dist = distance_field(surface, sources, metric=interval_metric(interval, reference_mm),
+                              smoothing_radius_mm=smoothing_radius_mm)
+    return dist, interval
+
+
 def interval_path(surface, interval_mm: np.ndarray, reference_mm: float, *, pattern: str = "direction_parallel",
                   seed="boundary_lower", spiral: bool = False, first_offset: float = 0.5, edge_passes: int = 0,
-                  smoothing_radius_mm: float | None = None) -> SurfacePath:
+                  smoothing_radius_mm: float | None = None, density_radius_mm: float | None = None) -> SurfacePath:
     """Isolines whose interval follows interval_mm (n,) at the vertices: isolines at increment
-    reference_mm of the distance under interval_metric (the path builders of `patterns`, same keys)."""
-    metric = interval_metric(interval_mm, reference_mm)
+    reference_mm of the distance under interval_metric (the path builders of `patterns`, same keys);
+    density_radius_mm: correct the intervals by the path the isolines lay (`interval_distance`)."""
+    if pattern not in ("direction_parallel", "contour_parallel"):
+        raise PathError(f"unknown pattern {pattern!r}: use direction_parallel or contour_parallel")
+    dist, _ = interval_distance(surface, interval_mm, reference_mm, pattern=pattern, seed=seed,
+                                first_offset=first_offset, smoothing_radius_mm=smoothing_radius_mm,
+                                density_radius_mm=density_radius_mm)
     if pattern == "direction_parallel":
         return direction_parallel(surface, seed, reference_mm, first_offset=first_offset, edge_passes=edge_passes,
-                                  metric=metric, smoothing_radius_mm=smoothing_radius_mm)
-    if pattern == "contour_parallel":
-        return contour_parallel(surface, reference_mm, spiral=spiral, first_offset=first_offset,
-                                edge_passes=edge_passes, metric=metric, smoothing_radius_mm=smoothing_radius_mm)
-    raise PathError(f"unknown pattern {pattern!r}: use direction_parallel or contour_parallel")
+                                  distances=dist)
+    return contour_parallel(surface, reference_mm, spiral=spiral, first_offset=first_offset,
+                            edge_passes=edge_passes, distances=dist)
 
 
 def at_path(path: SurfacePath, faces: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -257,6 +257,58 @@ def cover_at_vertices(cover, vertices: np.ndarray) -> VertexGuns:
                       time_density=np.einsum("nk,nk->n", weight, cover.time_density[near]))
 
 
+def plane_footprint_integral(gun) -> float:
+    """The integral over a plane normal to the axis of the gun's flux f (dimensionless): the share of the
+    spray that sticks, zeta integrated against Theta over the cone's solid angle (zeta0 for constant
+    sticking; the same at every distance)."""
+    theta = np.linspace(0.0, gun.opening_angle, 4097)
+    values = gun.profile_density(theta) * gun.sticking_factor(np.cos(theta)) * 2.0 * np.pi * np.sin(theta)
+    return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(theta)))
+
+
+def footprint_spread(cover, gun, points: np.ndarray, normals: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """sum_j values_j K_j(p') |n(p) . a_j| (k,) at surface points p (k, 3) with unit normals (k, 3): a value
+    per cover gun j (g,) spread over the part by the gun's footprint on the plane normal to its axis a_j,
+    K_j = f_j on that plane over its integral (one), p' the projection of p onto that plane through the
+    gun's base point, |n . a_j| the area of that plane per area of the part. cover: a CoverResult (base,
+    axis, distance); gun: its GunModel."""
+    reach = gun.footprint_radius(float(np.max(cover.distance)))
+    near = cKDTree(cover.base).query_ball_point(points, reach)
+    counts = np.array([len(item) for item in near], dtype=np.int64)
+    point = np.repeat(np.arange(len(points)), counts)
+    index = (np.concatenate([np.asarray(item, dtype=np.int64) for item in near]) if counts.sum()
+             else np.zeros(0, dtype=np.int64))
+    axis = cover.axis[index]
+    offset = points[point] - cover.base[index]
+    on_plane = points[point] - np.einsum("kd,kd->k", offset, axis)[:, None] * axis
+    flux = gun.flux(cover.base[index] + cover.distance[index, None] * axis, -axis, on_plane, axis)
+    slope = np.abs(np.einsum("kd,kd->k", normals[point], axis))
+    result = np.zeros(len(points))
+    np.add.at(result, point, np.asarray(values, dtype=np.float64)[index] * flux * slope)
+    return result / plane_footprint_integral(gun)
+
+
+def cover_guns_for_path(cover, gun, surface) -> VertexGuns:
+    """The gun data a path takes from a cover at the mesh vertices (the "one gun per vertex" of Sec. 3.6.1):
+    `cover_at_vertices`, with the spray time density t_M,v times the cover's area measure there,
+    rho_A = `footprint_spread` of the guns' areas A_j (1 where the areas tile the part exactly).
+
+    Why: the cover's t_M,j is its gun's spray time over the area A_j the gun stands for, and those areas
+    (Voronoi cells of irregular gun sites 6 mm apart against a footprint core of about 8 mm) are off by
+    up to 0.2-0.5 % over a footprint: with one t_M and one distance for every gun, the cover on the bowl
+    seeded at a chord would lay 0.15 % rmse inside. The cover's optimiser evens that out through the
+    spray times t_j, so t_j / A_j carries the areas' error back, and isolines, which sample the part
+    evenly, lay it (velocity path 0.12 / 0.52 % inside there, the constant-speed path 0.04 / 0.28 %).
+    t_M,v rho_A,v is, where t_M varies slowly, the spray time the guns lay per area over a footprint; a
+    t_M that varies for the part's shape (15 % across the saddle) keeps its shape, which smoothing t_M
+    itself would blur (the footprint-smoothed t_j made the saddle's velocity path 0.58 % rmse, from 0.08).
+    cover: a CoverResult; gun: its GunModel; surface: the Surface (vertices (n, 3), vertex_normals)."""
+    guns = cover_at_vertices(cover, surface.vertices)
+    guns.time_density = guns.time_density * footprint_spread(cover, gun, surface.vertices, surface.vertex_normals,
+                                                             cover.area)
+    return guns
+
+
 def velocity_adapted_path(path: SurfacePath, surface, vertex_guns: VertexGuns, cover=None) -> SprayPath:
     """Gun poses and t_M interpolated barycentrically onto the path, speeds by Eq. 3.8 (divided by the
     path's spray weight, which is 1 except on the closing loop of a spiral).

@@ -23,7 +23,7 @@ from ..paths import interval as planner
 from ..paths.spray_path import (
     add_overruns,
     constant_speed_path,
-    cover_at_vertices,
+    cover_guns_for_path,
     path_guns,
     speed_for_height,
     velocity_adapted_path,
@@ -50,13 +50,17 @@ def edge_passes_and_overrun(spec: SprayPathTask, gun, standoff_mm: float, spacin
 
 def adapted_surface_path(spec: SprayPathTask, surface, interval_mm: np.ndarray, gun, standoff_mm: float):
     """Isolines following interval_mm (n,) at the vertices, with edge passes and overruns (reference
-    interval: the mean on the boundary, so that the passes beside the part follow the rim's interval)."""
+    interval: the mean on the boundary, so that the passes beside the part follow the rim's interval).
+    Method interval corrects the intervals by the path length the isolines lay per area, smoothed over the
+    footprint's core (half its radius; `paths.interval.interval_distance`); error_controlled corrects them
+    by the simulated coating instead."""
     reference = planner.rim_interval(surface, interval_mm)
     passes, overrun = edge_passes_and_overrun(spec, gun, standoff_mm, reference)
     seed = spec.seed_curve if isinstance(spec.seed_curve, str) else spec.seed_curve.model_dump()
+    density_radius = 0.5 * gun.footprint_radius(standoff_mm) if spec.method == "interval" else None
     path = planner.interval_path(surface, interval_mm, reference, pattern=spec.pattern, seed=seed,
                                  spiral=spec.spiral, first_offset=spec.first_offset, edge_passes=passes,
-                                 smoothing_radius_mm=spec.smoothing_radius_mm)
+                                 smoothing_radius_mm=spec.smoothing_radius_mm, density_radius_mm=density_radius)
     return add_overruns(path, overrun, surface), passes, overrun
 
 
@@ -66,7 +70,7 @@ def interval_plan(spec: SprayPathTask, context: TaskContext, cover):
 
     timer, surface, gun = context.timer, context.surface, context.gun
     standoff = float(np.mean(cover.distance))
-    vertex_guns = cover_at_vertices(cover, surface.vertices)
+    vertex_guns = cover_guns_for_path(cover, gun, surface)
     robot_facts, outputs = None, []
     if spec.speed_limits_mm_s is not None or spec.speed_field is not None:
         with timer.stage("first path", f"isotropic, spacing {spec.spacing_mm:g} mm"):

@@ -22,7 +22,7 @@ from ..paths import patterns, rim_blend
 from ..paths.spray_path import (
     add_overruns,
     constant_speed_path,
-    cover_at_vertices,
+    cover_guns_for_path,
     gun_samples,
     path_guns,
     speed_for_height,
@@ -77,7 +77,7 @@ def plan_spray(spec: SprayPathTask, context: TaskContext, cover, distances=None)
         def make_spray(path):
             return constant_speed_path(path, standoff_mm=spec.standoff_mm, speed_mm_s=speed)
     else:
-        vertex_guns = cover_at_vertices(cover, surface.vertices)
+        vertex_guns = cover_guns_for_path(cover, gun, surface)
 
         def make_spray(path):
             return velocity_adapted_path(path, surface, vertex_guns, cover)
