@@ -267,8 +267,8 @@ def plane_footprint_integral(gun) -> float:
 
 
 def footprint_spread(cover, gun, points: np.ndarray, normals: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """sum_j values_j K_j(p') |n(p) . a_j| (k,) at surface points p (k, 3) with unit normals (k, 3): a value
-    per cover gun j (g,) spread over the part by the gun's footprint on the plane normal to its axis a_j,
+    """sum_j values_j K_j(p') |n(p) . a_j| (k,) or (k, c) at surface points p (k, 3) with unit normals (k, 3):
+    values per cover gun j, (g,) or (g, c), spread over the part by the gun's footprint on the plane normal to its axis a_j,
     K_j = f_j on that plane over its integral (one), p' the projection of p onto that plane through the
     gun's base point, |n . a_j| the area of that plane per area of the part. cover: a CoverResult (base,
     axis, distance); gun: its GunModel."""
@@ -283,29 +283,39 @@ def footprint_spread(cover, gun, points: np.ndarray, normals: np.ndarray, values
     on_plane = points[point] - np.einsum("kd,kd->k", offset, axis)[:, None] * axis
     flux = gun.flux(cover.base[index] + cover.distance[index, None] * axis, -axis, on_plane, axis)
     slope = np.abs(np.einsum("kd,kd->k", normals[point], axis))
-    result = np.zeros(len(points))
-    np.add.at(result, point, np.asarray(values, dtype=np.float64)[index] * flux * slope)
+    values = np.asarray(values, dtype=np.float64)
+    weight = (flux * slope).reshape((-1,) + (1,) * (values.ndim - 1))
+    result = np.zeros((len(points),) + values.shape[1:])
+    np.add.at(result, point, values[index] * weight)
     return result / plane_footprint_integral(gun)
 
 
 def cover_guns_for_path(cover, gun, surface) -> VertexGuns:
     """The gun data a path takes from a cover at the mesh vertices (the "one gun per vertex" of Sec. 3.6.1):
-    `cover_at_vertices`, with the spray time density t_M,v times the cover's area measure there,
-    rho_A = `footprint_spread` of the guns' areas A_j (1 where the areas tile the part exactly).
+    the axis by `cover_at_vertices`; the spray time density t_M,v of `cover_at_vertices` times the cover's
+    area measure there, rho_A = `footprint_spread` of the guns' areas A_j (1 where the areas tile the part
+    exactly); the distance as the mean of the guns' distances weighted by their spray times spread by
+    their footprints, sum_j t_j d_j K_j / sum_j t_j K_j.
 
-    Why: the cover's t_M,j is its gun's spray time over the area A_j the gun stands for, and those areas
-    (Voronoi cells of irregular gun sites 6 mm apart against a footprint core of about 8 mm) are off by
-    up to 0.2-0.5 % over a footprint: with one t_M and one distance for every gun, the cover on the bowl
-    seeded at a chord would lay 0.15 % rmse inside. The cover's optimiser evens that out through the
-    spray times t_j, so t_j / A_j carries the areas' error back, and isolines, which sample the part
-    evenly, lay it (velocity path 0.12 / 0.52 % inside there, the constant-speed path 0.04 / 0.28 %).
-    t_M,v rho_A,v is, where t_M varies slowly, the spray time the guns lay per area over a footprint; a
-    t_M that varies for the part's shape (15 % across the saddle) keeps its shape, which smoothing t_M
-    itself would blur (the footprint-smoothed t_j made the saddle's velocity path 0.58 % rmse, from 0.08).
+    Why: the guns sit on irregular sites 6 mm apart against a footprint core of about 8 mm, and their
+    Voronoi areas A_j are off by up to 0.2-0.5 % over a footprint. With one t_M and one distance for every
+    gun the cover on the bowl seeded at a chord would lay 0.15 % rmse inside; the optimiser evens that out
+    through the spray times t_j and the distances d_j. t_M,j = t_j / A_j then carries the areas' error
+    back, the distances carry the sites' irregularity, and isolines, which sample the part evenly, lay
+    both (velocity path 0.12 / 0.52 % inside there, the constant-speed path 0.04 / 0.28 %). t_M,v rho_A,v
+    is, where t_M varies slowly, the spray time the guns lay per area over a footprint, but a t_M that
+    varies for the part's shape (15 % across the saddle) keeps its shape (the footprint-spread spray times
+    t_j themselves blur it: the saddle's velocity path 0.58 % rmse, from 0.08). The coating a distance
+    change makes is to first order the footprint's change spread by the spray time, so the path takes the
+    distances with the same spread; interpolated gun by gun they give 0.09 / 0.46 % on the chord, spread
+    0.055 / 0.35 %.
     cover: a CoverResult; gun: its GunModel; surface: the Surface (vertices (n, 3), vertex_normals)."""
     guns = cover_at_vertices(cover, surface.vertices)
-    guns.time_density = guns.time_density * footprint_spread(cover, gun, surface.vertices, surface.vertex_normals,
-                                                             cover.area)
+    spray_time = cover.time_density * cover.area
+    spread = footprint_spread(cover, gun, surface.vertices, surface.vertex_normals,
+                              np.column_stack([cover.area, spray_time, spray_time * cover.distance]))
+    guns.time_density = guns.time_density * spread[:, 0]
+    guns.distance = np.where(spread[:, 1] > 0, spread[:, 2] / np.maximum(spread[:, 1], 1e-300), guns.distance)
     return guns
 
 
