@@ -229,8 +229,9 @@ def test_path_time_density_takes_out_the_error_of_the_cover_gun_areas_and_keeps_
     wave of 200 mm (as irregular gun sites' Voronoi cells do over a footprint), t_M = t / A carries that
     wave, and isolines would lay it. cover_guns_for_path multiplies t_M by the area measure spread by the
     footprints, 1 + 1 % sin(.) G, G = exp(-(2 pi sigma / 200)^2 / 2) = 0.97 for the footprint's sigma of about
-    8 mm, so the wave drops to 1 % (1 - G) = 0.03 %. A t_M that varies for real (10 % per 100 mm in x, areas
-    exact) is kept (a footprint of a linear field is exact; the areas then spread to one)."""
+    8 mm, so the wave drops to 1 % (1 - G) = 0.03 % (0.05 % measured: the footprint is not quite a Gaussian). A
+    t_M that varies for real (10 % per 100 mm in x, areas exact) is kept (a footprint of a linear field is
+    exact; the areas then spread to one, to within the 6 mm grid's quadrature of the footprint, 1.4e-4)."""
     gun = GunModel()
     t0 = 1e-4
     wave = grid_cover(6.0, 136.0, lambda b: np.full(len(b), 36.0 * t0),
@@ -246,6 +247,32 @@ def test_path_time_density_takes_out_the_error_of_the_cover_gun_areas_and_keeps_
     expected = t0 * (1.0 + 0.1 * plate.vertices[:, 0] / 100.0)
     got = cover_guns_for_path(linear, gun, plate).time_density
     np.testing.assert_allclose(got[inside], expected[inside], rtol=2e-3)
+
+
+def test_path_distance_is_the_cover_distance_spread_by_the_spray_times(plate):
+    """Gun distances that alternate by +-1 mm from gun to gun (a checkerboard on the 6 mm grid: what an
+    optimiser does to even out its own gun sites) spread by the footprints to their mean, 100 mm, within
+    0.05 mm (the checkerboard's frequency is damped by exp(-2 (pi sigma / 6)^2), far below that); carried gun by
+    gun (cover_at_vertices) they keep most of the +-1 mm. A distance trend over the part (5 mm per 100 mm
+    in x) is kept: the spread of a linear field by a symmetric footprint is the field (the footprint
+    widens with the distance, a second-order shift, 0.004 mm here)."""
+    gun = GunModel()
+    t0 = 1e-4
+
+    def checker(base):
+        parity = (np.round(base[:, 0] / 6.0) + np.round(base[:, 1] / 6.0)) % 2
+        return 100.0 + np.where(parity == 0, 1.0, -1.0)
+
+    noisy = grid_cover(6.0, 136.0, lambda b: np.full(len(b), 36.0 * t0), lambda b: np.full(len(b), 36.0))
+    noisy.distance = checker(noisy.base)
+    inside = np.all(np.abs(plate.vertices[:, :2]) <= 90.0, axis=1)
+    carried = cover_at_vertices(noisy, plate.vertices).distance[inside]
+    assert np.abs(carried - 100.0).max() > 0.5
+    np.testing.assert_allclose(cover_guns_for_path(noisy, gun, plate).distance[inside], 100.0, atol=0.05)
+    trend = grid_cover(6.0, 136.0, lambda b: np.full(len(b), 36.0 * t0), lambda b: np.full(len(b), 36.0))
+    trend.distance = 100.0 + 5.0 * trend.base[:, 0] / 100.0
+    got = cover_guns_for_path(trend, gun, plate).distance[inside]
+    np.testing.assert_allclose(got, 100.0 + 5.0 * plate.vertices[inside, 0] / 100.0, atol=0.05)
 
 
 def test_path_guns_rejects_a_path_without_impact(plate):
