@@ -11,7 +11,9 @@ has metric length l / omega_v, so isolines at iso-value increment 1 lie omega_v 
   (a [min, max] and, per point, the robot's joint-speed limits along that path, `path_speed_limit`;
   the task computes them with robot.speed_limits, this module does not import robot/) and carried
   back to the vertices: where the robot can follow, the interval stays the isotropic one;
-  where it cannot, the interval changes instead of the speed.
+  where it cannot, the interval changes instead of the speed. With `density_radius_mm` the intervals are
+  then corrected where the piecewise linear isolines lay less or more path per area than asked (the V
+  corners on a ridge of the distance; `laid_density_ratio`, `interval_distance`).
 - Coating-error control (Sec. 3.6.2): omega_v <- omega_v * smooth(h_v / h_target,v) (Eq. 3.11), where
   h is a simulated or measured coating of the path built from the current omega, the update being
   extended into the boundary band (where the coating of an impact path is not meaningful) from the

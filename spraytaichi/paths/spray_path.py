@@ -13,7 +13,9 @@ gun sprays along -a_w) and moves it with speed v_w. Two ways to choose them:
 
 The cover's guns sit on re-sampled surface points (and on the virtual extension past the boundary),
 not on the mesh vertices, so `cover_at_vertices` first carries them to the vertices by inverse-distance
-weighting over the nearest guns; that is the "one gun per vertex" input of Sec. 3.6.1.
+weighting over the nearest guns; `cover_guns_for_path` (what the spray-path tasks use) then takes out of
+t_M the error of the guns' areas and spreads their distances by their footprints (`footprint_spread`):
+that is the "one gun per vertex" input of Sec. 3.6.1.
 
 Open isolines end on the boundary, where a gun still has half its footprint to spray; the path is
 continued past each end by `overrun_mm` along its end tangent (the gun keeps its end pose), which is what
