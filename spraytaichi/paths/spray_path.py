@@ -13,7 +13,9 @@ gun sprays along -a_w) and moves it with speed v_w. Two ways to choose them:
 
 The cover's guns sit on re-sampled surface points (and on the virtual extension past the boundary),
 not on the mesh vertices, so `cover_at_vertices` first carries them to the vertices by inverse-distance
-weighting over the nearest guns; that is the "one gun per vertex" input of Sec. 3.6.1.
+weighting over the nearest guns; `cover_guns_for_path` (what the spray-path tasks use) then takes out of
+t_M the error of the guns' areas and spreads their distances by their footprints (`footprint_spread`):
+that is the "one gun per vertex" input of Sec. 3.6.1.
 
 Open isolines end on the boundary, where a gun still has half its footprint to spray; the path is
 continued past each end by `overrun_mm` along its end tangent (the gun keeps its end pose), which is what
@@ -255,6 +257,68 @@ def cover_at_vertices(cover, vertices: np.ndarray) -> VertexGuns:
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     return VertexGuns(axis=axis, distance=np.einsum("nk,nk->n", weight, cover.distance[near]),
                       time_density=np.einsum("nk,nk->n", weight, cover.time_density[near]))
+
+
+def plane_footprint_integral(gun) -> float:
+    """The integral over a plane normal to the axis of the gun's flux f (dimensionless): the share of the
+    spray that sticks, zeta integrated against Theta over the cone's solid angle (zeta0 for constant
+    sticking; the same at every distance)."""
+    theta = np.linspace(0.0, gun.opening_angle, 4097)
+    values = gun.profile_density(theta) * gun.sticking_factor(np.cos(theta)) * 2.0 * np.pi * np.sin(theta)
+    return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(theta)))
+
+
+def footprint_spread(cover, gun, points: np.ndarray, normals: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """sum_j values_j K_j(p') |n(p) . a_j| (k,) or (k, c) at surface points p (k, 3) with unit normals (k, 3):
+    values per cover gun j, (g,) or (g, c), spread over the part by the gun's footprint on the plane normal to its axis a_j,
+    K_j = f_j on that plane over its integral (one), p' the projection of p onto that plane through the
+    gun's base point, |n . a_j| the area of that plane per area of the part. cover: a CoverResult (base,
+    axis, distance); gun: its GunModel."""
+    reach = gun.footprint_radius(float(np.max(cover.distance)))
+    near = cKDTree(cover.base).query_ball_point(points, reach)
+    counts = np.array([len(item) for item in near], dtype=np.int64)
+    point = np.repeat(np.arange(len(points)), counts)
+    index = (np.concatenate([np.asarray(item, dtype=np.int64) for item in near]) if counts.sum()
+             else np.zeros(0, dtype=np.int64))
+    axis = cover.axis[index]
+    offset = points[point] - cover.base[index]
+    on_plane = points[point] - np.einsum("kd,kd->k", offset, axis)[:, None] * axis
+    flux = gun.flux(cover.base[index] + cover.distance[index, None] * axis, -axis, on_plane, axis)
+    slope = np.abs(np.einsum("kd,kd->k", normals[point], axis))
+    values = np.asarray(values, dtype=np.float64)
+    weight = (flux * slope).reshape((-1,) + (1,) * (values.ndim - 1))
+    result = np.zeros((len(points),) + values.shape[1:])
+    np.add.at(result, point, values[index] * weight)
+    return result / plane_footprint_integral(gun)
+
+
+def cover_guns_for_path(cover, gun, surface) -> VertexGuns:
+    """The gun data a path takes from a cover at the mesh vertices (the "one gun per vertex" of Sec. 3.6.1):
+    the axis by `cover_at_vertices`; the spray time density t_M,v of `cover_at_vertices` times the cover's
+    area measure there, rho_A = `footprint_spread` of the guns' areas A_j (1 where the areas tile the part
+    exactly); the distance as the mean of the guns' distances weighted by their spray times spread by
+    their footprints, sum_j t_j d_j K_j / sum_j t_j K_j.
+
+    Why: the guns sit on irregular sites 6 mm apart against a footprint core of about 8 mm, and their
+    Voronoi areas A_j are off by up to 0.2-0.5 % over a footprint. With one t_M and one distance for every
+    gun the cover on the bowl seeded at a chord would lay 0.15 % rmse inside; the optimiser evens that out
+    through the spray times t_j and the distances d_j. t_M,j = t_j / A_j then carries the areas' error
+    back, the distances carry the sites' irregularity, and isolines, which sample the part evenly, lay
+    both (velocity path 0.12 / 0.52 % inside there, the constant-speed path 0.04 / 0.28 %). t_M,v rho_A,v
+    is, where t_M varies slowly, the spray time the guns lay per area over a footprint, but a t_M that
+    varies for the part's shape (15 % across the saddle) keeps its shape (the footprint-spread spray times
+    t_j themselves blur it: the saddle's velocity path 0.58 % rmse, from 0.08). The coating a distance
+    change makes is to first order the footprint's change spread by the spray time, so the path takes the
+    distances with the same spread; interpolated gun by gun they give 0.09 / 0.46 % on the chord, spread
+    0.055 / 0.35 %.
+    cover: a CoverResult; gun: its GunModel; surface: the Surface (vertices (n, 3), vertex_normals)."""
+    guns = cover_at_vertices(cover, surface.vertices)
+    spray_time = cover.time_density * cover.area
+    spread = footprint_spread(cover, gun, surface.vertices, surface.vertex_normals,
+                              np.column_stack([cover.area, spray_time, spray_time * cover.distance]))
+    guns.time_density = guns.time_density * spread[:, 0]
+    guns.distance = np.where(spread[:, 1] > 0, spread[:, 2] / np.maximum(spread[:, 1], 1e-300), guns.distance)
+    return guns
 
 
 def velocity_adapted_path(path: SurfacePath, surface, vertex_guns: VertexGuns, cover=None) -> SprayPath:
