@@ -331,7 +331,11 @@ class MillingTask(Strict):
     after the seam passes; a path without such a hole is unchanged. `exact_statistic` (default false): the
     maxima between segments (ridge_*) from the exact ridge heights (a ball swept along the path, the apexes
     of the ridges found by bisection) instead of face samples a quarter interval apart, which read the
-    sharp ridges up to 44 % low; it costs 3-5x the statistic's time.
+    sharp ridges up to 44 % low; it costs 3-5x the statistic's time. `cusp_iterations` (metric
+    cusp_adapted; default None: paths.milling_feedback.DEFAULT_ITERATIONS): closed-loop corrections of the
+    interval, each measuring the exact ridge heights of the path and narrowing the local interval by
+    sqrt(h_0 / h) where a ridge h exceeds h_0 (widening it where h is below 0.8 h_0), then planning
+    again; 0 plans by Eq. 3.5 alone. Each costs one plan and one exact statistic.
     """
 
     tool_radius_mm: PositiveFloat
@@ -347,9 +351,13 @@ class MillingTask(Strict):
     seam_passes: bool = True
     centre_passes: bool = True
     exact_statistic: bool = False
+    cusp_iterations: Annotated[int, Field(ge=0, le=10)] | None = None
 
     @model_validator(mode="after")
     def _spacing_for_isotropic(self):
+        if self.cusp_iterations and self.metric != "cusp_adapted":
+            raise ValueError(f"cusp_iterations ({self.cusp_iterations}) applies to metric 'cusp_adapted' only (the "
+                             "correction scales the Eq. 3.5 metric)")
         if self.spacing_mm is not None and self.metric != "isotropic":
             raise ValueError("spacing_mm applies to metric 'isotropic' only (the 'cusp_adapted' metric sets the "
                              "interval from the curvature)")

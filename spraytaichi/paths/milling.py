@@ -157,7 +157,7 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
                       spacing_mm: float | None = None, first_offset: float = 0.5,
                       curvature: CurvatureTensors | None = None, distances: np.ndarray | None = None,
                       seam_passes: bool = True, centre_passes: bool = True,
-                      sample_mm: float = 0.5) -> MillingPlan:
+                      sample_mm: float = 0.5, interval_scale: np.ndarray | None = None) -> MillingPlan:
     """Plan a ball-end finishing path (see module docstring).
 
     metric 'isotropic': isolines spacing_mm apart (default: `isotropic_spacing`); 'cusp_adapted': the
@@ -176,6 +176,8 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
     centre_passes: append a pass along the skeleton of every island inside a last loop where the
     milling simulation (ball positions every sample_mm) leaves more than
     milling_centres.CENTRE_CUSP_LIMIT h_0 (the path is unchanged where there is none).
+    interval_scale (n,): a factor on the Eq. 3.3 intervals at each vertex (the metric divided by its
+    square; metric cusp_adapted only), the closed-loop correction of spraytaichi.paths.milling_feedback.
     """
     if metric not in ("isotropic", "cusp_adapted"):
         raise PathError(f"unknown milling metric {metric!r}: use 'isotropic' or 'cusp_adapted'")
@@ -193,6 +195,14 @@ def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, 
                             "interval from the curvature)")
         spacing = 1.0
         tensors = cusp_adapted_metric(surface, curvature, tool_radius_mm, cusp_height_mm)
+        if interval_scale is not None:
+            scale = np.asarray(interval_scale, dtype=np.float64)
+            if scale.shape != (surface.n_vertices,) or not (np.isfinite(scale).all() and (scale > 0).all()):
+                raise PathError(f"interval_scale must be {surface.n_vertices} positive finite factors, got shape "
+                                f"{scale.shape}")
+            tensors = tensors / (scale ** 2)[:, None, None]
+    if interval_scale is not None and metric != "cusp_adapted":
+        raise PathError("interval_scale applies to the cusp_adapted metric only")
     if pattern == "contour_parallel" and seed == "boundary_lower":
         seed = "boundary"
     if distances is not None:
@@ -711,32 +721,13 @@ def statistic_samples(surface, interval: np.ndarray, level: int,
     return np.vstack(points), np.vstack(normals)
 
 
-def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: float, cusp_height_mm: float,
-                sample_mm: float, cap_mm: float, level: int | None = None, exact: bool = False,
-                samples_per_interval: int = SAMPLES_PER_INTERVAL) -> tuple[dict, np.ndarray]:
-    """Cusp statistics over the interior (away from a boundary band of one path interval: the spacing
-    of an isotropic path, the largest Eq. 3.3 interval over the part for a cusp-adapted one).
-
-    cusp (n,): the material left at the vertices. cusp_max/p95/mean_mm: over the interior vertices.
-    ridge_*: the cusp maxima between neighbouring segments: `local_maxima` takes, for every vertex at
-    least two intervals inside, the largest cusp of the interior samples within one local path interval
-    (capped at the band); in mm and as fractions of h_0. exact: the samples of `exact_ridge_samples` (the
-    ball swept continuously along the path, the face grid and the apexes of the ridges on its edges), so
-    the maxima are the ridges' heights whatever the sampling (3-5x the time of the default); exact False
-    (default): the ball samples' simulation at `statistic_samples` and the vertices (cusp), which reads the
-    sharp ridges up to 44 % low with samples a quarter interval apart (the reproductions' bars were
-    checked with it; the exact statistic shows them broken, see the README). Both sample the faces level times finer
-    than the mesh (default: 1 exact, the mesh itself; 4 sampled), finer where the faces are long against
-    the interval (samples_per_interval samples per interval).
-    strip_max_*: the range of the per-strip maxima (vertices between consecutive isolines).
-    Returns (report, ridge (n,) mm, NaN outside the interior).
-    """
+def ridge_samples(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: float, cusp_height_mm: float,
+                  sample_mm: float, cap_mm: float, level: int | None = None, exact: bool = False,
+                  samples_per_interval: int = SAMPLES_PER_INTERVAL) -> tuple[np.ndarray, np.ndarray, int]:
+    """The samples of the material left that the maxima between segments are taken from (see cusp_report):
+    points (k, 3) and material (k,) mm at least one band (`rim_band`) from the boundary, and the number of
+    ridge apexes among them (0 unless exact)."""
     band = rim_band(plan.metric, plan.spacing, plan.curvature, tool_radius_mm, cusp_height_mm)
-    inside = interior_vertices(surface, band)
-    deep = interior_vertices(surface, 2.0 * band)
-    if not deep.any():
-        raise PathError(f"no vertex lies {2 * band:.3g} mm (two path intervals) inside the boundary: the part is "
-                        "too small for the cusp statistics")
     interval = np.minimum(plan.interval, band)
     level = (1 if exact else 4) if level is None else level
     n_apexes = 0
@@ -754,7 +745,42 @@ def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: fl
     gap, _ = cKDTree(surface.vertices[surface.boundary_vertices]).query(points) if surface.boundary_loops else (
         np.full(len(points), np.inf), None)
     keep = gap >= band
-    ridge = local_maxima(surface, np.minimum(plan.interval, band), points[keep], dense[keep])[deep]
+    return points[keep], dense[keep], n_apexes
+
+
+def cusp_report(surface, plan: MillingPlan, cusp: np.ndarray, tool_radius_mm: float, cusp_height_mm: float,
+                sample_mm: float, cap_mm: float, level: int | None = None, exact: bool = False,
+                samples_per_interval: int = SAMPLES_PER_INTERVAL,
+                samples: tuple[np.ndarray, np.ndarray, int] | None = None) -> tuple[dict, np.ndarray]:
+    """Cusp statistics over the interior (away from a boundary band of one path interval: the spacing
+    of an isotropic path, the largest Eq. 3.3 interval over the part for a cusp-adapted one).
+
+    cusp (n,): the material left at the vertices. cusp_max/p95/mean_mm: over the interior vertices.
+    ridge_*: the cusp maxima between neighbouring segments: `local_maxima` takes, for every vertex at
+    least two intervals inside, the largest cusp of the interior samples within one local path interval
+    (capped at the band); in mm and as fractions of h_0. exact: the samples of `exact_ridge_samples` (the
+    ball swept continuously along the path, the face grid and the apexes of the ridges on its edges), so
+    the maxima are the ridges' heights whatever the sampling (3-5x the time of the default); exact False
+    (default): the ball samples' simulation at `statistic_samples` and the vertices (cusp), which reads the
+    sharp ridges up to 44 % low with samples a quarter interval apart (the reproductions' bars were
+    checked with it; the exact statistic shows them broken, see the README). Both sample the faces level times finer
+    than the mesh (default: 1 exact, the mesh itself; 4 sampled), finer where the faces are long against
+    the interval (samples_per_interval samples per interval). samples: `ridge_samples`' result when it
+    was computed already (level, exact and samples_per_interval are then not used).
+    strip_max_*: the range of the per-strip maxima (vertices between consecutive isolines).
+    Returns (report, ridge (n,) mm, NaN outside the interior).
+    """
+    band = rim_band(plan.metric, plan.spacing, plan.curvature, tool_radius_mm, cusp_height_mm)
+    inside = interior_vertices(surface, band)
+    deep = interior_vertices(surface, 2.0 * band)
+    if not deep.any():
+        raise PathError(f"no vertex lies {2 * band:.3g} mm (two path intervals) inside the boundary: the part is "
+                        "too small for the cusp statistics")
+    if samples is None:
+        samples = ridge_samples(surface, plan, cusp, tool_radius_mm, cusp_height_mm, sample_mm, cap_mm, level, exact,
+                                samples_per_interval)
+    points, dense, n_apexes = samples
+    ridge = local_maxima(surface, np.minimum(plan.interval, band), points, dense)[deep]
     strips = strip_maxima(plan.distances, plan.levels, cusp, inside)
     strips = strips[np.isfinite(strips)]
     values = cusp[inside]
@@ -782,4 +808,4 @@ __all__ = ["MillingPlan", "plan_milling_path", "cusp_interval", "cusp_adapted_me
            "statistic_samples", "statistic_levels", "face_grid", "SweptPath", "swept_path", "swept_cusp_at", "same_pass",
            "ridge_apexes", "exact_ridge_samples", "SAME_PASS_PLACES", "PAIR_WINDOW", "grid_edges", "junctions",
            "junction_samples", "JUNCTION_ROUNDS", "chord_lift", "lift_at", "triangle_edge_index",
-           "interior_vertices", "rim_band", "strip_maxima", "local_maxima", "cusp_report"]
+           "interior_vertices", "rim_band", "strip_maxima", "local_maxima", "ridge_samples", "cusp_report"]

@@ -9,7 +9,9 @@ one), the cusp maxima between neighbouring segments (ridge_*, see paths.milling.
 path_length_mm (impact moves, seam and centre passes included), n_segments, n_seam_passes and
 seam_length_mm (the passes along the distance field's seams, spraytaichi.paths.milling_seams; task key
 seam_passes), n_centre_passes and centre_pass_length_mm (the passes along the middle of the holes
-inside the last loops, spraytaichi.paths.milling_centres; task key centre_passes). Outputs: path.csv, cusp.csv and the image cusp_height.png
+inside the last loops, spraytaichi.paths.milling_centres; task key centre_passes). A cusp_adapted path is
+corrected in closed loop by the exact ridge heights (spraytaichi.paths.milling_feedback; task key
+cusp_iterations), one progress line and one record (path fact cusp_feedback) per measured plan. Outputs: path.csv, cusp.csv and the image cusp_height.png
 (the cusp map with the path over it). Hands on the MillingPlan.
 """
 
@@ -20,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import GeodesicError, MeshError, PathError, SceneError
-from ..paths import milling
+from ..paths import milling, milling_feedback
 from ..surface.curvature import curvature_tensors
 from .coating import field_image
 from .context import Table, TaskContext, TaskResult
@@ -48,14 +50,19 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
             curvature = curvature_tensors(surface)
         label = spec.metric if spec.metric == "cusp_adapted" else (
             f"isotropic, spacing {spec.spacing_mm:g} mm" if spec.spacing_mm else "isotropic, spacing for h_0 at the most convex point")
-        with timer.stage("path", f"{spec.pattern}, {label}"):
-            plan = milling.plan_milling_path(surface, tool_radius_mm=spec.tool_radius_mm,
-                                             cusp_height_mm=spec.cusp_height_mm, metric=spec.metric,
-                                             pattern=spec.pattern, seed=seed, spiral=spec.spiral,
-                                             spacing_mm=spec.spacing_mm, first_offset=spec.first_offset,
-                                             curvature=curvature, distances=distances,
-                                             seam_passes=spec.seam_passes, centre_passes=spec.centre_passes,
-                                             sample_mm=spec.sample_mm)
+        options = dict(tool_radius_mm=spec.tool_radius_mm, cusp_height_mm=spec.cusp_height_mm, metric=spec.metric,
+                       pattern=spec.pattern, seed=seed, spiral=spec.spiral, first_offset=spec.first_offset,
+                       spacing_mm=spec.spacing_mm, curvature=curvature, distances=distances,
+                       seam_passes=spec.seam_passes, centre_passes=spec.centre_passes, sample_mm=spec.sample_mm)
+        iterations = feedback_iterations(spec)
+        records = []
+        if iterations:
+            with timer.stage("path", f"{spec.pattern}, {label}, {iterations} cusp feedback iterations"):
+                plan, records, _ = milling_feedback.plan_with_feedback(surface, iterations=iterations, cap_mm=cap,
+                                                                       say=timer.say, **options)
+        else:
+            with timer.stage("path", f"{spec.pattern}, {label}"):
+                plan = milling.plan_milling_path(surface, **options)
         path = plan.path
         timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
                   f"non-impact {path.travel_length:,.0f} mm"
@@ -82,6 +89,8 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
              "interval_min_mm": float(np.min(path.interval)), "interval_max_mm": float(np.max(path.interval)),
              "curvature_k1_max": float(curvature.k1.max()), "curvature_k2_min": float(curvature.k2.min()),
              "cap_mm": cap, "points": len(path)}
+    if records:
+        facts["cusp_feedback"] = records  # one record per measured plan; the metrics are the last plan's
     if distances is not None:
         facts["distance_field"] = "the contour-parallel depth of the isoline_optimisation task"
     outputs = []
@@ -97,6 +106,14 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
             colorbar_label="material left (cusp height) [mm]", cmap="viridis", symmetric=False, vmin=0.0,
             vmax=1.5 * h0, polylines=impact_polylines(path), polyline_label="tool path (cutter contact)"))
     return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=plan, outputs=outputs)
+
+
+def feedback_iterations(spec: MillingTask) -> int:
+    """The closed-loop corrections of the interval (paths.milling_feedback): cusp_iterations, by default
+    milling_feedback.DEFAULT_ITERATIONS for the cusp_adapted metric and none for the isotropic one."""
+    if spec.metric != "cusp_adapted":
+        return 0
+    return milling_feedback.DEFAULT_ITERATIONS if spec.cusp_iterations is None else spec.cusp_iterations
 
 
 def path_table(name: str, path) -> Table:

@@ -1,0 +1,144 @@
+"""Closed-loop interval correction of a cusp-adapted milling path (issue 12; the milling analogue of the
+coating update of thesis Eq. 3.11).
+
+Eq. 3.3 sets the interval from the curvature alone; where the path departs from it (the corners of the
+isolines chamfered inside the faces a seam crosses, the distance field's per-face interval error on a
+coarse mesh, gaps between centre and seam passes) the ridges the ball leaves exceed h_0. The loop:
+
+1. plan the path with the Eq. 3.5 metric divided by s_v^2 at every vertex (s = 1 at first), so the
+   local interval is s_v times Eq. 3.3's (`plan_milling_path(..., interval_scale=s)`);
+2. measure the exact ridge heights (paths.milling.ridge_samples, exact=True) and map them to the
+   vertices: the largest apex within one local interval of each vertex (paths.milling.local_maxima),
+   so a vertex on either side of a ridge sees it;
+3. the cusp grows with the square of the interval (omega^2 / 8 (kappa_t + k)), so the interval that
+   leaves h_0 is sqrt(h_0 / h) times the one that left h: the factor f_v = sqrt(h_0 / h_v) where h_v
+   exceeds h_0, and where it lies below `widen_below` h_0 (widening there shortens the path), else 1,
+   clipped to [1 - max_change, 1 + max_change] per iteration;
+4. f is averaged over the vertices within one local interval (the isolines stay smooth: the interval
+   cannot change faster than over one interval), s <- s f, and the path is planned again.
+
+Planner layer: plain arrays and the Surface in, a MillingPlan and per-iteration records out.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import PathError
+from . import milling
+
+# Decided from the measurements in the module's report (issue 12, part 1): two updates bring the die
+# part, the saddle and the wavy panel within [0.7, 1.1] h_0 by the exact statistic.
+DEFAULT_ITERATIONS = 2
+# Ridges below this fraction of h_0 widen the interval (as those above 1 narrow it).
+WIDEN_BELOW = 0.8
+# The largest change of the interval at a vertex in one iteration (the factor is clipped to 1 +- this).
+MAX_CHANGE = 0.15
+
+
+def interval_factors(ridge: np.ndarray, cusp_height_mm: float, widen_below: float = WIDEN_BELOW,
+                     max_change: float = MAX_CHANGE) -> np.ndarray:
+    """The factor (n,) on the local interval from the measured ridge heights ridge (n,) mm (the largest
+    within one interval of each vertex; -inf or NaN where nothing was measured, factor 1): sqrt(h_0 / h)
+    where h > h_0 or h < widen_below h_0, else 1, clipped to [1 - max_change, 1 + max_change]."""
+    h0 = milling.check_positive("cusp_height_mm", cusp_height_mm)
+    if not 0.0 < max_change < 1.0:
+        raise PathError(f"max_change must lie in (0, 1), got {max_change}")
+    ridge = np.asarray(ridge, dtype=np.float64)
+    measured = np.isfinite(ridge) & (ridge > 0)
+    change = measured & ((ridge > h0) | (ridge < widen_below * h0))
+    factor = np.ones(ridge.shape)
+    factor[change] = np.sqrt(h0 / ridge[change])
+    return np.clip(factor, 1.0 - max_change, 1.0 + max_change)
+
+
+def local_means(surface, radius_mm: np.ndarray, values: np.ndarray, chunk: int = 4000) -> np.ndarray:
+    """The mean (n,) of values (n,) over the vertices within radius_mm[v] (Euclidean) of each vertex v (the
+    vertex itself included)."""
+    from scipy.spatial import cKDTree
+
+    radius_mm = np.broadcast_to(np.asarray(radius_mm, dtype=np.float64), (surface.n_vertices,))
+    tree = cKDTree(surface.vertices)
+    out = np.empty(surface.n_vertices)
+    for begin in range(0, surface.n_vertices, chunk):
+        rows = slice(begin, min(begin + chunk, surface.n_vertices))
+        pairs = cKDTree(surface.vertices[rows]).sparse_distance_matrix(tree, float(radius_mm[rows].max()),
+                                                                       output_type="ndarray")
+        i, j = pairs["i"], pairs["j"]
+        near = pairs["v"] <= radius_mm[rows][i]
+        count = np.bincount(i[near], minlength=rows.stop - rows.start) + 1.0
+        total = np.bincount(i[near], weights=values[j[near]], minlength=rows.stop - rows.start) + values[rows]
+        out[rows] = total / count  # the pair list holds the vertex itself only where its distance is > 0
+    return out
+
+
+def measure(surface, plan: milling.MillingPlan, tool_radius_mm: float, cusp_height_mm: float, sample_mm: float,
+            cap_mm: float) -> tuple[dict, np.ndarray]:
+    """The exact cusp statistic of a plan (paths.milling.cusp_report, exact) and the ridge heights (n,) mm
+    mapped to every vertex: the largest sample within one local interval (capped at the rim band), -inf
+    where no interior sample is that near."""
+    cusp = milling.cusp_heights(surface, plan.path, tool_radius_mm, sample_mm, cap_mm, plan.curvature)
+    samples = milling.ridge_samples(surface, plan, cusp, tool_radius_mm, cusp_height_mm, sample_mm, cap_mm,
+                                    exact=True)
+    report, _ = milling.cusp_report(surface, plan, cusp, tool_radius_mm, cusp_height_mm, sample_mm, cap_mm,
+                                    samples=samples)
+    band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, tool_radius_mm, cusp_height_mm)
+    ridge = milling.local_maxima(surface, np.minimum(plan.interval, band), samples[0], samples[1])
+    return report, ridge
+
+
+def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_below: float = WIDEN_BELOW,
+                       max_change: float = MAX_CHANGE, cap_mm: float | None = None, say=None,
+                       **plan_options) -> tuple[milling.MillingPlan, list[dict], np.ndarray]:
+    """A cusp-adapted plan (`milling.plan_milling_path(surface, **plan_options)`, metric cusp_adapted) after
+    `iterations` closed-loop corrections of its interval (module docstring).
+
+    cap_mm: the material cap of the simulation (default min(r / 5, 10 h_0), as the milling task's). say:
+    a callable that gets one progress line per iteration. Returns the last plan (not yet measured), one
+    record per measured plan (iteration, the exact ridge statistic over h_0, the path length, the
+    factor's range and the seconds spent) and the interval scale (n,) the last plan was made with.
+    """
+    if int(iterations) != iterations or iterations < 0:
+        raise PathError(f"iterations must be a whole number >= 0, got {iterations}")
+    if plan_options.get("metric", "cusp_adapted") != "cusp_adapted":
+        raise PathError("the cusp feedback corrects the cusp_adapted metric only, not metric "
+                        f"{plan_options['metric']!r}")
+    radius, h0 = plan_options["tool_radius_mm"], plan_options["cusp_height_mm"]
+    sample_mm = plan_options.get("sample_mm", 0.5)
+    cap = cap_mm if cap_mm is not None else min(0.2 * radius, 10.0 * h0)
+    scale = np.ones(surface.n_vertices)
+    started = time.process_time()
+    plan = milling.plan_milling_path(surface, **plan_options)
+    records = []
+    for iteration in range(int(iterations)):
+        plan_seconds = time.process_time() - started
+        started = time.process_time()
+        report, ridge = measure(surface, plan, radius, h0, sample_mm, cap)
+        factor = interval_factors(ridge, h0, widen_below, max_change)
+        band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, radius, h0)
+        factor = local_means(surface, np.minimum(plan.interval, band), factor)
+        measure_seconds = time.process_time() - started
+        records.append({"iteration": iteration, "ridge_min_over_h0": report["ridge_min_over_h0"],
+                        "ridge_p5_over_h0": report["ridge_p5_over_h0"],
+                        "ridge_p95_over_h0": report["ridge_p95_over_h0"],
+                        "ridge_max_over_h0": report["ridge_max_over_h0"],
+                        "ridge_fraction_in_0.7_1.1_h0": report["ridge_fraction_in_0.7_1.1_h0"],
+                        "path_length_mm": plan.path.impact_length, "n_seam_passes": plan.n_seam_passes,
+                        "n_centre_passes": plan.n_centre_passes, "factor_min": float(factor.min()),
+                        "factor_max": float(factor.max()), "scale_min": float(scale.min()),
+                        "scale_max": float(scale.max()), "plan_cpu_s": plan_seconds, "measure_cpu_s": measure_seconds})
+        if say is not None:
+            say(f"  cusp feedback {iteration}: maxima between segments {report['ridge_min_over_h0']:.3f}.."
+                f"{report['ridge_max_over_h0']:.3f} h_0, {100 * report['ridge_fraction_in_0.7_1.1_h0']:.2f} % in "
+                f"[0.7, 1.1], path {plan.path.impact_length:,.0f} mm; factor {factor.min():.3f}..{factor.max():.3f}; "
+                f"CPU plan {plan_seconds:.1f} s, measure {measure_seconds:.1f} s")
+        scale = scale * factor
+        started = time.process_time()
+        plan = milling.plan_milling_path(surface, **plan_options, interval_scale=scale)
+    return plan, records, scale
+
+
+__all__ = ["plan_with_feedback", "interval_factors", "local_means", "measure", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
+           "MAX_CHANGE"]
