@@ -136,7 +136,9 @@ class MillingPlan:
     curvature: the CurvatureTensors used; n_seam_passes, seam_length_mm: the passes along the
     distance field's seams at the end of the path and their length (0 without seam passes);
     n_centre_passes, centre_pass_length_mm: the passes along the skeletons of the islands inside the
-    last loops that leave a hole (spraytaichi.paths.milling_centres), after the seam passes.
+    last loops that leave a hole (spraytaichi.paths.milling_centres), after the seam passes;
+    n_closing_passes, closing_length_mm: the passes through the holes the exact ridge heights found
+    after the cusp feedback (spraytaichi.paths.milling_feedback), last.
     """
 
     path: patterns.SurfacePath
@@ -150,6 +152,8 @@ class MillingPlan:
     seam_length_mm: float = 0.0
     n_centre_passes: int = 0
     centre_pass_length_mm: float = 0.0
+    n_closing_passes: int = 0
+    closing_length_mm: float = 0.0
 
 
 def plan_milling_path(surface, *, tool_radius_mm: float, cusp_height_mm: float, metric: str = "cusp_adapted",

@@ -22,12 +22,13 @@ Planner layer: plain arrays and the Surface in, a MillingPlan and per-iteration 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 
 from ..errors import PathError
-from . import milling
+from . import milling, milling_centres, milling_seams
 
 # Decided from the measurements in the module's report (issue 12, part 1): two updates bring the die
 # part, the saddle and the wavy panel within [0.7, 1.1] h_0 by the exact statistic.
@@ -36,6 +37,8 @@ DEFAULT_ITERATIONS = 2
 WIDEN_BELOW = 0.8
 # The largest change of the interval at a vertex in one iteration (the factor is clipped to 1 +- this).
 MAX_CHANGE = 0.15
+# After the updates, a pass goes through every group of exact ridge samples above this many h_0.
+CLOSING_LIMIT = 1.08
 
 
 def interval_factors(ridge: np.ndarray, cusp_height_mm: float, widen_below: float = WIDEN_BELOW,
@@ -74,6 +77,70 @@ def local_means(surface, radius_mm: np.ndarray, values: np.ndarray, chunk: int =
     return out
 
 
+def hot_clusters(points: np.ndarray, values: np.ndarray, limit_mm: float, link_mm: float) -> list[np.ndarray]:
+    """The groups (index arrays into points (k, 3), values (k,)) of the samples above limit_mm, samples
+    within link_mm of each other in one group, the highest group first."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    hot = np.flatnonzero(values > limit_mm)
+    if len(hot) == 0:
+        return []
+    pairs = cKDTree(points[hot]).query_pairs(link_mm, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(hot), len(hot)))
+    _, label = connected_components(graph, directed=False)
+    groups = [hot[label == k] for k in range(label.max() + 1)]
+    return sorted(groups, key=lambda group: -float(values[group].max()))
+
+
+def ridge_line(points: np.ndarray, values: np.ndarray, step_mm: float, min_length_mm: float) -> np.ndarray:
+    """A polyline (k, 3) along a group of hot samples (points (m, 3), their material (m,)): the highest
+    sample of every step_mm bin along the group's principal axis, in order, averaged with its neighbours
+    (milling_centres.smooth_polyline); a group shorter than min_length_mm gets a straight pass of that
+    length through its highest sample along the axis."""
+    centre = points.mean(axis=0)
+    if len(points) > 1:
+        _, _, axes = np.linalg.svd(points - centre, full_matrices=False)
+        axis = axes[0]
+    else:
+        axis = np.array([1.0, 0.0, 0.0])
+    along = (points - centre) @ axis
+    if along.max() - along.min() < min_length_mm:
+        top = points[int(np.argmax(values))]
+        return np.vstack([top - 0.5 * min_length_mm * axis, top + 0.5 * min_length_mm * axis])
+    bins = np.floor((along - along.min()) / step_mm).astype(np.int64)
+    line = []
+    for b in np.unique(bins):
+        rows = np.flatnonzero(bins == b)
+        line.append(points[rows[int(np.argmax(values[rows]))]])
+    return milling_centres.smooth_polyline(np.asarray(line))
+
+
+def closing_passes(surface, plan: milling.MillingPlan, points: np.ndarray, values: np.ndarray, limit_mm: float,
+                   ) -> list[np.ndarray]:
+    """Polylines (k_i, 3), not yet on the surface, through the groups of measured samples (points (k, 3),
+    material (k,) mm, from `ridge_samples`) above limit_mm: the holes an interval change cannot close
+    (the corners chamfered beside a seam pass, gaps between centre passes and isolines); samples within
+    half the median path interval of each other form one group (`hot_clusters`, `ridge_line`)."""
+    interval = float(np.median(plan.path.interval))
+    groups = hot_clusters(points, values, limit_mm, 0.5 * interval)
+    return [ridge_line(points[group], values[group], 0.5 * interval, 0.5 * interval) for group in groups]
+
+
+def add_closing_passes(surface, plan: milling.MillingPlan, points: np.ndarray, values: np.ndarray,
+                       limit_mm: float) -> milling.MillingPlan:
+    """The plan with its closing passes (`closing_passes`) appended in a short tour from the path's end
+    (milling_seams.join_passes); the plan itself where no sample exceeds limit_mm."""
+    polylines = closing_passes(surface, plan, points, values, limit_mm)
+    if not polylines:
+        return plan
+    step_mm = milling_seams.STEP_FRACTION * float(np.median(plan.path.interval))
+    path = milling_seams.join_passes(surface, plan.path, polylines, step_mm, plan.distances, plan.interval)
+    return dataclasses.replace(plan, path=path, n_closing_passes=plan.n_closing_passes + len(polylines),
+                               closing_length_mm=plan.closing_length_mm + path.impact_length - plan.path.impact_length)
+
+
 def measure(surface, plan: milling.MillingPlan, tool_radius_mm: float, cusp_height_mm: float, sample_mm: float,
             cap_mm: float) -> tuple[dict, np.ndarray]:
     """The exact cusp statistic of a plan (paths.milling.cusp_report, exact) and the ridge heights (n,) mm
@@ -86,19 +153,22 @@ def measure(surface, plan: milling.MillingPlan, tool_radius_mm: float, cusp_heig
                                     samples=samples)
     band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, tool_radius_mm, cusp_height_mm)
     ridge = milling.local_maxima(surface, np.minimum(plan.interval, band), samples[0], samples[1])
-    return report, ridge
+    return report, ridge, samples
 
 
 def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_below: float = WIDEN_BELOW,
-                       max_change: float = MAX_CHANGE, cap_mm: float | None = None, say=None,
+                       max_change: float = MAX_CHANGE, closing: bool = True, closing_limit: float = CLOSING_LIMIT,
+                       cap_mm: float | None = None, say=None,
                        **plan_options) -> tuple[milling.MillingPlan, list[dict], np.ndarray]:
     """A cusp-adapted plan (`milling.plan_milling_path(surface, **plan_options)`, metric cusp_adapted) after
-    `iterations` closed-loop corrections of its interval (module docstring).
+    `iterations` closed-loop corrections of its interval (module docstring), then (closing) the closing
+    passes through what is still above closing_limit h_0 by the exact ridge heights.
 
     cap_mm: the material cap of the simulation (default min(r / 5, 10 h_0), as the milling task's). say:
-    a callable that gets one progress line per iteration. Returns the last plan (not yet measured), one
-    record per measured plan (iteration, the exact ridge statistic over h_0, the path length, the
-    factor's range and the seconds spent) and the interval scale (n,) the last plan was made with.
+    a callable that gets one progress line per measured plan. Returns the last plan (not measured after
+    its closing passes), one record per measured plan (iteration, the exact ridge statistic over h_0,
+    the path length, the factor's range, the closing passes it led to, the CPU seconds spent) and the
+    interval scale (n,) the last plan was made with.
     """
     if int(iterations) != iterations or iterations < 0:
         raise PathError(f"iterations must be a whole number >= 0, got {iterations}")
@@ -112,33 +182,41 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_b
     started = time.process_time()
     plan = milling.plan_milling_path(surface, **plan_options)
     records = []
-    for iteration in range(int(iterations)):
+    for iteration in range(int(iterations) + (1 if closing else 0)):
         plan_seconds = time.process_time() - started
         started = time.process_time()
-        report, ridge = measure(surface, plan, radius, h0, sample_mm, cap)
-        factor = interval_factors(ridge, h0, widen_below, max_change)
-        band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, radius, h0)
-        factor = local_means(surface, np.minimum(plan.interval, band), factor)
-        measure_seconds = time.process_time() - started
-        records.append({"iteration": iteration, "ridge_min_over_h0": report["ridge_min_over_h0"],
-                        "ridge_p5_over_h0": report["ridge_p5_over_h0"],
-                        "ridge_p95_over_h0": report["ridge_p95_over_h0"],
-                        "ridge_max_over_h0": report["ridge_max_over_h0"],
-                        "ridge_fraction_in_0.7_1.1_h0": report["ridge_fraction_in_0.7_1.1_h0"],
-                        "path_length_mm": plan.path.impact_length, "n_seam_passes": plan.n_seam_passes,
-                        "n_centre_passes": plan.n_centre_passes, "factor_min": float(factor.min()),
-                        "factor_max": float(factor.max()), "scale_min": float(scale.min()),
-                        "scale_max": float(scale.max()), "plan_cpu_s": plan_seconds, "measure_cpu_s": measure_seconds})
-        if say is not None:
-            say(f"  cusp feedback {iteration}: maxima between segments {report['ridge_min_over_h0']:.3f}.."
+        report, ridge, samples = measure(surface, plan, radius, h0, sample_mm, cap)
+        record = {"iteration": iteration, **{key: report[key] for key in (
+                      "ridge_min_over_h0", "ridge_p5_over_h0", "ridge_p95_over_h0", "ridge_max_over_h0",
+                      "ridge_fraction_in_0.7_1.1_h0")},
+                  "path_length_mm": plan.path.impact_length, "n_seam_passes": plan.n_seam_passes,
+                  "n_centre_passes": plan.n_centre_passes, "scale_min": float(scale.min()),
+                  "scale_max": float(scale.max()), "plan_cpu_s": plan_seconds}
+        line = (f"  cusp feedback {iteration}: maxima between segments {report['ridge_min_over_h0']:.3f}.."
                 f"{report['ridge_max_over_h0']:.3f} h_0, {100 * report['ridge_fraction_in_0.7_1.1_h0']:.2f} % in "
-                f"[0.7, 1.1], path {plan.path.impact_length:,.0f} mm; factor {factor.min():.3f}..{factor.max():.3f}; "
-                f"CPU plan {plan_seconds:.1f} s, measure {measure_seconds:.1f} s")
-        scale = scale * factor
-        started = time.process_time()
-        plan = milling.plan_milling_path(surface, **plan_options, interval_scale=scale)
+                f"[0.7, 1.1], path {plan.path.impact_length:,.0f} mm")
+        if iteration < iterations:
+            factor = interval_factors(ridge, h0, widen_below, max_change)
+            band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, radius, h0)
+            factor = local_means(surface, np.minimum(plan.interval, band), factor)
+            scale = scale * factor
+            record.update(factor_min=float(factor.min()), factor_max=float(factor.max()))
+            line += f"; interval factor {factor.min():.3f}..{factor.max():.3f}"
+            record["measure_cpu_s"] = time.process_time() - started
+            started = time.process_time()
+            plan = milling.plan_milling_path(surface, **plan_options, interval_scale=scale)
+        else:
+            closed = add_closing_passes(surface, plan, samples[0], samples[1], closing_limit * h0)
+            record["n_closing_passes"] = closed.n_closing_passes - plan.n_closing_passes
+            line += f"; {record['n_closing_passes']} closing passes"
+            plan = closed
+            record["measure_cpu_s"] = time.process_time() - started
+        records.append(record)
+        if say is not None:
+            say(line + f" (CPU plan {record['plan_cpu_s']:.1f} s, measure {record['measure_cpu_s']:.1f} s)")
     return plan, records, scale
 
 
-__all__ = ["plan_with_feedback", "interval_factors", "local_means", "measure", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
+__all__ = ["plan_with_feedback", "interval_factors", "local_means", "measure", "hot_clusters", "ridge_line",
+           "closing_passes", "add_closing_passes", "CLOSING_LIMIT", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
            "MAX_CHANGE"]
