@@ -14,7 +14,8 @@ coarse mesh, gaps between centre and seam passes) the ridges the ball leaves exc
    leaves h_0 is sqrt(h_0 / h) times the one that left h: the factor f_v = sqrt(h_0 / h_v) where h_v
    exceeds h_0, and where it lies below `widen_below` h_0 (widening there shortens the path), else 1,
    clipped to [1 - max_change, 1 + max_change] per iteration;
-4. f is averaged over the vertices within one local interval (the isolines stay smooth: the interval
+4. vertices without a measured ridge (the rim band) take the nearest measured vertex's f, and f is
+   averaged over the vertices within one local interval (the isolines stay smooth: the interval
    cannot change faster than over one interval), s <- s f, and the path is planned again.
 
 Planner layer: plain arrays and the Surface in, a MillingPlan and per-iteration records out.
@@ -55,6 +56,20 @@ def interval_factors(ridge: np.ndarray, cusp_height_mm: float, widen_below: floa
     factor = np.ones(ridge.shape)
     factor[change] = np.sqrt(h0 / ridge[change])
     return np.clip(factor, 1.0 - max_change, 1.0 + max_change)
+
+
+def fill_unmeasured(surface, factor: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    """factor (n,) with every vertex outside measured (n,) bool (the rim band, where no ridge sample lies
+    within one interval) given the factor of the nearest measured vertex, so the band's isolines follow
+    the interior's; factor itself where nothing was measured."""
+    if not measured.any() or measured.all():
+        return factor
+    from scipy.spatial import cKDTree
+
+    _, nearest = cKDTree(surface.vertices[measured]).query(surface.vertices[~measured])
+    out = factor.copy()
+    out[~measured] = factor[measured][nearest]
+    return out
 
 
 def local_means(surface, radius_mm: np.ndarray, values: np.ndarray, chunk: int = 4000) -> np.ndarray:
@@ -158,13 +173,14 @@ def measure(surface, plan: milling.MillingPlan, tool_radius_mm: float, cusp_heig
 
 def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_below: float = WIDEN_BELOW,
                        max_change: float = MAX_CHANGE, closing: bool = True, closing_limit: float = CLOSING_LIMIT,
-                       cap_mm: float | None = None, say=None,
+                       cap_mm: float | None = None, initial_scale: np.ndarray | None = None, say=None,
                        **plan_options) -> tuple[milling.MillingPlan, list[dict], np.ndarray]:
     """A cusp-adapted plan (`milling.plan_milling_path(surface, **plan_options)`, metric cusp_adapted) after
     `iterations` closed-loop corrections of its interval (module docstring), then (closing) the closing
     passes through what is still above closing_limit h_0 by the exact ridge heights.
 
-    cap_mm: the material cap of the simulation (default min(r / 5, 10 h_0), as the milling task's). say:
+    cap_mm: the material cap of the simulation (default min(r / 5, 10 h_0), as the milling task's).
+    initial_scale (n,): the interval scale the first plan is made with (default 1: Eq. 3.5 itself). say:
     a callable that gets one progress line per measured plan. Returns the last plan (not measured after
     its closing passes), one record per measured plan (iteration, the exact ridge statistic over h_0,
     the path length, the factor's range, the closing passes it led to, the CPU seconds spent) and the
@@ -178,9 +194,9 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_b
     radius, h0 = plan_options["tool_radius_mm"], plan_options["cusp_height_mm"]
     sample_mm = plan_options.get("sample_mm", 0.5)
     cap = cap_mm if cap_mm is not None else min(0.2 * radius, 10.0 * h0)
-    scale = np.ones(surface.n_vertices)
+    scale = np.ones(surface.n_vertices) if initial_scale is None else np.asarray(initial_scale, dtype=np.float64)
     started = time.process_time()
-    plan = milling.plan_milling_path(surface, **plan_options)
+    plan = milling.plan_milling_path(surface, **plan_options, interval_scale=None if initial_scale is None else scale)
     records = []
     for iteration in range(int(iterations) + (1 if closing else 0)):
         plan_seconds = time.process_time() - started
@@ -196,7 +212,7 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_b
                 f"{report['ridge_max_over_h0']:.3f} h_0, {100 * report['ridge_fraction_in_0.7_1.1_h0']:.2f} % in "
                 f"[0.7, 1.1], path {plan.path.impact_length:,.0f} mm")
         if iteration < iterations:
-            factor = interval_factors(ridge, h0, widen_below, max_change)
+            factor = fill_unmeasured(surface, interval_factors(ridge, h0, widen_below, max_change), np.isfinite(ridge))
             band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, radius, h0)
             factor = local_means(surface, np.minimum(plan.interval, band), factor)
             scale = scale * factor
@@ -218,5 +234,5 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_b
 
 
 __all__ = ["plan_with_feedback", "interval_factors", "local_means", "measure", "hot_clusters", "ridge_line",
-           "closing_passes", "add_closing_passes", "CLOSING_LIMIT", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
+           "closing_passes", "add_closing_passes", "fill_unmeasured", "CLOSING_LIMIT", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
            "MAX_CHANGE"]
