@@ -11,7 +11,9 @@ seam_length_mm (the passes along the distance field's seams, spraytaichi.paths.m
 seam_passes), n_centre_passes and centre_pass_length_mm (the passes along the middle of the holes
 inside the last loops, spraytaichi.paths.milling_centres; task key centre_passes). A cusp_adapted path is
 corrected in closed loop by the exact ridge heights (spraytaichi.paths.milling_feedback; task key
-cusp_iterations), one progress line and one record (path fact cusp_feedback) per measured plan. Outputs: path.csv, cusp.csv and the image cusp_height.png
+cusp_iterations), one progress line and one record (path fact cusp_feedback) per measured plan, then
+closed where the exact ridges still exceed 1.08 h_0 by short passes through them (n_closing_passes,
+closing_length_mm). Outputs: path.csv, cusp.csv and the image cusp_height.png
 (the cusp map with the path over it). Hands on the MillingPlan.
 """
 
@@ -68,7 +70,9 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
                   f"non-impact {path.travel_length:,.0f} mm"
                   + (f"; {plan.n_seam_passes} seam passes, {plan.seam_length_mm:,.0f} mm" if plan.n_seam_passes else "")
                   + (f"; {plan.n_centre_passes} centre passes, {plan.centre_pass_length_mm:,.0f} mm"
-                     if plan.n_centre_passes else ""))
+                     if plan.n_centre_passes else "")
+                  + (f"; {plan.n_closing_passes} closing passes, {plan.closing_length_mm:,.0f} mm"
+                     if plan.n_closing_passes else ""))
         with timer.stage("milling", f"ball r = {spec.tool_radius_mm:g} mm, samples every {spec.sample_mm:g} mm"):
             cusp = milling.cusp_heights(surface, path, spec.tool_radius_mm, spec.sample_mm, cap, curvature)
             stats, ridge = milling.cusp_report(surface, plan, cusp, spec.tool_radius_mm, spec.cusp_height_mm,
@@ -82,7 +86,8 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
     metrics = {**stats, "path_length_mm": path.impact_length, "non_impact_length_mm": path.travel_length,
                "n_segments": path.n_segments, "n_seam_passes": plan.n_seam_passes,
                "seam_length_mm": plan.seam_length_mm, "n_centre_passes": plan.n_centre_passes,
-               "centre_pass_length_mm": plan.centre_pass_length_mm}
+               "centre_pass_length_mm": plan.centre_pass_length_mm, "n_closing_passes": plan.n_closing_passes,
+               "closing_length_mm": plan.closing_length_mm}
     facts = {"pattern": spec.pattern, "spiral": spec.spiral, "metric": spec.metric, "tool_radius_mm": spec.tool_radius_mm,
              "ridge_statistic": "exact" if spec.exact_statistic else "sampled",
              "cusp_height_mm": h0, "spacing_mm": plan.spacing if plan.metric == "isotropic" else None,
