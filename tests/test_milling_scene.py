@@ -59,6 +59,9 @@ def test_milling_task_with_the_exact_statistic_reads_the_closed_form_ridge(tmp_p
     ({"metric": "cusp_adapted"}, r"spacing_mm applies to metric 'isotropic' only"),
     ({"pattern": "zigzag"}, r"tasks\.0\.milling\.pattern: Input should be 'direction_parallel' or 'contour_parallel'"),
     ({"cusp_height_mm": -0.1}, r"tasks\.0\.milling\.cusp_height_mm: Input should be greater than 0"),
+    ({"cusp_iterations": 2}, r"cusp_iterations \(2\) applies to metric 'cusp_adapted' only"),
+    ({"metric": "cusp_adapted", "spacing_mm": None, "cusp_iterations": -1},
+     r"tasks\.0\.milling\.cusp_iterations: Input should be greater than or equal to 0"),
 ])
 def test_milling_schema_errors(change, pattern):
     task = {**MILLING, **change}
@@ -107,3 +110,26 @@ def test_maxima_between_segments_on_long_cad_triangles(tmp_path, taichi_cpu):
     # w / 2 - w / 2S from the pass leaves (1 - 1 / S)^2 of the cusp (h ~ d^2 / 2r; old sampling: 0 here)
     bound = (1.0 - 1.0 / SAMPLES_PER_INTERVAL) ** 2
     assert metrics["ridge_min_mm"] > bound * exact and metrics["ridge_max_mm"] < 1.02 * exact, metrics
+
+
+def test_milling_task_corrects_a_cusp_adapted_path_in_closed_loop(tmp_path, taichi_cpu):
+    """cusp_iterations: one record per measured plan (the updates, then the check for closing passes);
+    over a plane Eq. 3.5 already leaves the two-ball cusp (1.005 h_0 at w = 2.83 mm, r 10, h_0 0.1), so
+    the update keeps it within 3 % (measured 1.000..1.025 after it: the rim band's passes) and no
+    closing pass is added."""
+    task = {"tool_radius_mm": 10, "cusp_height_mm": 0.1, "pattern": "direction_parallel",
+            "seed_curve": "boundary_lower", "metric": "cusp_adapted", "cusp_iterations": 1, "exact_statistic": True}
+    scene = base_scene(workpiece={"shape": "plane", "size_mm": [30, 30], "edge_mm": 1.0, "jitter": 0.3},
+                       tasks=[{"milling": task}])
+    out = tmp_path / "result"
+    assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
+    result = json.loads((out / "report.json").read_text())["tasks"][0]
+    records = result["path"]["cusp_feedback"]
+    assert [record["iteration"] for record in records] == [0, 1]
+    w = np.sqrt(8 * 0.1 * 10)
+    exact = (10 - np.sqrt(100 - w * w / 4)) / 0.1
+    for record in records:
+        assert abs(record["ridge_min_over_h0"] - exact) < 0.03 and abs(record["ridge_max_over_h0"] - exact) < 0.03
+    assert "factor_min" in records[0] and records[1]["n_closing_passes"] == 0
+    metrics = result["metrics"]
+    assert metrics["n_closing_passes"] == 0 and abs(metrics["ridge_max_over_h0"] - exact) < 0.03

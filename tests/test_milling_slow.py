@@ -3,7 +3,10 @@ and the same comparison on a wavy panel nobody tuned for (a mesh file, Delaunay 
 
 Bars (issue 12): with the cusp-adapted metric the cusp maxima between neighbouring segments stay
 within [0.7, 1.1] h_0 over the part (away from a boundary band of one or two path intervals), and the
-adapted path is shorter than the isotropic path whose spacing meets h_0 at the most convex point.
+adapted path is shorter than the isotropic path whose spacing meets h_0 at the most convex point. The
+adapted tasks are measured by the exact statistic (exact_statistic: true, the ridges' apexes) and planned
+with the default closed-loop correction (cusp_iterations, paths.milling_feedback); the isotropic ones by
+the sampled statistic, as before.
 """
 
 import json
@@ -16,7 +19,16 @@ from scene_helpers import REPO, run_cli, write_scene
 from scipy.spatial import Delaunay
 
 
+def exact_for_adapted(scene: dict) -> dict:
+    """The scene with exact_statistic on for its cusp_adapted milling tasks."""
+    for task in scene["tasks"]:
+        if task["milling"].get("metric", "cusp_adapted") == "cusp_adapted":
+            task["milling"]["exact_statistic"] = True
+    return scene
+
+
 def run_scene(tmp_path, scene: dict) -> list[dict]:
+    scene = exact_for_adapted(scene)
     out = tmp_path / "result"
     assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
     return json.loads((out / "report.json").read_text())["tasks"]
@@ -54,7 +66,8 @@ def test_fig_3_11_die_part(tmp_path, taichi_cpu):
     iso, ada, h0 = isotropic["metrics"], adapted["metrics"], 0.1
     check_pair(isotropic, adapted, h0)
     assert iso["n_seam_passes"] == 2 and ada["n_seam_passes"] == 2
-    assert iso["n_centre_passes"] == 0 and ada["n_centre_passes"] == 0  # no hole inside a last loop
+    # no hole inside a last loop of the Eq. 3.5 path (the corrected one may get short centre passes)
+    assert iso["n_centre_passes"] == 0 and adapted["path"]["cusp_feedback"][0]["n_centre_passes"] == 0
     # the isotropic path meets h_0 on its seams too
     assert iso["ridge_max_mm"] < 1.05 * h0
     assert iso["ridge_p95_mm"] < 1.02 * h0
@@ -81,7 +94,7 @@ def test_saddle_loops_with_seams(tmp_path, taichi_cpu):
              "target": {"kind": "constant", "thickness_mm": 0.02},
              "tasks": [{"milling": {**task, "metric": "isotropic"}},
                        {"milling": {**task, "metric": "cusp_adapted", "seam_passes": False,
-                                   "centre_passes": False}},
+                                   "centre_passes": False, "cusp_iterations": 0}},
                        {"milling": {**task, "metric": "cusp_adapted"}}],
              "output": {"images": []}}
     isotropic, bare, adapted = (entry["metrics"] for entry in run_scene(tmp_path, scene))
@@ -147,7 +160,7 @@ def test_wavy_panel_loops_get_centre_passes(tmp_path, taichi_cpu):
     scene = {"name": "milling-wavy-loops", "workpiece": {"mesh": str(mesh)},
              "target": {"kind": "constant", "thickness_mm": 0.02},
              "tasks": [{"milling": {**task, "metric": "isotropic"}},
-                       {"milling": {**task, "metric": "cusp_adapted", "centre_passes": False}},
+                       {"milling": {**task, "metric": "cusp_adapted", "centre_passes": False, "cusp_iterations": 0}},
                        {"milling": {**task, "metric": "cusp_adapted"}}],
              "output": {"images": []}}
     isotropic, bare, adapted = (entry["metrics"] for entry in run_scene(tmp_path, scene))
