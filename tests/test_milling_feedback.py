@@ -20,12 +20,14 @@ def plane(size=40.0, edge=1.0, jitter=0.3):
 def test_interval_factors_follow_the_square_law():
     h0 = 0.1
     ridge = np.array([0.121, 0.1, 0.105, 0.09, 0.0729, 0.2, 0.01, -np.inf, np.nan])
-    factor = milling_feedback.interval_factors(ridge, h0, widen_below=0.8, max_change=0.15)
+    factor = milling_feedback.interval_factors(ridge, h0, widen_below=0.8, max_change=0.15, hole_above=3.0)
     # cusp ~ interval^2: sqrt(h_0 / h) above h_0 and below 0.8 h_0, 1 between, clipped to 1 -+ 0.15
-    expected = [1 / 1.1, 1.0, np.sqrt(1 / 1.05), 1.0, 1 / 0.9 * np.sqrt(1.0), 0.85, 1.15, 1.0, 1.0]
-    expected[4] = np.sqrt(0.1 / 0.0729)  # 1.1712 -> clipped
-    expected[4] = min(expected[4], 1.15)
+    # (0.0729: sqrt(1 / 0.729) = 1.1712 -> 1.15; 0.2: 0.7071 -> 0.85; 0.01: 3.16 -> 1.15)
+    expected = [1 / 1.1, 1.0, np.sqrt(1 / 1.05), 1.0, 1.15, 0.85, 1.15, 1.0, 1.0]
     np.testing.assert_allclose(factor, expected, rtol=1e-12)
+    # above hole_above h_0 a ridge is a hole: the interval stays
+    holes = milling_feedback.interval_factors(ridge, h0, widen_below=0.8, max_change=0.15, hole_above=1.3)
+    np.testing.assert_allclose(holes, [*expected[:5], 1.0, *expected[6:]], rtol=1e-12)
     with pytest.raises(PathError, match="max_change"):
         milling_feedback.interval_factors(ridge, h0, max_change=1.5)
 
@@ -43,7 +45,7 @@ def test_local_means_average_over_the_disc():
 
 
 def test_a_wrong_interval_over_a_plane_is_corrected_to_h0_in_one_update(taichi_cpu):
-    """Eq. 3.5's interval times 1.15 leaves 1.15^2 = 1.32 h_0 between the passes; one update narrows it by
+    """Eq. 3.5's interval times 1.12 leaves 1.12^2 = 1.25 h_0 between the passes (below the hole limit 1.3); one update narrows it by
     sqrt(h_0 / h) and the exact maxima between segments come back to the two-ball cusp at Eq. 3.3's
     interval (1.0025 h_0 for r 10, h_0 0.05: w = 2 mm) within -2 %..+3.5 % (measured 0.999..1.033); no pass is left above the closing
     limit, so no closing pass is added."""
@@ -55,11 +57,11 @@ def test_a_wrong_interval_over_a_plane_is_corrected_to_h0_in_one_update(taichi_c
     options = dict(tool_radius_mm=r, cusp_height_mm=h0, metric="cusp_adapted", seed="boundary_lower",
                    seam_passes=False, centre_passes=False)
     plan, records, scale = milling_feedback.plan_with_feedback(
-        surface, iterations=1, initial_scale=np.full(surface.n_vertices, 1.15), **options)
+        surface, iterations=1, initial_scale=np.full(surface.n_vertices, 1.12), **options)
     first, second = records
-    assert 1.3 < first["ridge_min_over_h0"] and first["ridge_max_over_h0"] < 1.36  # (1.15 w)^2 / 8 r
+    assert 1.24 < first["ridge_min_over_h0"] and first["ridge_max_over_h0"] < 1.27  # (1.12 w)^2 / 8 r
     deep = milling.interior_vertices(surface, 2 * w)  # where the ridges were measured on both sides
-    np.testing.assert_allclose(scale[deep], 1.15 / np.sqrt(first["ridge_max_over_h0"]), rtol=0.02)
+    np.testing.assert_allclose(scale[deep], 1.12 / np.sqrt(first["ridge_max_over_h0"]), rtol=0.02)
     # within 2 % below and 3.5 % above: the passes next to the rim band were planned with the band's factor
     assert exact - 0.02 < second["ridge_min_over_h0"] and second["ridge_max_over_h0"] < exact + 0.035
     assert second["n_closing_passes"] == 0 and plan.n_closing_passes == 0

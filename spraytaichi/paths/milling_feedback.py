@@ -13,8 +13,10 @@ coarse mesh, gaps between centre and seam passes) the ridges the ball leaves exc
 3. the cusp grows with the square of the interval (omega^2 / 8 (kappa_t + k)), so the interval that
    leaves h_0 is sqrt(h_0 / h) times the one that left h: the factor f_v = sqrt(h_0 / h_v) where h_v
    exceeds h_0, and where it lies below `widen_below` h_0 (widening there shortens the path), else 1,
-   clipped to [1 - max_change, 1 + max_change] per iteration;
-4. vertices without a measured ridge (the rim band) take the nearest measured vertex's f, and f is
+   clipped to [1 - max_change, 1 + max_change] per iteration; above HOLE_ABOVE h_0 the ridge is a hole
+   an interval change does not close (f = 1);
+4. vertices less than two rim bands from the boundary (whose disc the statistic does not trust) take
+   the nearest trusted vertex's f, and f is
    averaged over the vertices within one local interval (the isolines stay smooth: the interval
    cannot change faster than over one interval), s <- s f, and the path is planned again.
 
@@ -38,20 +40,26 @@ DEFAULT_ITERATIONS = 2
 WIDEN_BELOW = 0.8
 # The largest change of the interval at a vertex in one iteration (the factor is clipped to 1 +- this).
 MAX_CHANGE = 0.15
+# A ridge above this many h_0 is a hole (the gap between a centre pass and the isolines, a seam pass
+# beside chamfered corners on a coarse mesh): a narrower interval moves the isolines but leaves it (the
+# untuned panel's 1.67 h_0 and bowl's 1.58 h_0 stayed at 1.5-1.8 h_0 over three updates, 0.85 each, and
+# the panel's path grew past the isotropic one); the closing passes close it instead.
+HOLE_ABOVE = 1.3
 # After the updates, a pass goes through every group of exact ridge samples above this many h_0.
 CLOSING_LIMIT = 1.08
 
 
 def interval_factors(ridge: np.ndarray, cusp_height_mm: float, widen_below: float = WIDEN_BELOW,
-                     max_change: float = MAX_CHANGE) -> np.ndarray:
+                     max_change: float = MAX_CHANGE, hole_above: float = HOLE_ABOVE) -> np.ndarray:
     """The factor (n,) on the local interval from the measured ridge heights ridge (n,) mm (the largest
     within one interval of each vertex; -inf or NaN where nothing was measured, factor 1): sqrt(h_0 / h)
-    where h > h_0 or h < widen_below h_0, else 1, clipped to [1 - max_change, 1 + max_change]."""
+    where h > h_0 or h < widen_below h_0, else 1, clipped to [1 - max_change, 1 + max_change]; 1 where h
+    exceeds hole_above h_0 (a hole, left to the closing passes)."""
     h0 = milling.check_positive("cusp_height_mm", cusp_height_mm)
     if not 0.0 < max_change < 1.0:
         raise PathError(f"max_change must lie in (0, 1), got {max_change}")
     ridge = np.asarray(ridge, dtype=np.float64)
-    measured = np.isfinite(ridge) & (ridge > 0)
+    measured = np.isfinite(ridge) & (ridge > 0) & (ridge <= hole_above * h0)
     change = measured & ((ridge > h0) | (ridge < widen_below * h0))
     factor = np.ones(ridge.shape)
     factor[change] = np.sqrt(h0 / ridge[change])
@@ -212,8 +220,11 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_b
                 f"{report['ridge_max_over_h0']:.3f} h_0, {100 * report['ridge_fraction_in_0.7_1.1_h0']:.2f} % in "
                 f"[0.7, 1.1], path {plan.path.impact_length:,.0f} mm")
         if iteration < iterations:
-            factor = fill_unmeasured(surface, interval_factors(ridge, h0, widen_below, max_change), np.isfinite(ridge))
             band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, radius, h0)
+            # only vertices whose whole disc was sampled (as the statistic's): a disc cut by the rim band
+            # misses ridges and would read low
+            trusted = np.isfinite(ridge) & milling.interior_vertices(surface, 2.0 * band)
+            factor = fill_unmeasured(surface, interval_factors(ridge, h0, widen_below, max_change), trusted)
             factor = local_means(surface, np.minimum(plan.interval, band), factor)
             scale = scale * factor
             record.update(factor_min=float(factor.min()), factor_max=float(factor.max()))
@@ -234,5 +245,5 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_b
 
 
 __all__ = ["plan_with_feedback", "interval_factors", "local_means", "measure", "hot_clusters", "ridge_line",
-           "closing_passes", "add_closing_passes", "fill_unmeasured", "CLOSING_LIMIT", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
+           "closing_passes", "add_closing_passes", "fill_unmeasured", "CLOSING_LIMIT", "HOLE_ABOVE", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
            "MAX_CHANGE"]
