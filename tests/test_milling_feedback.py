@@ -47,7 +47,8 @@ def test_local_means_average_over_the_disc():
 def test_a_wrong_interval_over_a_plane_is_corrected_to_h0_in_one_update(taichi_cpu):
     """Eq. 3.5's interval times 1.12 leaves 1.12^2 = 1.25 h_0 between the passes (below the hole limit 1.3); one update narrows it by
     sqrt(h_0 / h) and the exact maxima between segments come back to the two-ball cusp at Eq. 3.3's
-    interval (1.0025 h_0 for r 10, h_0 0.05: w = 2 mm) within -2 %..+3.5 % (measured 0.999..1.033); no pass is left above the closing
+    interval (1.0025 h_0 for r 10, h_0 0.05: w = 2 mm) within 1.5 % (measured 0.997..1.012); no pass is
+    left above the closing
     limit, so no closing pass is added."""
     surface = plane(30.0)
     r, h0 = 10.0, 0.05
@@ -62,8 +63,7 @@ def test_a_wrong_interval_over_a_plane_is_corrected_to_h0_in_one_update(taichi_c
     assert 1.24 < first["ridge_min_over_h0"] and first["ridge_max_over_h0"] < 1.27  # (1.12 w)^2 / 8 r
     deep = milling.interior_vertices(surface, 2 * w)  # where the ridges were measured on both sides
     np.testing.assert_allclose(scale[deep], 1.12 / np.sqrt(first["ridge_max_over_h0"]), rtol=0.02)
-    # within 2 % below and 3.5 % above: the passes next to the rim band were planned with the band's factor
-    assert exact - 0.02 < second["ridge_min_over_h0"] and second["ridge_max_over_h0"] < exact + 0.035
+    assert abs(second["ridge_min_over_h0"] - exact) < 0.015 and abs(second["ridge_max_over_h0"] - exact) < 0.015
     assert second["n_closing_passes"] == 0 and plan.n_closing_passes == 0
     # the corrected path is the Eq. 3.5 path's length within 2 %
     plain = milling.plan_milling_path(surface, **options)
