@@ -45,11 +45,10 @@ def test_local_means_average_over_the_disc():
 
 
 def test_a_wrong_interval_over_a_plane_is_corrected_to_h0_in_one_update(taichi_cpu):
-    """Eq. 3.5's interval times 1.12 leaves 1.12^2 = 1.25 h_0 between the passes (below the hole limit 1.3); one update narrows it by
-    sqrt(h_0 / h) and the exact maxima between segments come back to the two-ball cusp at Eq. 3.3's
-    interval (1.0025 h_0 for r 10, h_0 0.05: w = 2 mm) within 1.5 % (measured 0.997..1.012); no pass is
-    left above the closing
-    limit, so no closing pass is added."""
+    """Eq. 3.5's interval times 1.12 leaves 1.12^2 = 1.25 h_0 between the passes (below the hole limit
+    1.3); one update narrows it by sqrt(h_0 / h) and the exact maxima between segments come back to the
+    two-ball cusp at Eq. 3.3's interval (1.0025 h_0 for r 10, h_0 0.05: w = 2 mm) within 1.5 % (measured
+    0.997..1.012); nothing is left above the closing limit, so no closing pass is added."""
     surface = plane(30.0)
     r, h0 = 10.0, 0.05
     w = np.sqrt(8 * h0 * r)
