@@ -11,8 +11,9 @@ coarse mesh, gaps between centre and seam passes) the ridges the ball leaves exc
    vertices: the largest apex within one local interval of each vertex (paths.milling.local_maxima),
    so a vertex on either side of a ridge sees it;
 3. the cusp grows with the square of the interval (omega^2 / 8 (kappa_t + k)), so the interval that
-   leaves h_0 is sqrt(h_0 / h) times the one that left h: the factor f_v = sqrt(h_0 / h_v) where h_v
-   exceeds h_0, and where it lies below `widen_below` h_0 (widening there shortens the path), else 1,
+   leaves h_d is sqrt(h_d / h) times the one that left h: the factor f_v = sqrt(h_d / h_v) where h_v
+   exceeds the design height h_d = DESIGN h_0, sqrt(h_0 / h_v) where it lies below `widen_below` h_0
+   (widening there shortens the path), else 1,
    clipped to [1 - max_change, 1 + max_change] per iteration; above HOLE_ABOVE h_0 the ridge is a hole
    an interval change does not close (f = 1);
 4. vertices less than two rim bands from the boundary (whose disc the statistic does not trust) take
@@ -36,7 +37,11 @@ from . import milling, milling_centres, milling_seams
 # Decided from the measurements in the module's report (issue 12, part 1): two updates bring the die
 # part, the saddle and the wavy panel within [0.7, 1.1] h_0 by the exact statistic.
 DEFAULT_ITERATIONS = 2
-# Ridges below this fraction of h_0 widen the interval (as those above 1 narrow it).
+# The design height: ridges above this many h_0 narrow the interval towards it. Eq. 3.3 leaves every
+# regular ridge at 1.00-1.02 h_0 (and the per-face interval error of a coarse mesh at up to 1.05), within
+# the bar: narrowing those too made the untuned panel's path longer than the isotropic one.
+DESIGN = 1.05
+# Ridges below this fraction of h_0 widen the interval towards h_0.
 WIDEN_BELOW = 0.8
 # The largest change of the interval at a vertex in one iteration (the factor is clipped to 1 +- this).
 MAX_CHANGE = 0.15
@@ -49,20 +54,24 @@ HOLE_ABOVE = 1.3
 CLOSING_LIMIT = 1.08
 
 
-def interval_factors(ridge: np.ndarray, cusp_height_mm: float, widen_below: float = WIDEN_BELOW,
-                     max_change: float = MAX_CHANGE, hole_above: float = HOLE_ABOVE) -> np.ndarray:
+def interval_factors(ridge: np.ndarray, cusp_height_mm: float, design: float = DESIGN,
+                     widen_below: float = WIDEN_BELOW, max_change: float = MAX_CHANGE,
+                     hole_above: float = HOLE_ABOVE) -> np.ndarray:
     """The factor (n,) on the local interval from the measured ridge heights ridge (n,) mm (the largest
-    within one interval of each vertex; -inf or NaN where nothing was measured, factor 1): sqrt(h_0 / h)
-    where h > h_0 or h < widen_below h_0, else 1, clipped to [1 - max_change, 1 + max_change]; 1 where h
-    exceeds hole_above h_0 (a hole, left to the closing passes)."""
+    within one interval of each vertex; -inf or NaN where nothing was measured, factor 1): sqrt(design
+    h_0 / h) where h > design h_0, sqrt(h_0 / h) where h < widen_below h_0, else 1, clipped to
+    [1 - max_change, 1 + max_change]; 1 where h exceeds hole_above h_0 (a hole, left to the closing
+    passes)."""
     h0 = milling.check_positive("cusp_height_mm", cusp_height_mm)
     if not 0.0 < max_change < 1.0:
         raise PathError(f"max_change must lie in (0, 1), got {max_change}")
     ridge = np.asarray(ridge, dtype=np.float64)
     measured = np.isfinite(ridge) & (ridge > 0) & (ridge <= hole_above * h0)
-    change = measured & ((ridge > h0) | (ridge < widen_below * h0))
     factor = np.ones(ridge.shape)
-    factor[change] = np.sqrt(h0 / ridge[change])
+    high = measured & (ridge > design * h0)
+    low = measured & (ridge < widen_below * h0)
+    factor[high] = np.sqrt(design * h0 / ridge[high])
+    factor[low] = np.sqrt(h0 / ridge[low])
     return np.clip(factor, 1.0 - max_change, 1.0 + max_change)
 
 
@@ -179,7 +188,8 @@ def measure(surface, plan: milling.MillingPlan, tool_radius_mm: float, cusp_heig
     return report, ridge, samples
 
 
-def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_below: float = WIDEN_BELOW,
+def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design: float = DESIGN,
+                       widen_below: float = WIDEN_BELOW,
                        max_change: float = MAX_CHANGE, closing: bool = True, closing_limit: float = CLOSING_LIMIT,
                        cap_mm: float | None = None, initial_scale: np.ndarray | None = None, say=None,
                        **plan_options) -> tuple[milling.MillingPlan, list[dict], np.ndarray]:
@@ -224,7 +234,7 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_b
             # only vertices whose whole disc was sampled (as the statistic's): a disc cut by the rim band
             # misses ridges and would read low
             trusted = np.isfinite(ridge) & milling.interior_vertices(surface, 2.0 * band)
-            factor = fill_unmeasured(surface, interval_factors(ridge, h0, widen_below, max_change), trusted)
+            factor = fill_unmeasured(surface, interval_factors(ridge, h0, design, widen_below, max_change), trusted)
             factor = local_means(surface, np.minimum(plan.interval, band), factor)
             scale = scale * factor
             record.update(factor_min=float(factor.min()), factor_max=float(factor.max()))
@@ -245,5 +255,5 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, widen_b
 
 
 __all__ = ["plan_with_feedback", "interval_factors", "local_means", "measure", "hot_clusters", "ridge_line",
-           "closing_passes", "add_closing_passes", "fill_unmeasured", "CLOSING_LIMIT", "HOLE_ABOVE", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
+           "closing_passes", "add_closing_passes", "fill_unmeasured", "CLOSING_LIMIT", "HOLE_ABOVE", "DESIGN", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
            "MAX_CHANGE"]
