@@ -50,8 +50,10 @@ MAX_CHANGE = 0.15
 # untuned panel's 1.67 h_0 and bowl's 1.58 h_0 stayed at 1.5-1.8 h_0 over three updates, 0.85 each, and
 # the panel's path grew past the isotropic one); the closing passes close it instead.
 HOLE_ABOVE = 1.3
-# After the updates, a pass goes through every group of exact ridge samples above this many h_0.
+# After the updates, a pass goes through every group of exact ridge samples above this many h_0, in up
+# to CLOSING_ROUNDS rounds (each measured again: a pass can leave a peak where it meets two others).
 CLOSING_LIMIT = 1.08
+CLOSING_ROUNDS = 2
 
 
 def interval_factors(ridge: np.ndarray, cusp_height_mm: float, design: float = DESIGN,
@@ -190,12 +192,14 @@ def measure(surface, plan: milling.MillingPlan, tool_radius_mm: float, cusp_heig
 
 def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design: float = DESIGN,
                        widen_below: float = WIDEN_BELOW,
-                       max_change: float = MAX_CHANGE, closing: bool = True, closing_limit: float = CLOSING_LIMIT,
+                       max_change: float = MAX_CHANGE, closing_rounds: int = CLOSING_ROUNDS,
+                       closing_limit: float = CLOSING_LIMIT,
                        cap_mm: float | None = None, initial_scale: np.ndarray | None = None, say=None,
                        **plan_options) -> tuple[milling.MillingPlan, list[dict], np.ndarray]:
     """A cusp-adapted plan (`milling.plan_milling_path(surface, **plan_options)`, metric cusp_adapted) after
-    `iterations` closed-loop corrections of its interval (module docstring), then (closing) the closing
-    passes through what is still above closing_limit h_0 by the exact ridge heights.
+    `iterations` closed-loop corrections of its interval (module docstring), then up to closing_rounds
+    rounds of closing passes through what is still above closing_limit h_0 by the exact ridge heights
+    (a round that finds nothing ends them).
 
     cap_mm: the material cap of the simulation (default min(r / 5, 10 h_0), as the milling task's).
     initial_scale (n,): the interval scale the first plan is made with (default 1: Eq. 3.5 itself). say:
@@ -216,7 +220,7 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design:
     started = time.process_time()
     plan = milling.plan_milling_path(surface, **plan_options, interval_scale=None if initial_scale is None else scale)
     records = []
-    for iteration in range(int(iterations) + (1 if closing else 0)):
+    for iteration in range(int(iterations) + int(closing_rounds)):
         plan_seconds = time.process_time() - started
         started = time.process_time()
         report, ridge, samples = measure(surface, plan, radius, h0, sample_mm, cap)
@@ -248,12 +252,16 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design:
             line += f"; {record['n_closing_passes']} closing passes"
             plan = closed
             record["measure_cpu_s"] = time.process_time() - started
+            started = time.process_time()
         records.append(record)
         if say is not None:
             say(line + f" (CPU plan {record['plan_cpu_s']:.1f} s, measure {record['measure_cpu_s']:.1f} s)")
+        if record.get("n_closing_passes") == 0:
+            break
     return plan, records, scale
 
 
 __all__ = ["plan_with_feedback", "interval_factors", "local_means", "measure", "hot_clusters", "ridge_line",
-           "closing_passes", "add_closing_passes", "fill_unmeasured", "CLOSING_LIMIT", "HOLE_ABOVE", "DESIGN", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
+           "closing_passes", "add_closing_passes", "fill_unmeasured", "CLOSING_LIMIT", "CLOSING_ROUNDS", "HOLE_ABOVE",
+           "DESIGN", "DEFAULT_ITERATIONS", "WIDEN_BELOW",
            "MAX_CHANGE"]
