@@ -332,10 +332,11 @@ class MillingTask(Strict):
     maxima between segments (ridge_*) from the exact ridge heights (a ball swept along the path, the apexes
     of the ridges found by bisection) instead of face samples a quarter interval apart, which read the
     sharp ridges up to 44 % low; it costs 3-5x the statistic's time. `cusp_iterations` (metric
-    cusp_adapted; default None: paths.milling_feedback.DEFAULT_ITERATIONS): closed-loop corrections of the
-    interval, each measuring the exact ridge heights of the path and narrowing the local interval by
-    sqrt(h_0 / h) where a ridge h exceeds h_0 (widening it where h is below 0.8 h_0), then planning
-    again; 0 plans by Eq. 3.5 alone. Each costs one plan and one exact statistic.
+    cusp_adapted; default None: paths.milling_feedback.DEFAULT_ITERATIONS = 2): closed-loop corrections of
+    the interval, each measuring the exact ridge heights of the path and narrowing the local interval by
+    sqrt(1.05 h_0 / h) where a ridge h exceeds 1.05 h_0 (widening it by sqrt(h_0 / h) where h is below
+    0.8 h_0), then planning again; then short closing passes through what is still above 1.08 h_0 (up to
+    two measured rounds). 0 plans by Eq. 3.5 alone. Each round costs one exact statistic (and a plan).
     """
 
     tool_radius_mm: PositiveFloat

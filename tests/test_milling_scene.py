@@ -113,23 +113,24 @@ def test_maxima_between_segments_on_long_cad_triangles(tmp_path, taichi_cpu):
 
 
 def test_milling_task_corrects_a_cusp_adapted_path_in_closed_loop(tmp_path, taichi_cpu):
-    """cusp_iterations: one record per measured plan (the updates, then the check for closing passes);
-    over a plane Eq. 3.5 already leaves the two-ball cusp (1.005 h_0 at w = 2.83 mm, r 10, h_0 0.1), so
-    the update keeps it within 3 % (measured 1.000..1.025 after it: the rim band's passes) and no
-    closing pass is added."""
+    """cusp_iterations: one record per measured plan. Over a plane Eq. 3.5 already leaves the two-ball
+    cusp (1.005 h_0 at w = 2.83 mm, r 10, h_0 0.1), below the design height 1.05 h_0: the factor is 1
+    everywhere, so the path is not planned again, the one measurement finds nothing for a closing pass
+    and the path is the Eq. 3.5 path (the same length as with cusp_iterations 0)."""
     task = {"tool_radius_mm": 10, "cusp_height_mm": 0.1, "pattern": "direction_parallel",
-            "seed_curve": "boundary_lower", "metric": "cusp_adapted", "cusp_iterations": 1, "exact_statistic": True}
+            "seed_curve": "boundary_lower", "metric": "cusp_adapted", "cusp_iterations": 2, "exact_statistic": True}
     scene = base_scene(workpiece={"shape": "plane", "size_mm": [30, 30], "edge_mm": 1.0, "jitter": 0.3},
-                       tasks=[{"milling": task}])
+                       tasks=[{"milling": task}, {"milling": {**task, "cusp_iterations": 0}}])
     out = tmp_path / "result"
     assert run_cli(["run", write_scene(tmp_path, scene), "--out", out, "--quiet"]) == 0
-    result = json.loads((out / "report.json").read_text())["tasks"][0]
-    records = result["path"]["cusp_feedback"]
-    assert [record["iteration"] for record in records] == [0, 1]
+    corrected, plain = json.loads((out / "report.json").read_text())["tasks"]
+    records = corrected["path"]["cusp_feedback"]
+    assert len(records) == 1 and "cusp_feedback" not in plain["path"]
     w = np.sqrt(8 * 0.1 * 10)
     exact = (10 - np.sqrt(100 - w * w / 4)) / 0.1
-    for record in records:
-        assert abs(record["ridge_min_over_h0"] - exact) < 0.03 and abs(record["ridge_max_over_h0"] - exact) < 0.03
-    assert "factor_min" in records[0] and records[1]["n_closing_passes"] == 0
-    metrics = result["metrics"]
-    assert metrics["n_closing_passes"] == 0 and abs(metrics["ridge_max_over_h0"] - exact) < 0.03
+    record = records[0]
+    assert abs(record["ridge_min_over_h0"] - exact) < 0.01 and abs(record["ridge_max_over_h0"] - exact) < 0.01
+    assert record["factor_min"] == record["factor_max"] == 1.0 and record["n_closing_passes"] == 0
+    metrics = corrected["metrics"]
+    assert metrics["n_closing_passes"] == 0 and abs(metrics["ridge_max_over_h0"] - exact) < 0.01
+    assert metrics["path_length_mm"] == plain["metrics"]["path_length_mm"]

@@ -36,6 +36,9 @@
   (ridge_apexes), closes in on the peaks where three passes meet (junction_samples), and measures
   above the smooth surface through the vertex normals (chord_lift) rather than the flat faces. Over a
   plane and cylinders it gives the two-ball closed form within 0.5 % at 4 to 32 samples per interval.
+- Closed-loop correction (spraytaichi.paths.milling_feedback, the milling task's cusp_iterations):
+  the exact ridge heights of a cusp-adapted path scale its Eq. 3.5 metric per vertex
+  (plan_milling_path's interval_scale) and short closing passes close the holes left.
 - The isotropic alternative: constant spacing; `isotropic_spacing` is the spacing that meets h_0 at
   the most convex point (the largest k1, the smallest Eq. 3.3 interval), the reference the
   cusp-adapted path is compared with.

@@ -19,7 +19,12 @@ coarse mesh, gaps between centre and seam passes) the ridges the ball leaves exc
 4. vertices less than two rim bands from the boundary (whose disc the statistic does not trust) take
    the nearest trusted vertex's f, and f is
    averaged over the vertices within one local interval (the isolines stay smooth: the interval
-   cannot change faster than over one interval), s <- s f, and the path is planned again.
+   cannot change faster than over one interval), s <- s f, and the path is planned again (not where
+   f = 1 everywhere: nothing to correct);
+5. after the updates, what is still above CLOSING_LIMIT h_0 is a hole no interval closes (the gap
+   between a centre pass and the isolines, corners chamfered beside a seam pass on a coarse mesh): a
+   short pass goes through every group of such samples (`closing_passes`), in up to CLOSING_ROUNDS
+   measured rounds. The isolines themselves are not moved.
 
 Planner layer: plain arrays and the Surface in, a MillingPlan and per-iteration records out.
 """
@@ -34,8 +39,9 @@ import numpy as np
 from ..errors import PathError
 from . import milling, milling_centres, milling_seams
 
-# Decided from the measurements in the module's report (issue 12, part 1): two updates bring the die
-# part, the saddle and the wavy panel within [0.7, 1.1] h_0 by the exact statistic.
+# Decided from the exact statistic (issue 12, part 1, engineer M4): with two updates and the closing
+# passes the die part, both saddles, the wavy panel and the untuned panel, bowl and door stay within
+# [0.7, 1.1] h_0; with one the untuned panel fell to 0.57 h_0 (0.567..1.078).
 DEFAULT_ITERATIONS = 2
 # The design height: ridges above this many h_0 narrow the interval towards it. Eq. 3.3 leaves every
 # regular ridge at 1.00-1.02 h_0 (and the per-face interval error of a coarse mesh at up to 1.05), within
@@ -220,7 +226,9 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design:
     started = time.process_time()
     plan = milling.plan_milling_path(surface, **plan_options, interval_scale=None if initial_scale is None else scale)
     records = []
-    for iteration in range(int(iterations) + int(closing_rounds)):
+    updates, rounds = int(iterations), int(closing_rounds)
+    iteration = 0
+    while updates or rounds:
         plan_seconds = time.process_time() - started
         started = time.process_time()
         report, ridge, samples = measure(surface, plan, radius, h0, sample_mm, cap)
@@ -233,31 +241,37 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design:
         line = (f"  cusp feedback {iteration}: maxima between segments {report['ridge_min_over_h0']:.3f}.."
                 f"{report['ridge_max_over_h0']:.3f} h_0, {100 * report['ridge_fraction_in_0.7_1.1_h0']:.2f} % in "
                 f"[0.7, 1.1], path {plan.path.impact_length:,.0f} mm")
-        if iteration < iterations:
+        replanned = False
+        if updates:
+            updates -= 1
             band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, radius, h0)
             # only vertices whose whole disc was sampled (as the statistic's): a disc cut by the rim band
             # misses ridges and would read low
             trusted = np.isfinite(ridge) & milling.interior_vertices(surface, 2.0 * band)
             factor = fill_unmeasured(surface, interval_factors(ridge, h0, design, widen_below, max_change), trusted)
             factor = local_means(surface, np.minimum(plan.interval, band), factor)
-            scale = scale * factor
             record.update(factor_min=float(factor.min()), factor_max=float(factor.max()))
             line += f"; interval factor {factor.min():.3f}..{factor.max():.3f}"
-            record["measure_cpu_s"] = time.process_time() - started
-            started = time.process_time()
-            plan = milling.plan_milling_path(surface, **plan_options, interval_scale=scale)
-        else:
+            if (factor != 1.0).any():
+                scale = scale * factor
+                plan = milling.plan_milling_path(surface, **plan_options, interval_scale=scale)
+                replanned = True
+            else:
+                updates = 0  # nothing to correct: this measurement goes on to the closing passes
+        if not replanned and rounds:
+            rounds -= 1
             closed = add_closing_passes(surface, plan, samples[0], samples[1], closing_limit * h0)
             record["n_closing_passes"] = closed.n_closing_passes - plan.n_closing_passes
             line += f"; {record['n_closing_passes']} closing passes"
             plan = closed
-            record["measure_cpu_s"] = time.process_time() - started
-            started = time.process_time()
+            if record["n_closing_passes"] == 0:
+                rounds = 0
+        record["cpu_s"] = time.process_time() - started
+        started = time.process_time()
         records.append(record)
         if say is not None:
-            say(line + f" (CPU plan {record['plan_cpu_s']:.1f} s, measure {record['measure_cpu_s']:.1f} s)")
-        if record.get("n_closing_passes") == 0:
-            break
+            say(line + f" (CPU: plan {record['plan_cpu_s']:.1f} s, measure and update {record['cpu_s']:.1f} s)")
+        iteration += 1
     return plan, records, scale
 
 
