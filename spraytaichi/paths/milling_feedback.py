@@ -158,21 +158,31 @@ def ridge_line(points: np.ndarray, values: np.ndarray, step_mm: float, min_lengt
 
 
 def closing_passes(surface, plan: milling.MillingPlan, points: np.ndarray, values: np.ndarray, limit_mm: float,
-                   ) -> list[np.ndarray]:
+                   read: np.ndarray, reach_mm: float) -> list[np.ndarray]:
     """Polylines (k_i, 3), not yet on the surface, through the groups of measured samples (points (k, 3),
     material (k,) mm, from `ridge_samples`) above limit_mm: the holes an interval change cannot close
     (the corners chamfered beside a seam pass, gaps between centre passes and isolines); samples within
-    half the median path interval of each other form one group (`hot_clusters`, `ridge_line`)."""
+    half the median path interval of each other form one group (`hot_clusters`, `ridge_line`). Only
+    samples within reach_mm of a vertex in read (n,) bool count: the statistic's vertices (two rim bands
+    inside) and its reach (one interval, capped at the band)."""
+    from scipy.spatial import cKDTree
+
+    if not read.any():
+        return []
+    gap, _ = cKDTree(surface.vertices[read]).query(points, distance_upper_bound=reach_mm)
+    near = np.isfinite(gap)
+    points, values = points[near], values[near]
     interval = float(np.median(plan.path.interval))
     groups = hot_clusters(points, values, limit_mm, 0.5 * interval)
     return [ridge_line(points[group], values[group], 0.5 * interval, 0.5 * interval) for group in groups]
 
 
 def add_closing_passes(surface, plan: milling.MillingPlan, points: np.ndarray, values: np.ndarray,
-                       limit_mm: float) -> milling.MillingPlan:
-    """The plan with its closing passes (`closing_passes`) appended in a short tour from the path's end
-    (milling_seams.join_passes); the plan itself where no sample exceeds limit_mm."""
-    polylines = closing_passes(surface, plan, points, values, limit_mm)
+                       limit_mm: float, read: np.ndarray, reach_mm: float) -> milling.MillingPlan:
+    """The plan with its closing passes (`closing_passes`; read, reach_mm as there) appended in a short
+    tour from the path's end (milling_seams.join_passes); the plan itself where no sample exceeds
+    limit_mm."""
+    polylines = closing_passes(surface, plan, points, values, limit_mm, read, reach_mm)
     if not polylines:
         return plan
     step_mm = milling_seams.STEP_FRACTION * float(np.median(plan.path.interval))
@@ -211,7 +221,8 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design:
     initial_scale (n,): the interval scale the first plan is made with (default 1: Eq. 3.5 itself). say:
     a callable that gets one progress line per measured plan. Returns the last plan (not measured after
     its closing passes), one record per measured plan (iteration, the exact ridge statistic over h_0,
-    the path length, the factor's range, the closing passes it led to, the CPU seconds spent) and the
+    the path length, the factor's range, the closing passes it led to, plan_cpu_s: the CPU seconds of
+    planning it, cpu_s: of measuring it and of the update or closing passes) and the
     interval scale (n,) the last plan was made with.
     """
     if int(iterations) != iterations or iterations < 0:
@@ -228,8 +239,8 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design:
     records = []
     updates, rounds = int(iterations), int(closing_rounds)
     iteration = 0
+    plan_seconds = time.process_time() - started
     while updates or rounds:
-        plan_seconds = time.process_time() - started
         started = time.process_time()
         report, ridge, samples = measure(surface, plan, radius, h0, sample_mm, cap)
         record = {"iteration": iteration, **{key: report[key] for key in (
@@ -242,35 +253,41 @@ def plan_with_feedback(surface, *, iterations: int = DEFAULT_ITERATIONS, design:
                 f"{report['ridge_max_over_h0']:.3f} h_0, {100 * report['ridge_fraction_in_0.7_1.1_h0']:.2f} % in "
                 f"[0.7, 1.1], path {plan.path.impact_length:,.0f} mm")
         replanned = False
+        band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, radius, h0)
+        deep = milling.interior_vertices(surface, 2.0 * band)  # the statistic's vertices
         if updates:
             updates -= 1
-            band = milling.rim_band(plan.metric, plan.spacing, plan.curvature, radius, h0)
             # only vertices whose whole disc was sampled (as the statistic's): a disc cut by the rim band
             # misses ridges and would read low
-            trusted = np.isfinite(ridge) & milling.interior_vertices(surface, 2.0 * band)
+            trusted = np.isfinite(ridge) & deep
             factor = fill_unmeasured(surface, interval_factors(ridge, h0, design, widen_below, max_change), trusted)
             factor = local_means(surface, np.minimum(plan.interval, band), factor)
             record.update(factor_min=float(factor.min()), factor_max=float(factor.max()))
             line += f"; interval factor {factor.min():.3f}..{factor.max():.3f}"
             if (factor != 1.0).any():
                 scale = scale * factor
+                record["cpu_s"] = time.process_time() - started
+                started = time.process_time()
                 plan = milling.plan_milling_path(surface, **plan_options, interval_scale=scale)
                 replanned = True
             else:
                 updates = 0  # nothing to correct: this measurement goes on to the closing passes
         if not replanned and rounds:
             rounds -= 1
-            closed = add_closing_passes(surface, plan, samples[0], samples[1], closing_limit * h0)
+            closed = add_closing_passes(surface, plan, samples[0], samples[1], closing_limit * h0, deep, band)
             record["n_closing_passes"] = closed.n_closing_passes - plan.n_closing_passes
             line += f"; {record['n_closing_passes']} closing passes"
             plan = closed
             if record["n_closing_passes"] == 0:
                 rounds = 0
-        record["cpu_s"] = time.process_time() - started
-        started = time.process_time()
+        if replanned:
+            next_plan_seconds = time.process_time() - started
+        else:
+            record["cpu_s"] = time.process_time() - started
         records.append(record)
         if say is not None:
-            say(line + f" (CPU: plan {record['plan_cpu_s']:.1f} s, measure and update {record['cpu_s']:.1f} s)")
+            say(line + f" (CPU: its plan {record['plan_cpu_s']:.1f} s, measurement and update {record['cpu_s']:.1f} s)")
+        plan_seconds = next_plan_seconds if replanned else 0.0  # closing passes: joined within cpu_s
         iteration += 1
     return plan, records, scale
 
