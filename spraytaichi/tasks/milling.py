@@ -9,7 +9,11 @@ one), the cusp maxima between neighbouring segments (ridge_*, see paths.milling.
 path_length_mm (impact moves, seam and centre passes included), n_segments, n_seam_passes and
 seam_length_mm (the passes along the distance field's seams, spraytaichi.paths.milling_seams; task key
 seam_passes), n_centre_passes and centre_pass_length_mm (the passes along the middle of the holes
-inside the last loops, spraytaichi.paths.milling_centres; task key centre_passes). Outputs: path.csv, cusp.csv and the image cusp_height.png
+inside the last loops, spraytaichi.paths.milling_centres; task key centre_passes). A cusp_adapted path is
+corrected in closed loop by the exact ridge heights (spraytaichi.paths.milling_feedback; task key
+cusp_iterations), one progress line and one record (path fact cusp_feedback) per measured plan, then
+closed where the exact ridges still exceed 1.08 h_0 by short passes through them (n_closing_passes,
+closing_length_mm). Outputs: path.csv, cusp.csv and the image cusp_height.png
 (the cusp map with the path over it). Hands on the MillingPlan.
 """
 
@@ -20,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import GeodesicError, MeshError, PathError, SceneError
-from ..paths import milling
+from ..paths import milling, milling_feedback
 from ..surface.curvature import curvature_tensors
 from .coating import field_image
 from .context import Table, TaskContext, TaskResult
@@ -48,20 +52,27 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
             curvature = curvature_tensors(surface)
         label = spec.metric if spec.metric == "cusp_adapted" else (
             f"isotropic, spacing {spec.spacing_mm:g} mm" if spec.spacing_mm else "isotropic, spacing for h_0 at the most convex point")
-        with timer.stage("path", f"{spec.pattern}, {label}"):
-            plan = milling.plan_milling_path(surface, tool_radius_mm=spec.tool_radius_mm,
-                                             cusp_height_mm=spec.cusp_height_mm, metric=spec.metric,
-                                             pattern=spec.pattern, seed=seed, spiral=spec.spiral,
-                                             spacing_mm=spec.spacing_mm, first_offset=spec.first_offset,
-                                             curvature=curvature, distances=distances,
-                                             seam_passes=spec.seam_passes, centre_passes=spec.centre_passes,
-                                             sample_mm=spec.sample_mm)
+        options = dict(tool_radius_mm=spec.tool_radius_mm, cusp_height_mm=spec.cusp_height_mm, metric=spec.metric,
+                       pattern=spec.pattern, seed=seed, spiral=spec.spiral, first_offset=spec.first_offset,
+                       spacing_mm=spec.spacing_mm, curvature=curvature, distances=distances,
+                       seam_passes=spec.seam_passes, centre_passes=spec.centre_passes, sample_mm=spec.sample_mm)
+        iterations = feedback_iterations(spec)
+        records = []
+        if iterations:
+            with timer.stage("path", f"{spec.pattern}, {label}, {iterations} cusp feedback iterations"):
+                plan, records, _ = milling_feedback.plan_with_feedback(surface, iterations=iterations, cap_mm=cap,
+                                                                       say=timer.say, **options)
+        else:
+            with timer.stage("path", f"{spec.pattern}, {label}"):
+                plan = milling.plan_milling_path(surface, **options)
         path = plan.path
         timer.say(f"  {path.n_segments} segments, {len(path):,} points, impact {path.impact_length:,.0f} mm, "
                   f"non-impact {path.travel_length:,.0f} mm"
                   + (f"; {plan.n_seam_passes} seam passes, {plan.seam_length_mm:,.0f} mm" if plan.n_seam_passes else "")
                   + (f"; {plan.n_centre_passes} centre passes, {plan.centre_pass_length_mm:,.0f} mm"
-                     if plan.n_centre_passes else ""))
+                     if plan.n_centre_passes else "")
+                  + (f"; {plan.n_closing_passes} closing passes, {plan.closing_length_mm:,.0f} mm"
+                     if plan.n_closing_passes else ""))
         with timer.stage("milling", f"ball r = {spec.tool_radius_mm:g} mm, samples every {spec.sample_mm:g} mm"):
             cusp = milling.cusp_heights(surface, path, spec.tool_radius_mm, spec.sample_mm, cap, curvature)
             stats, ridge = milling.cusp_report(surface, plan, cusp, spec.tool_radius_mm, spec.cusp_height_mm,
@@ -75,13 +86,16 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
     metrics = {**stats, "path_length_mm": path.impact_length, "non_impact_length_mm": path.travel_length,
                "n_segments": path.n_segments, "n_seam_passes": plan.n_seam_passes,
                "seam_length_mm": plan.seam_length_mm, "n_centre_passes": plan.n_centre_passes,
-               "centre_pass_length_mm": plan.centre_pass_length_mm}
+               "centre_pass_length_mm": plan.centre_pass_length_mm, "n_closing_passes": plan.n_closing_passes,
+               "closing_length_mm": plan.closing_length_mm}
     facts = {"pattern": spec.pattern, "spiral": spec.spiral, "metric": spec.metric, "tool_radius_mm": spec.tool_radius_mm,
              "ridge_statistic": "exact" if spec.exact_statistic else "sampled",
              "cusp_height_mm": h0, "spacing_mm": plan.spacing if plan.metric == "isotropic" else None,
              "interval_min_mm": float(np.min(path.interval)), "interval_max_mm": float(np.max(path.interval)),
              "curvature_k1_max": float(curvature.k1.max()), "curvature_k2_min": float(curvature.k2.min()),
              "cap_mm": cap, "points": len(path)}
+    if records:
+        facts["cusp_feedback"] = records  # one record per measured plan; the metrics are the last plan's
     if distances is not None:
         facts["distance_field"] = "the contour-parallel depth of the isoline_optimisation task"
     outputs = []
@@ -97,6 +111,14 @@ def run(spec: MillingTask, context: TaskContext) -> TaskResult:
             colorbar_label="material left (cusp height) [mm]", cmap="viridis", symmetric=False, vmin=0.0,
             vmax=1.5 * h0, polylines=impact_polylines(path), polyline_label="tool path (cutter contact)"))
     return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=plan, outputs=outputs)
+
+
+def feedback_iterations(spec: MillingTask) -> int:
+    """The closed-loop corrections of the interval (paths.milling_feedback): cusp_iterations, by default
+    milling_feedback.DEFAULT_ITERATIONS for the cusp_adapted metric and none for the isotropic one."""
+    if spec.metric != "cusp_adapted":
+        return 0
+    return milling_feedback.DEFAULT_ITERATIONS if spec.cusp_iterations is None else spec.cusp_iterations
 
 
 def path_table(name: str, path) -> Table:
