@@ -685,25 +685,32 @@ def strip_maxima(distances: np.ndarray, levels: np.ndarray, cusp: np.ndarray, ma
     return out
 
 
+def near_pairs(vertices: np.ndarray, radius_mm: np.ndarray, points: np.ndarray, chunk: int = 4000):
+    """For blocks of at most `chunk` vertices (n, 3): yields (rows, i, j), the block's slice and the pairs
+    (vertex rows.start + i, point j) of points (k, 3) within radius_mm[v] (n,) (Euclidean, <=) of vertex v;
+    a point at distance 0 is left out (scipy's sparse distance matrix stores no zeros)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(points)
+    for begin in range(0, len(vertices), chunk):
+        rows = slice(begin, min(begin + chunk, len(vertices)))
+        pairs = cKDTree(vertices[rows]).sparse_distance_matrix(tree, float(radius_mm[rows].max()),
+                                                               output_type="ndarray")
+        near = pairs["v"] <= radius_mm[rows][pairs["i"]]
+        yield rows, pairs["i"][near], pairs["j"][near]
+
+
 def local_maxima(surface, radius_mm: np.ndarray, points: np.ndarray, values: np.ndarray,
                  chunk: int = 4000) -> np.ndarray:
     """The largest of values (k,) at points (k, 3) within radius_mm[v] (Euclidean) of each vertex v,
     (n,), -inf where no point is that near. With the radius one local path interval, every disc crosses
     the ridge between two neighbouring passes, so with the cusp at dense points this is the cusp
     maximum between the segments next to v."""
-    from scipy.spatial import cKDTree
-
     radius_mm = np.broadcast_to(np.asarray(radius_mm, dtype=np.float64), (surface.n_vertices,))
-    tree = cKDTree(points)
     out = np.full(surface.n_vertices, -np.inf)
-    for begin in range(0, surface.n_vertices, chunk):
-        rows = slice(begin, min(begin + chunk, surface.n_vertices))
-        pairs = cKDTree(surface.vertices[rows]).sparse_distance_matrix(tree, float(radius_mm[rows].max()),
-                                                                       output_type="ndarray")
-        i, j = pairs["i"], pairs["j"]
-        near = pairs["v"] <= radius_mm[rows][i]
+    for rows, i, j in near_pairs(surface.vertices, radius_mm, points, chunk):
         part = np.full(rows.stop - rows.start, -np.inf)
-        np.maximum.at(part, i[near], values[j[near]])
+        np.maximum.at(part, i, values[j])
         out[rows] = part
     return out
 
@@ -815,4 +822,4 @@ __all__ = ["MillingPlan", "plan_milling_path", "cusp_interval", "cusp_adapted_me
            "statistic_samples", "statistic_levels", "face_grid", "SweptPath", "swept_path", "swept_cusp_at", "same_pass",
            "ridge_apexes", "exact_ridge_samples", "SAME_PASS_PLACES", "PAIR_WINDOW", "grid_edges", "junctions",
            "junction_samples", "JUNCTION_ROUNDS", "chord_lift", "lift_at", "triangle_edge_index",
-           "interior_vertices", "rim_band", "strip_maxima", "local_maxima", "ridge_samples", "cusp_report"]
+           "interior_vertices", "rim_band", "strip_maxima", "near_pairs", "local_maxima", "ridge_samples", "cusp_report"]

@@ -100,20 +100,12 @@ def fill_unmeasured(surface, factor: np.ndarray, measured: np.ndarray) -> np.nda
 def local_means(surface, radius_mm: np.ndarray, values: np.ndarray, chunk: int = 4000) -> np.ndarray:
     """The mean (n,) of values (n,) over the vertices within radius_mm[v] (Euclidean) of each vertex v (the
     vertex itself included)."""
-    from scipy.spatial import cKDTree
-
     radius_mm = np.broadcast_to(np.asarray(radius_mm, dtype=np.float64), (surface.n_vertices,))
-    tree = cKDTree(surface.vertices)
     out = np.empty(surface.n_vertices)
-    for begin in range(0, surface.n_vertices, chunk):
-        rows = slice(begin, min(begin + chunk, surface.n_vertices))
-        pairs = cKDTree(surface.vertices[rows]).sparse_distance_matrix(tree, float(radius_mm[rows].max()),
-                                                                       output_type="ndarray")
-        i, j = pairs["i"], pairs["j"]
-        near = pairs["v"] <= radius_mm[rows][i]
-        count = np.bincount(i[near], minlength=rows.stop - rows.start) + 1.0
-        total = np.bincount(i[near], weights=values[j[near]], minlength=rows.stop - rows.start) + values[rows]
-        out[rows] = total / count  # the pair list holds the vertex itself only where its distance is > 0
+    for rows, i, j in milling.near_pairs(surface.vertices, radius_mm, surface.vertices, chunk):
+        count = np.bincount(i, minlength=rows.stop - rows.start) + 1.0
+        total = np.bincount(i, weights=values[j], minlength=rows.stop - rows.start) + values[rows]
+        out[rows] = total / count  # the pairs leave out the vertex itself (distance 0), so it is added here
     return out
 
 
