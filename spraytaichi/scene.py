@@ -256,7 +256,10 @@ class SprayPathTask(Strict):
     (constant and interval at one speed included: the blend sets the gun speed beside the part only, so
     they keep their one speed over the part) and leaves it off with a `speed_field` (beside a robot's
     limits it makes the held coating worse). The report's path facts say which (`rim_blend`: "on", "off",
-    "auto: on", "auto: off").
+    "auto: on", "auto: off"). Method velocity only: `speed_corrections` rounds (default 0) each scale the
+    gun speed at every path point by the simulated coating over the target read through that point's
+    footprint (clipped to a factor within [0.8, 1.25] per round) and simulate again
+    (spraytaichi.paths.spray_path.coating_speed_factors); the report's metrics list each round's.
     """
 
     class ErrorControl(Strict):
@@ -290,9 +293,12 @@ class SprayPathTask(Strict):
     error_band_mm: NonNegativeFloat | None = None
     rim_blend: bool | Literal["auto"] = "auto"
     rim_blend_speed_factor: Annotated[float, Field(ge=1.0, le=10.0)] = 2.0
+    speed_corrections: Annotated[int, Field(ge=0, le=10)] = 0
 
     @model_validator(mode="after")
     def _method_keys(self):
+        if self.speed_corrections and self.method != "velocity":
+            raise ValueError(f"key 'speed_corrections' only applies to method 'velocity', not {self.method!r}")
         if self.error_control is not None and self.method != "error_controlled":
             raise ValueError(f"key 'error_control' only applies to method 'error_controlled', not {self.method!r}")
         if self.speed_limits_mm_s is not None:

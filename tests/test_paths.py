@@ -21,12 +21,14 @@ from spraytaichi.paths.patterns import (
 )
 from spraytaichi.paths.spray_path import (
     add_overruns,
+    coating_speed_factors,
     constant_speed_path,
     cover_at_vertices,
     cover_guns_for_path,
     footprint_spread,
     path_guns,
     plane_footprint_integral,
+    rescale_speeds,
     speed_for_height,
     velocity_adapted_path,
 )
@@ -143,6 +145,42 @@ def test_constant_speed_path_lays_the_planned_height_inside(plate):
     inner = np.abs(plate.vertices[:, :2]).max(axis=1) < 60
     assert heights[inner].mean() == pytest.approx(0.02, rel=5e-3)
     assert np.abs(heights[inner] / 0.02 - 1).max() < 0.01
+
+
+def test_one_speed_correction_round_lays_the_target_from_a_deliberately_wrong_speed(plate):
+    """A zigzag on the plate run 8 % too fast plus a ramp of +-5 % across x lays 0.02 mm (1.08 + 0.0005 x)^-1,
+    7.4 % short on average, 9.9 % at x = 60 mm. The coating over the target read through each point's footprint over the vertices
+    at least a footprint radius (33 mm) inside is 1 / (1.08 + 0.0005 x) to second order (a linear speed
+    error read by a symmetric footprint); one round of speeds times those factors lays the target inside
+    within 0.4 % max, 0.1 % rmse (measured 0.19 / 0.05 %; the same path at the right speed: within 1 %, the test above)."""
+    gun = GunModel()
+    path = add_overruns(direction_parallel(plate, "boundary_lower", 10.0, edge_passes=4), gun.footprint_radius(100.0),
+                        plate)
+    right = constant_speed_path(path, standoff_mm=100.0, speed_mm_s=speed_for_height(gun, 0.02, 10.0))
+    wrong = rescale_speeds(right, 1.08 + 0.0005 * right.points[:, 0])
+    samples = sample_points_at_vertices(plate)
+    bvh = TriangleBVH(plate.vertices, plate.faces)
+
+    def coating(spray):
+        guns = path_guns(spray, sample_mm=1.0)
+        return coating_heights(gun, guns, samples, influence_pairs(bvh, gun, guns, samples))
+
+    target = np.full(plate.n_vertices, 0.02)
+    inner = np.abs(plate.vertices[:, :2]).max(axis=1) < 60
+    before = coating(wrong)[inner] / 0.02 - 1
+    assert before.mean() == pytest.approx(-0.074, abs=0.005)
+    assert np.abs(before).max() == pytest.approx(1 - 1 / 1.11, abs=0.005)  # at x = 60 mm
+    read = plate.vertex_areas * (np.abs(plate.vertices[:, :2]).max(axis=1) <= 100.0 - gun.footprint_radius(100.0))
+    factor = coating_speed_factors(wrong, gun, plate.vertices, plate.vertex_normals, read, coating(wrong), target)
+    corrected = rescale_speeds(wrong, factor)
+    np.testing.assert_allclose(corrected.time_density * corrected.speed, wrong.time_density * wrong.speed)
+    after = coating(corrected)[inner] / 0.02 - 1
+    assert np.abs(after).max() < 4e-3 and np.sqrt(np.mean(after**2)) < 1e-3
+    # a factor beyond the clip is held at it; a wrong number of factors is refused
+    clipped = coating_speed_factors(wrong, gun, plate.vertices, plate.vertex_normals, read, 2 * target, target, clip=0.25)
+    np.testing.assert_allclose(clipped[clipped != 1.0], 1.25)
+    with pytest.raises(PathError, match="speed factors"):
+        rescale_speeds(wrong, factor[:-1])
 
 
 def test_spiral_ends_inside_without_an_overrun_and_closes_with_a_falling_spray_weight(plate):

@@ -21,6 +21,10 @@ Open isolines end on the boundary, where a gun still has half its footprint to s
 continued past each end by `overrun_mm` along its end tangent (the gun keeps its end pose), which is what
 a spray programmer does so that the edges get their full coating.
 
+`coating_speed_factors` and `rescale_speeds` correct a planned path by its own simulated coating: each
+point's speed is scaled by the coating over the target read through that point's footprint (the task's
+`speed_corrections` rounds).
+
 `path_guns` samples the moving gun densely in time into gun configurations (position, direction and the
 time spent on each short piece) for the deposition kernel; non-impact moves do not spray.
 """
@@ -44,6 +48,13 @@ SHORT_PASS_EDGES = 0.5
 # Points closer than this many mean edge lengths count as one point: they give a segment no direction,
 # and a point off the surface this close to its mesh location is on the surface (velocity_adapted_path).
 ROUND_OFF_EDGES = 0.01
+# coating_speed_factors: how far one round may change a point's speed (factor within [1 / (1 + c), 1 + c]);
+# the footprint read of the coating also looks this many footprint radii around each point (the cone on a
+# curved part can reach past the radius on its normal plane; the flux is zero outside the cone anyway).
+SPEED_CORRECTION_CLIP = 0.25
+SPEED_CORRECTION_REACH = 1.5
+# Path points per batch of (point, vertex) pairs in coating_speed_factors (bounds the memory).
+SPEED_CORRECTION_BATCH = 512
 
 
 @dataclass
@@ -383,3 +394,46 @@ def path_guns(spray: SprayPath, sample_mm: float = 1.0) -> GunSet:
     speed = (1.0 - s) * spray.speed[a] + s * spray.speed[b]
     times = (length / pieces) / speed
     return GunSet(position, direction, times)
+
+
+def coating_speed_factors(spray: SprayPath, gun, vertices: np.ndarray, normals: np.ndarray, weights: np.ndarray,
+                          heights: np.ndarray, target: np.ndarray, clip: float = SPEED_CORRECTION_CLIP) -> np.ndarray:
+    """(k,) factors for the speeds of a spray path from its simulated coating: at each point w the coating
+    over the target read through the point's own footprint, sum_v f_w(v) W_v h_v / sum_v f_w(v) W_v T_v
+    (f_w the gun's flux at w, without visibility), clipped to [1 / (1 + clip), 1 + clip]. A gun moving
+    faster by that factor lays 1 / factor as much, so where the error is smooth over a footprint one
+    round lays the target; 1 where the footprint reaches no vertex of nonzero weight (a non-impact jump
+    far off the part, or a point whose footprint lies wholly on vertices left out).
+
+    spray: the path as simulated; gun: its GunModel; vertices, normals (n, 3); weights (n,) mm^2 each
+    vertex's weight in the read (its area; 0 leaves it out); heights, target (n,) mm at the vertices."""
+    if not (np.isfinite(clip) and clip > 0):
+        raise PathError(f"the speed correction clip must be a positive number, got {clip}")
+    reach = SPEED_CORRECTION_REACH * gun.footprint_radius(float(np.max(spray.distance)))
+    tree = cKDTree(vertices)
+    laid = np.zeros(len(spray))
+    wanted = np.zeros(len(spray))
+    for start in range(0, len(spray), SPEED_CORRECTION_BATCH):
+        rows = np.arange(start, min(start + SPEED_CORRECTION_BATCH, len(spray)))
+        near = tree.query_ball_point(spray.points[rows], reach)
+        counts = np.array([len(item) for item in near], dtype=np.int64)
+        if counts.sum() == 0:
+            continue
+        point = np.repeat(rows, counts)
+        vertex = np.concatenate([np.asarray(item, dtype=np.int64) for item in near])
+        weight = gun.flux(spray.gun_position[point], spray.gun_direction[point], vertices[vertex],
+                          normals[vertex]) * weights[vertex]
+        np.add.at(laid, point, weight * heights[vertex])
+        np.add.at(wanted, point, weight * target[vertex])
+    factor = np.where(wanted > 0, laid / np.where(wanted > 0, wanted, 1.0), 1.0)
+    return np.clip(factor, 1.0 / (1.0 + clip), 1.0 + clip)
+
+
+def rescale_speeds(spray: SprayPath, factor: np.ndarray) -> SprayPath:
+    """The spray path with its speeds times factor (k,) and its time densities over it; poses unchanged."""
+    factor = np.asarray(factor, dtype=np.float64)
+    if factor.shape != spray.speed.shape or not (np.isfinite(factor).all() and (factor > 0).all()):
+        raise PathError(f"the speed factors must be {len(spray)} positive numbers, one per path point")
+    return SprayPath(points=spray.points, gun_position=spray.gun_position, gun_direction=spray.gun_direction,
+                     distance=spray.distance, speed=spray.speed * factor, impact_move=spray.impact_move,
+                     segment=spray.segment, interval=spray.interval, time_density=spray.time_density / factor)

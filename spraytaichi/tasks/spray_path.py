@@ -3,7 +3,7 @@
 Wiring only: the planners are spraytaichi.paths.patterns (the surface path) and spraytaichi.paths.spray_path
 (gun poses, speeds, dense gun sampling); the coating comes from the same deposition kernels as the
 `simulate` task. Method `velocity` takes its gun poses and spray time densities from the latest `cover`
-task; methods `interval` and `error_controlled` (path interval adaptation, Sec. 3.6.1-3.6.2) are wired
+task, and with `speed_corrections` rescales its speeds by its own simulated coating and simulates again; methods `interval` and `error_controlled` (path interval adaptation, Sec. 3.6.1-3.6.2) are wired
 in spraytaichi.tasks.spray_interval. Hands on the SprayPath. Outputs: path.csv, coating.csv and the
 images named in output.images.
 """
@@ -21,10 +21,12 @@ from ..errors import GeodesicError, PathError, SceneError, ThicknessTableError
 from ..paths import patterns, rim_blend
 from ..paths.spray_path import (
     add_overruns,
+    coating_speed_factors,
     constant_speed_path,
     cover_guns_for_path,
     gun_samples,
     path_guns,
+    rescale_speeds,
     speed_for_height,
     velocity_adapted_path,
 )
@@ -184,6 +186,8 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
     if metrics["interior"]:
         context.say(f"  at least {band:.3g} mm from the boundary: rmse {metrics['interior']['rmse_percent']:.3f} %, "
                     f"max {metrics['interior']['max_percent']:.3f} %")
+    if spec.speed_corrections:
+        spray, guns, heights, metrics = correct_speeds(spec, context, spray, heights, metrics, band)
     held = facts.pop("held_spray", None)  # the interval method's path as the robot holds it
     if held is not None:
         from .speed_field import held_metrics
@@ -193,6 +197,50 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
     facts.update({"simulated_gun_samples": len(guns), **spray.summary()})
     outputs = extra + path_outputs(spec, context, prefix, path, spray, heights, metrics)
     return TaskResult({"kind": KIND, "path": facts, "metrics": metrics}, handed_on=spray, outputs=outputs)
+
+
+def correct_speeds(spec: SprayPathTask, context: TaskContext, spray, heights: np.ndarray, metrics: dict,
+                   band_mm: float):
+    """spec.speed_corrections rounds of: the speeds times paths.spray_path.coating_speed_factors of the
+    simulated coating read over the vertices at least band_mm from the boundary (all of them on a closed
+    part), then the coating simulated again. Returns the last round's spray path, its guns,
+    heights (n,) and metrics; metrics["speed_corrections"] lists every round's (round 0: as planned)."""
+    surface = context.surface
+    rounds = [correction_round(0, metrics, spray, None)]
+    # the coating is read over the vertices at least band_mm inside only: near the boundary a footprint also
+    # reads the rim's own deficit (guns there spray half beside the part, the rim blend's business), and
+    # correcting it moves coating a footprint radius inward (bowl chord, read over the whole part: inside
+    # 0.055 / 0.349 % -> 0.098 / 0.662 % in one round; read inside: -> 0.038 / 0.217 %)
+    inside = interior_mask(surface, band_mm)
+    weight = surface.vertex_areas * inside if inside is not None else surface.vertex_areas
+    for number in range(1, spec.speed_corrections + 1):
+        with context.timer.stage("speed correction", f"round {number} of {spec.speed_corrections}"):
+            factor = coating_speed_factors(spray, context.gun, surface.vertices, surface.vertex_normals,
+                                           weight, heights, context.target)
+        spray = rescale_speeds(spray, factor)
+        guns = path_guns(spray, spec.sample_mm)
+        heights, metrics = simulate_coating(guns, context, spec.visibility)
+        metrics["interior"] = interior_metrics(surface, heights, context.target, band_mm)
+        rounds.append(correction_round(number, metrics, spray, factor))
+        inside = metrics["interior"]
+        context.say(f"  speed correction {number}/{spec.speed_corrections}: speed factors "
+                    f"{factor.min():.4f}..{factor.max():.4f}; whole rmse {metrics['rmse_percent']:.3f} %, max "
+                    f"{metrics['max_percent']:.3f} %" + (f"; inside rmse {inside['rmse_percent']:.3f} %, max "
+                                                         f"{inside['max_percent']:.3f} %" if inside else ""))
+    metrics["speed_corrections"] = rounds
+    return spray, guns, heights, metrics
+
+
+def correction_round(number: int, metrics: dict, spray, factor) -> dict:
+    """One row of the report's speed_corrections: the round, its whole and inside rmse / max (%), the
+    path's speed range (mm/s) and the factors applied in that round (None for round 0)."""
+    inside = metrics.get("interior") or {}
+    row = {"round": number, "rmse_percent": metrics["rmse_percent"], "max_percent": metrics["max_percent"],
+           "interior_rmse_percent": inside.get("rmse_percent"), "interior_max_percent": inside.get("max_percent"),
+           "speed_min_mm_s": float(spray.speed.min()), "speed_max_mm_s": float(spray.speed.max())}
+    if factor is not None:
+        row.update({"factor_min": float(factor.min()), "factor_max": float(factor.max())})
+    return row
 
 
 def run_error_controlled(spec: SprayPathTask, context: TaskContext, prefix: str) -> TaskResult:
@@ -229,17 +277,23 @@ def interior_metrics(surface, heights: np.ndarray, target: np.ndarray, band_mm: 
     """Coating metrics over the vertices at least band_mm (geodesic) from the boundary, as in the thesis's
     evaluation of spray paths (Fig. 3.14-3.16, a boundary band of about the footprint radius left out);
     {} when the surface has no boundary or no vertex is that far inside."""
-    loops = surface.boundary_loops
-    if not loops or band_mm <= 0:
-        return {}
-    boundary = [surface.vertices[np.append(loop, loop[0])] for loop in loops]
-    to_boundary, _ = surface.geodesic_solver.solve(boundary)
-    inside = to_boundary >= band_mm
-    if not inside.any():
+    inside = interior_mask(surface, band_mm)
+    if inside is None or not inside.any():
         return {}
     result = coating_metrics(heights[inside], target[inside], surface.vertex_areas[inside])
     result.update({"band_mm": float(band_mm), "n_vertices": int(inside.sum())})
     return result
+
+
+def interior_mask(surface, band_mm: float) -> np.ndarray | None:
+    """(n,) bool: the vertices at least band_mm (geodesic) from the boundary; None when the surface has no
+    boundary or band_mm <= 0."""
+    loops = surface.boundary_loops
+    if not loops or band_mm <= 0:
+        return None
+    boundary = [surface.vertices[np.append(loop, loop[0])] for loop in loops]
+    to_boundary, _ = surface.geodesic_solver.solve(boundary)
+    return to_boundary >= band_mm
 
 
 def path_table(name: str, spray, path) -> Table:
