@@ -42,6 +42,7 @@ def test_spray_path_task_writes_path_and_meets_the_planned_height(tmp_path, taic
     ({"method": "velocity"}, r"method 'velocity' takes gun poses .* put a 'cover' task before this one"),
     ({"seed_curve": "boundary_top"}, r"no boundary side 'top'; named sides: boundary_left"),
     ({"spacing_mm": 1000}, r"spacing 1000 mm is larger than the part"),
+    ({"speed_corrections": 1}, r"key 'speed_corrections' only applies to method 'velocity', not 'constant'"),
     ({"seed_curve": {"polyline": [[0, 0, 50], [10, 0, 50]]}}, r"polyline 0 is 50 mm from the surface"),
 ])
 def test_spray_path_bad_input_fails_cleanly(tmp_path, capsys, taichi_cpu, change, pattern):
