@@ -11,6 +11,7 @@ images named in output.images.
 from __future__ import annotations
 
 import math
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -214,6 +215,7 @@ def correct_speeds(spec: SprayPathTask, context: TaskContext, spray, heights: np
     inside = interior_mask(surface, band_mm)
     weight = surface.vertex_areas * inside if inside is not None else surface.vertex_areas
     for number in range(1, spec.speed_corrections + 1):
+        start = time.process_time()
         with context.timer.stage("speed correction", f"round {number} of {spec.speed_corrections}"):
             factor = coating_speed_factors(spray, context.gun, surface.vertices, surface.vertex_normals,
                                            weight, heights, context.target)
@@ -221,7 +223,7 @@ def correct_speeds(spec: SprayPathTask, context: TaskContext, spray, heights: np
         guns = path_guns(spray, spec.sample_mm)
         heights, metrics = simulate_coating(guns, context, spec.visibility)
         metrics["interior"] = interior_metrics(surface, heights, context.target, band_mm)
-        rounds.append(correction_round(number, metrics, spray, factor))
+        rounds.append({**correction_round(number, metrics, spray, factor), "cpu_s": time.process_time() - start})
         inside = metrics["interior"]
         context.say(f"  speed correction {number}/{spec.speed_corrections}: speed factors "
                     f"{factor.min():.4f}..{factor.max():.4f}; whole rmse {metrics['rmse_percent']:.3f} %, max "
@@ -233,7 +235,8 @@ def correct_speeds(spec: SprayPathTask, context: TaskContext, spray, heights: np
 
 def correction_round(number: int, metrics: dict, spray, factor) -> dict:
     """One row of the report's speed_corrections: the round, its whole and inside rmse / max (%), the
-    path's speed range (mm/s) and the factors applied in that round (None for round 0)."""
+    path's speed range (mm/s) and the factors applied in that round (None for round 0); correct_speeds adds
+    each round's CPU time (cpu_s: factors, simulation and metrics, this process)."""
     inside = metrics.get("interior") or {}
     row = {"round": number, "rmse_percent": metrics["rmse_percent"], "max_percent": metrics["max_percent"],
            "interior_rmse_percent": inside.get("rmse_percent"), "interior_max_percent": inside.get("max_percent"),
