@@ -225,6 +225,12 @@ class PointSeed(Strict):
     point: tuple[float, float, float]
 
 
+# Rounds of the velocity path's speed correction by its simulated coating (bowl seeded at a chord, inside
+# rmse / max %: as planned 0.055 / 0.349, one round 0.038 / 0.217, two 0.030 / 0.167; the constant path on the
+# same isolines 0.038 / 0.276; about 0.5 s CPU a round on the saddle).
+SPEED_CORRECTIONS_DEFAULT = 2
+
+
 class SprayPathTask(Strict):
     """A spray path along isolines of a geodesic distance (thesis Sec. 3.3-3.4, 3.6.1), simulated.
 
@@ -256,10 +262,11 @@ class SprayPathTask(Strict):
     (constant and interval at one speed included: the blend sets the gun speed beside the part only, so
     they keep their one speed over the part) and leaves it off with a `speed_field` (beside a robot's
     limits it makes the held coating worse). The report's path facts say which (`rim_blend`: "on", "off",
-    "auto: on", "auto: off"). Method velocity only: `speed_corrections` rounds (default 0) each scale the
-    gun speed at every path point by the simulated coating over the target read through that point's
-    footprint (clipped to a factor within [0.8, 1.25] per round) and simulate again
-    (spraytaichi.paths.spray_path.coating_speed_factors); the report's metrics list each round's.
+    "auto: on", "auto: off"). Method velocity only: `speed_corrections` rounds (default 2; 0: the path as
+    planned) each scale the gun speed at every path point by the simulated coating over the target read
+    through that point's footprint over the vertices at least the error band inside (clipped to a factor
+    within [0.8, 1.25] per round) and simulate again (spraytaichi.paths.spray_path.coating_speed_factors);
+    the report's metrics list each round's (speed_corrections).
     """
 
     class ErrorControl(Strict):
@@ -293,11 +300,11 @@ class SprayPathTask(Strict):
     error_band_mm: NonNegativeFloat | None = None
     rim_blend: bool | Literal["auto"] = "auto"
     rim_blend_speed_factor: Annotated[float, Field(ge=1.0, le=10.0)] = 2.0
-    speed_corrections: Annotated[int, Field(ge=0, le=10)] = 0
+    speed_corrections: Annotated[int, Field(ge=0, le=10)] = SPEED_CORRECTIONS_DEFAULT
 
     @model_validator(mode="after")
     def _method_keys(self):
-        if self.speed_corrections and self.method != "velocity":
+        if "speed_corrections" in self.model_fields_set and self.method != "velocity":
             raise ValueError(f"key 'speed_corrections' only applies to method 'velocity', not {self.method!r}")
         if self.error_control is not None and self.method != "error_controlled":
             raise ValueError(f"key 'error_control' only applies to method 'error_controlled', not {self.method!r}")

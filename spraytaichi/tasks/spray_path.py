@@ -187,7 +187,7 @@ def run(spec: SprayPathTask, context: TaskContext) -> TaskResult:
     if metrics["interior"]:
         context.say(f"  at least {band:.3g} mm from the boundary: rmse {metrics['interior']['rmse_percent']:.3f} %, "
                     f"max {metrics['interior']['max_percent']:.3f} %")
-    if spec.speed_corrections:
+    if spec.method == "velocity" and spec.speed_corrections:
         spray, guns, heights, metrics = correct_speeds(spec, context, spray, heights, metrics, band)
     held = facts.pop("held_spray", None)  # the interval method's path as the robot holds it
     if held is not None:
