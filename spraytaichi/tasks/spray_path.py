@@ -3,8 +3,9 @@
 Wiring only: the planners are spraytaichi.paths.patterns (the surface path) and spraytaichi.paths.spray_path
 (gun poses, speeds, dense gun sampling); the coating comes from the same deposition kernels as the
 `simulate` task. Method `velocity` takes its gun poses and spray time densities from the latest `cover`
-task, and with `speed_corrections` rescales its speeds by its own simulated coating and simulates again; methods `interval` and `error_controlled` (path interval adaptation, Sec. 3.6.1-3.6.2) are wired
-in spraytaichi.tasks.spray_interval. Hands on the SprayPath. Outputs: path.csv, coating.csv and the
+task, and with `speed_corrections` rescales its speeds by its own simulated coating and simulates again;
+methods `interval` and `error_controlled` (path interval adaptation, Sec. 3.6.1-3.6.2) are wired in
+spraytaichi.tasks.spray_interval. Hands on the SprayPath. Outputs: path.csv, coating.csv and the
 images named in output.images.
 """
 
@@ -212,8 +213,8 @@ def correct_speeds(spec: SprayPathTask, context: TaskContext, spray, heights: np
     # reads the rim's own deficit (guns there spray half beside the part, the rim blend's business), and
     # correcting it moves coating a footprint radius inward (bowl chord, read over the whole part: inside
     # 0.055 / 0.349 % -> 0.098 / 0.662 % in one round; read inside: -> 0.038 / 0.217 %)
-    inside = interior_mask(surface, band_mm)
-    weight = surface.vertex_areas * inside if inside is not None else surface.vertex_areas
+    read = interior_mask(surface, band_mm)
+    weight = surface.vertex_areas * read if read is not None else surface.vertex_areas
     for number in range(1, spec.speed_corrections + 1):
         start = time.process_time()
         with context.timer.stage("speed correction", f"round {number} of {spec.speed_corrections}"):
