@@ -10,8 +10,8 @@ tasks:
       distance_mm: {desired: 100, min: 50, max: 130}
       weights: {error: 1, distance: 20, time: 20, regular: 0.008}
       spacing_mm: 4
-  # two rounds of speeds corrected by the simulated coating: inside rmse / max 0.065 / 0.158 % -> 0.022 / 0.083 %
-  - spray_path: {pattern: direction_parallel, seed_curve: boundary_lower, spacing_mm: 8, method: velocity,
-                 speed_corrections: 2}
+  # speeds corrected by the simulated coating (speed_corrections, default 2 rounds): inside rmse / max
+  # 0.065 / 0.158 % as planned -> 0.022 / 0.083 % (session 9)
+  - spray_path: {pattern: direction_parallel, seed_curve: boundary_lower, spacing_mm: 8, method: velocity}
   - spray_path: {pattern: direction_parallel, seed_curve: boundary_lower, spacing_mm: 8, method: constant, standoff_mm: 100}
 output: {images: [coating_error, path]}

@@ -227,10 +227,12 @@ class PointSeed(Strict):
 
 # Rounds of the velocity path's speed correction by its simulated coating. Inside rmse / max % on the bowl
 # seeded at a chord: as planned 0.055 / 0.349, one round 0.038 / 0.217, two 0.030 / 0.167 (the constant path
-# on the same isolines 0.038 / 0.276); about 0.5 s CPU a round. Off by default: on the wavy panel of
-# test_freeform_paths_slow the whole-part max rises 0.357 -> 0.422 -> 0.485 % over the rounds (inside
-# 0.114 / 0.353 -> 0.074 / 0.215 -> 0.056 / 0.157 %): the rim band, which the read leaves out, gets worse.
-SPEED_CORRECTIONS_DEFAULT = 0
+# on the same isolines 0.038 / 0.276: two rounds are what makes the velocity path better than it there);
+# about 0.5 s CPU a round. Two by default: every inside figure measured improves (session 9); the one figure
+# that rises is the whole-part max on the wavy panel of test_freeform_paths_slow, 0.357 -> 0.422 -> 0.485 %
+# over the rounds (constant path 0.928 %; inside 0.114 / 0.353 -> 0.056 / 0.157 %): the rim band, which the
+# read leaves out, is not corrected.
+SPEED_CORRECTIONS_DEFAULT = 2
 
 
 class SprayPathTask(Strict):
@@ -264,7 +266,7 @@ class SprayPathTask(Strict):
     (constant and interval at one speed included: the blend sets the gun speed beside the part only, so
     they keep their one speed over the part) and leaves it off with a `speed_field` (beside a robot's
     limits it makes the held coating worse). The report's path facts say which (`rim_blend`: "on", "off",
-    "auto: on", "auto: off"). Method velocity only: `speed_corrections` rounds (default 0: the path as
+    "auto: on", "auto: off"). Method velocity only: `speed_corrections` rounds (default 2; 0: the path as
     planned) each scale the gun speed at every path point by the simulated coating over the target read
     through that point's footprint over the vertices at least the error band inside (clipped to a factor
     within [0.8, 1.25] per round) and simulate again (spraytaichi.paths.spray_path.coating_speed_factors);
