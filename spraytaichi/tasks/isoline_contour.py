@@ -253,6 +253,6 @@ def optimised_contour_spec(spec, context: TaskContext, kind: str, result):
     if kind == "milling" and spec.metric != "isotropic":
         raise SceneError(f"{where}: metric '{spec.metric}' builds its own anisotropic distance; after a "
                          "contour-mode optimisation use metric 'isotropic' (the loops follow the optimised depth)")
-    data = spec.model_dump()
+    data = spec.model_dump(exclude_unset=True)  # what the scene set, so key checks see the same keys
     data["seed_curve"] = "boundary"
     return type(spec).model_validate(data)

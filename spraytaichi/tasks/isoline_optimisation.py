@@ -217,7 +217,7 @@ def resolve_optimised_seed(spec, context: TaskContext, kind: str):
     polyline = result.handed_on.seed_polyline()
     if len(result.handed_on.seed) > 1:
         context.say(f"  the optimised seed has {len(result.handed_on.seed)} pieces; the longest is the seed curve")
-    data = spec.model_dump()
+    data = spec.model_dump(exclude_unset=True)  # what the scene set, so key checks see the same keys
     data["seed_curve"] = {"polyline": polyline.tolist()}
     return type(spec).model_validate(data)
 
